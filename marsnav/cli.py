@@ -1,0 +1,72 @@
+"""The ``marsnav`` command.
+
+Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
+``run(args) -> int``; modules are imported only when their subcommand runs, so ``marsnav --help``
+is instant and a subcommand's heavy dependencies (torch, MuJoCo, rclpy, Ray) load only when used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "train": ("marsnav.policy.train_cli", "train a PPO policy (safety filter in the loop by default)"),
+    "export": ("marsnav.policy.export_cli", "export an SB3 .zip to the torch-free .npz deployment form"),
+    "evaluate": ("marsnav.policy.evaluate_cli", "evaluate a policy on seeded scenarios (JSON summary)"),
+    "verify": ("marsnav.verification.cli", "Monte Carlo verification campaign with confidence bounds"),
+    "world": ("marsnav.sdf.cli", "write the Gazebo SDF world for a scenario"),
+    "sim": ("marsnav.sim.cli", "run one closed-loop episode in the MuJoCo physics (F2)"),
+    "deploy": ("marsnav.deploy.cli", "run one episode through the real ROS 2 graph"),
+    "plot": ("marsnav.deploy.plot_cli", "redraw the deployment plots from a rover log"),
+    "analyze": ("marsnav.controllers.analysis_cli", "analyse the heading loop with python-control"),
+    "bench": ("marsnav.benchmarks.cli", "benchmarks: env, filter, train (one JSON line each)"),
+    "report": ("marsnav.report.cli", "write docs/REPORT.md from results/ and models/"),
+    "demo": ("marsnav.demo", "the main job on the embedded defaults (what `make demo` runs)"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="marsnav",
+        description="Safe rover navigation on a 25 x 25 m Mars map: PPO policy, CBF-QP safety "
+        "filter, heading controller, Monte Carlo verification, MuJoCo physics and ROS 2 nodes.",
+    )
+    from marsnav import __version__
+
+    parser.add_argument("--version", action="version", version=f"marsnav {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, help_text) in COMMANDS.items():
+        sub.add_parser(name, help=help_text, add_help=False)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if not argv or argv[0] not in COMMANDS:
+        parser.parse_args(argv or ["--help"])
+        return 2
+    name, rest = argv[0], argv[1:]
+    module_name, help_text = COMMANDS[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        if error.name and module_name.startswith(error.name):
+            print(f"marsnav {name}: not available in this build ({module_name} is missing)", file=sys.stderr)
+            return 2
+        raise
+    command = argparse.ArgumentParser(prog=f"marsnav {name}", description=help_text)
+    module.add_arguments(command)
+    args = command.parse_args(rest)
+    try:
+        return int(module.run(args) or 0)
+    except (ValueError, FileNotFoundError) as error:
+        print(f"marsnav {name}: error: {error}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
