@@ -82,9 +82,12 @@ def unit_direction(action: ArrayLike, name: str = "action") -> FloatArray:
         raise ValueError(f"{name} must have a last axis of length 2 (ux, uy), got shape {action.shape}")
     if not np.all(np.isfinite(action)):
         raise ValueError(f"{name} must be finite, got {action!r}")
-    norm = np.hypot(action[..., 0], action[..., 1])
-    scale = np.where(norm > 0, 1.0 / np.where(norm > 0, norm, 1.0), 0.0)
-    return action * scale[..., None]
+    # Scale by the largest component first: hypot and 1/norm lose all precision (or overflow)
+    # for subnormal actions, and a policy's output is not ours to trust.
+    peak = np.max(np.abs(action), axis=-1, keepdims=True)
+    scaled = np.divide(action, peak, out=np.zeros_like(action), where=peak > 0)
+    norm = np.hypot(scaled[..., 0], scaled[..., 1])[..., None]
+    return np.divide(scaled, norm, out=np.zeros_like(action), where=peak > 0)
 
 
 def advance(position: ArrayLike, velocity: ArrayLike, dt: float) -> FloatArray:

@@ -58,3 +58,45 @@ def footprint() -> Footprint:
         wheels.append((x - WHEEL_RADIUS_M, x + WHEEL_RADIUS_M, y - WHEEL_LENGTH_M / 2, y + WHEEL_LENGTH_M / 2))
     caster = (cx + CASTER_FRAME_IN_CHASSIS[0], cy + CASTER_FRAME_IN_CHASSIS[1], CASTER_RADIUS_M)
     return Footprint(rectangles=(chassis, *wheels), circles=(caster,))
+
+
+# --- names, colours and plugins of the world file (DESIGN.md §5 and §6) -------------------------
+
+MODEL_NAME = "rover_blue"
+CHASSIS_LINK = "chassis"
+LEFT_WHEEL_LINK = "left_wheel"
+RIGHT_WHEEL_LINK = "right_wheel"
+CASTER_LINK = "caster"
+CASTER_FRAME = "caster_frame"
+LEFT_WHEEL_JOINT = "left_wheel_joint"
+RIGHT_WHEEL_JOINT = "right_wheel_joint"
+CASTER_JOINT = "caster_wheel"
+WHEEL_AXIS_IN_MODEL = (0.0, 1.0, 0.0)
+"""Both wheel joints turn about the model's +y axis: a positive wheel speed drives the rover +x."""
+
+CHASSIS_RGBA = (0.0, 0.0, 1.0, 1.0)
+WHEEL_RGBA = (1.0, 0.0, 0.0, 1.0)
+CASTER_RGBA = (0.0, 1.0, 0.0, 1.0)
+
+CMD_VEL_TOPIC = "/rover_blue_cmd_vel"
+POSE_TOPIC = f"/model/{MODEL_NAME}/pose"
+"""PosePublisher does not take a topic: it publishes on ``<scoped model name>/pose``."""
+ODOM_PUBLISH_FREQUENCY_HZ = 1.0
+POSE_UPDATE_FREQUENCY_HZ = 1.0
+
+MAX_LINEAR_SPEED_M_S = 0.5
+"""The assignment's actuation limit (§6.1), written into DiffDrive's velocity limiter."""
+MAX_ANGULAR_SPEED_RAD_S = math.radians(10.0)
+"""The assignment's actuation limit (§6.1): 10°/s ≈ 0.17453 rad/s."""
+MAX_LINEAR_ACCELERATION_M_S2 = 1.0
+"""DiffDrive's linear acceleration limit (m/s²): full speed in 0.5 s.
+
+Why this value: the wheels carry about 65 % of the 4.14 kg rover's weight under Mars gravity
+(the caster takes the rest), so with a tyre friction coefficient of 1 the wheels can push at
+most ``0.65·3.73 ≈ 2.4 m/s²`` before they slip. 1 m/s² leaves a factor 2.4 of grip, and the
+start-up ramp costs ``v²/(2a) = 0.125 m`` of travel once per drive phase, which the braking
+ramp (same limit) returns when the command drops again: an odometry-neutral ramp."""
+MAX_ANGULAR_ACCELERATION_RAD_S2 = math.radians(100.0)
+"""DiffDrive's angular acceleration limit (rad/s²): 10°/s reached in 0.1 s; the wheels then
+accelerate tangentially at ``1.745·0.6 ≈ 1.05 m/s²``, the same grip budget as the linear limit.
+The ramp-up loses ``ω²/(2α) = 0.5°`` and the ramp-down returns it."""

@@ -1,0 +1,165 @@
+"""The per-step TXT log of the deployed rover (the assignment's deliverable, §7).
+
+One line per 1 Hz control cycle, whitespace separated, with a ``#`` header that names every
+column with its unit. Lines are flushed as they are written: if the node is killed mid-episode
+the log up to the last completed cycle is on disk (DESIGN.md §10).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import IO
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One control cycle. The field order is the column order of the TXT log."""
+
+    time_s: float
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    policy_dx: float
+    policy_dy: float
+    filtered_vx_m_s: float
+    filtered_vy_m_s: float
+    obstacle_dx: float
+    obstacle_dy: float
+    obstacle_distance_m: float
+    target_distance_m: float
+    linear_m_s: float
+    angular_rad_s: float
+    filter_active: float
+
+
+COLUMNS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(StepRecord))
+
+# Why each column is there (written into the header so that the file explains itself).
+UNITS: dict[str, str] = {
+    "time_s": "s, time (sim time when use_sim_time)",
+    "x_m": "m, rover reference point x",
+    "y_m": "m, rover reference point y",
+    "yaw_rad": "rad, rover heading",
+    "policy_dx": "1, policy output direction x (unit vector)",
+    "policy_dy": "1, policy output direction y (unit vector)",
+    "filtered_vx_m_s": "m/s, safety-filtered velocity x",
+    "filtered_vy_m_s": "m/s, safety-filtered velocity y",
+    "obstacle_dx": "1, unit direction to the closest boulder centre x",
+    "obstacle_dy": "1, unit direction to the closest boulder centre y",
+    "obstacle_distance_m": "m, distance from the reference point to the closest boulder edge",
+    "target_distance_m": "m, distance from the reference point to the target centre",
+    "linear_m_s": "m/s, commanded linear velocity",
+    "angular_rad_s": "rad/s, commanded angular velocity",
+    "filter_active": "0/1, 1 when the safety filter changed the policy's velocity",
+}
+
+HEADER_PREFIX = "#"
+
+
+def _header() -> str:
+    lines = ["# marsnav rover log: one line per 1 Hz control cycle, whitespace separated",
+             "# columns (name: unit, meaning):"]
+    lines += [f"#   {i + 1:2d} {name}: {UNITS[name]}" for i, name in enumerate(COLUMNS)]
+    lines.append("# " + " ".join(COLUMNS))
+    return "\n".join(lines) + "\n"
+
+
+def format_record(record: StepRecord) -> str:
+    """One log line; shortest round-trip float text (``repr``) so a log reads back bit-exact."""
+    return " ".join(repr(float(getattr(record, name))) for name in COLUMNS) + "\n"
+
+
+class RoverLogWriter:
+    """Writes :class:`StepRecord` lines to a TXT file, flushing every line.
+
+    Use as a context manager, or call :meth:`close`. The parent directory is created.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file: IO[str] | None = open(self.path, "w", encoding="utf-8")  # noqa: SIM115
+        self._file.write(_header())
+        self._file.flush()
+        self.count = 0
+
+    def write(self, record: StepRecord) -> None:
+        if self._file is None:
+            raise ValueError(f"rover log {self.path} is closed")
+        self._file.write(format_record(record))
+        # flush + fsync is too slow at campaign scale; flush hands the line to the OS, which
+        # survives the process being killed (what the fault tests do).
+        self._file.flush()
+        self.count += 1
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    @property
+    def closed(self) -> bool:
+        return self._file is None
+
+    def __enter__(self) -> RoverLogWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+
+def read_log(path: str | os.PathLike[str]) -> list[StepRecord]:
+    """Read a rover log back; raises ``ValueError`` naming the file and line of a bad row.
+
+    Blank lines and ``#`` lines are skipped. ``nan`` and ``inf`` are accepted as values (a log
+    records what happened), anything else that is not a number is an error.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"rover log not found: {path}")
+    records: list[StepRecord] = []
+    with open(path, encoding="utf-8") as handle:
+        for number, line in enumerate(handle, start=1):
+            text = line.strip()
+            if not text or text.startswith(HEADER_PREFIX):
+                continue
+            fields = text.split()
+            if len(fields) != len(COLUMNS):
+                raise ValueError(f"{path}:{number}: expected {len(COLUMNS)} columns "
+                                 f"({' '.join(COLUMNS)}), got {len(fields)}: {text!r}")
+            try:
+                values = [float(v) for v in fields]
+            except ValueError:
+                bad = next(v for v in fields if not _is_float(v))
+                column = COLUMNS[fields.index(bad)]
+                raise ValueError(f"{path}:{number}: column {column} is not a number: {bad!r}") from None
+            records.append(StepRecord(*values))
+    return records
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def as_arrays(records: list[StepRecord]) -> dict[str, np.ndarray]:
+    """Column name -> float64 array (empty arrays for an empty log)."""
+    if not records:
+        return {name: np.zeros(0) for name in COLUMNS}
+    table = np.array([dataclasses.astuple(r) for r in records], dtype=np.float64)
+    return {name: table[:, i] for i, name in enumerate(COLUMNS)}
+
+
+def is_finite_record(record: StepRecord) -> bool:
+    return all(math.isfinite(v) for v in dataclasses.astuple(record))

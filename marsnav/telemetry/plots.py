@@ -1,0 +1,141 @@
+"""The deliverable plots of a deployment, drawn from the TXT rover log (assignment §7).
+
+* ``trajectory.png``: the rover's (x, y) path on the map, the boulders, their guarded disks and
+  the target square;
+* ``orientation.png``: the rover's yaw over time against the direction the policy asked for;
+* ``obstacle_distance.png``: distance from the reference point to the closest boulder edge over
+  time, with the clearance line (below it is a hit).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from marsnav.env.scenario import Scenario
+from marsnav.telemetry.log import as_arrays, read_log
+
+PLOT_FILES = ("trajectory.png", "orientation.png", "obstacle_distance.png")
+
+
+def _pyplot():
+    # Headless by default: these plots are made by tests, CI and the deploy command.
+    import matplotlib
+
+    if not os.environ.get("MPLBACKEND"):
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_all(log_path: str | os.PathLike[str], scenario: Scenario | None, out_dir: str | os.PathLike[str],
+             *, boulder_radius_m: float = 1.0, clearance_m: float = 1.0,
+             guarded_radius_m: float | None = None, target_half_size_m: float = 1.0,
+             map_size_m: float = 25.0) -> dict[str, Path]:
+    """Draw the three plots from ``log_path`` into ``out_dir``; returns name -> path.
+
+    ``scenario`` supplies boulders and target (``None``: trajectory without the map objects).
+    ``guarded_radius_m`` is the radius the deployed safety filter keeps the reference point out
+    of, when it differs from ``boulder_radius_m + clearance_m`` (the footprint-aware filter).
+    """
+    records = read_log(log_path)
+    if not records:
+        raise ValueError(f"rover log {log_path} has no data rows to plot")
+    data = as_arrays(records)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plt = _pyplot()
+    paths = {
+        "trajectory": _trajectory(plt, data, scenario, out / PLOT_FILES[0], boulder_radius_m,
+                                  clearance_m, guarded_radius_m, target_half_size_m, map_size_m),
+        "orientation": _orientation(plt, data, out / PLOT_FILES[1]),
+        "obstacle_distance": _obstacle_distance(plt, data, out / PLOT_FILES[2], clearance_m,
+                                                guarded_radius_m, boulder_radius_m),
+    }
+    return paths
+
+
+def _trajectory(plt, data, scenario, path: Path, boulder_r: float, clearance: float,
+                guarded: float | None, target_half: float, map_size: float) -> Path:
+    from matplotlib.patches import Circle, Rectangle
+
+    fig, ax = plt.subplots(figsize=(6.4, 6.4))
+    ax.add_patch(Rectangle((0, 0), map_size, map_size, fill=False, color="0.3", lw=1))
+    if scenario is not None:
+        for i, (bx, by) in enumerate(scenario.boulders):
+            ax.add_patch(Circle((bx, by), boulder_r, color="saddlebrown", alpha=0.85,
+                                label="boulder" if i == 0 else None))
+            ax.add_patch(Circle((bx, by), boulder_r + clearance, fill=False, color="tab:red", ls="--",
+                                label=f"clearance ({boulder_r + clearance:g} m)" if i == 0 else None))
+            if guarded is not None and not np.isclose(guarded, boulder_r + clearance):
+                ax.add_patch(Circle((bx, by), guarded, fill=False, color="tab:orange", ls=":",
+                                    label=f"filter guard ({guarded:.2f} m)" if i == 0 else None))
+        tx, ty = scenario.target
+        ax.add_patch(Rectangle((tx - target_half, ty - target_half), 2 * target_half, 2 * target_half,
+                               color="tab:green", alpha=0.5, label="target"))
+        ax.plot(*scenario.rover, "ks", ms=6, label="start")
+    ax.plot(data["x_m"], data["y_m"], "-", color="tab:blue", lw=1.5, label="rover path")
+    ax.plot(data["x_m"], data["y_m"], ".", color="tab:blue", ms=3)
+    ax.set_xlim(-0.5, map_size + 0.5)
+    ax.set_ylim(-0.5, map_size + 0.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("Rover trajectory")
+    ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _orientation(plt, data, path: Path) -> Path:
+    t = data["time_s"]
+    # Unwrap both so a heading passing ±180° draws as a continuous line, then shift the policy's
+    # curve by whole turns to sit next to the yaw (the same angle, drawn where it is comparable).
+    yaw = np.degrees(np.unwrap(data["yaw_rad"]))
+    policy = np.arctan2(data["policy_dy"], data["policy_dx"])
+    policy_deg = np.degrees(np.unwrap(policy))
+    if yaw.size:
+        policy_deg += 360.0 * np.round((yaw[0] - policy_deg[0]) / 360.0)
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    ax.plot(t, yaw, "-", label="rover yaw", color="tab:blue")
+    ax.plot(t, policy_deg, "--", label="policy direction", color="tab:orange")
+    filtered = np.hypot(data["filtered_vx_m_s"], data["filtered_vy_m_s"]) > 0
+    if np.any(filtered):
+        fdir = np.degrees(np.unwrap(np.arctan2(data["filtered_vy_m_s"], data["filtered_vx_m_s"])))
+        fdir += 360.0 * np.round((yaw[0] - fdir[0]) / 360.0)
+        ax.plot(t[filtered], fdir[filtered], ":", label="filtered velocity direction", color="tab:green")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("angle [deg]")
+    ax.set_title("Rover orientation vs policy output direction")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _obstacle_distance(plt, data, path: Path, clearance: float, guarded: float | None,
+                       boulder_r: float) -> Path:
+    t = data["time_s"]
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    ax.plot(t, data["obstacle_distance_m"], "-", color="tab:blue", label="distance to closest boulder edge")
+    ax.axhline(clearance, color="tab:red", ls="--", label=f"clearance {clearance:g} m")
+    if guarded is not None and not np.isclose(guarded - boulder_r, clearance):
+        ax.axhline(guarded - boulder_r, color="tab:orange", ls=":",
+                   label=f"filter guard {guarded - boulder_r:.2f} m")
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("distance [m]")
+    ax.set_title("Distance to the closest obstacle")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

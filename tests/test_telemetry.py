@@ -1,0 +1,160 @@
+"""The rover TXT log and the deliverable plots (no ROS needed)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from marsnav.env import Scenario
+from marsnav.telemetry import COLUMNS, RoverLogWriter, StepRecord, read_log
+
+EXPECTED_COLUMNS = (
+    "time_s", "x_m", "y_m", "yaw_rad", "policy_dx", "policy_dy", "filtered_vx_m_s",
+    "filtered_vy_m_s", "obstacle_dx", "obstacle_dy", "obstacle_distance_m", "target_distance_m",
+    "linear_m_s", "angular_rad_s", "filter_active",
+)
+
+
+def record(i: float, **changes: float) -> StepRecord:
+    base = dict(zip(EXPECTED_COLUMNS, [float(i), 2 + 0.5 * i, 3.0, 0.1 * i, 1.0, 0.0, 0.5, 0.0,
+                                       0.0, 1.0, 4.0 - 0.1 * i, 10.0, 0.5, 0.0, 0.0]))
+    base.update(changes)
+    return StepRecord(**base)
+
+
+def test_columns_are_the_contract() -> None:
+    assert COLUMNS == EXPECTED_COLUMNS
+    assert all(f.type in (float, "float") for f in dataclasses.fields(StepRecord))
+
+
+def test_header_names_columns_with_units(tmp_path) -> None:
+    path = tmp_path / "log.txt"
+    with RoverLogWriter(path):
+        pass
+    header = [line for line in path.read_text().splitlines() if line.startswith("#")]
+    text = "\n".join(header)
+    for name in COLUMNS:
+        assert name in text
+    assert "m/s" in text and "rad/s" in text and "rad" in text
+    assert read_log(path) == []
+
+
+def test_each_line_is_flushed_before_close(tmp_path) -> None:
+    path = tmp_path / "log.txt"
+    writer = RoverLogWriter(path)
+    writer.write(record(0))
+    writer.write(record(1))
+    # Read through a separate handle while the writer is still open (a killed node's log).
+    assert read_log(path) == [record(0), record(1)]
+    writer.close()
+    with pytest.raises(ValueError, match="closed"):
+        writer.write(record(2))
+
+
+def test_log_survives_a_killed_writer_process(tmp_path) -> None:
+    path = tmp_path / "log.txt"
+    code = (
+        "import os, sys\n"
+        "from marsnav.telemetry import RoverLogWriter, StepRecord\n"
+        f"w = RoverLogWriter({str(path)!r})\n"
+        "for i in range(3): w.write(StepRecord(*([float(i)] * 15)))\n"
+        "os._exit(9)\n"  # no close, no atexit, no buffer flush at exit
+    )
+    subprocess.run([sys.executable, "-c", code], check=False, timeout=60)
+    assert [r.time_s for r in read_log(path)] == [0.0, 1.0, 2.0]
+
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@given(st.lists(st.tuples(*[finite] * len(EXPECTED_COLUMNS)), max_size=5))
+def test_round_trip_is_exact(tmp_path_factory, rows) -> None:
+    path = tmp_path_factory.mktemp("rt") / "log.txt"
+    records = [StepRecord(*row) for row in rows]
+    with RoverLogWriter(path) as writer:
+        for r in records:
+            writer.write(r)
+    assert read_log(path) == records
+
+
+def test_nan_is_recorded_not_rejected(tmp_path) -> None:
+    path = tmp_path / "log.txt"
+    with RoverLogWriter(path) as writer:
+        writer.write(record(0, x_m=math.nan))
+    (back,) = read_log(path)
+    assert math.isnan(back.x_m)
+
+
+def test_bad_row_names_file_and_line(tmp_path) -> None:
+    path = tmp_path / "log.txt"
+    with RoverLogWriter(path) as writer:
+        writer.write(record(0))
+    with open(path, "a") as handle:
+        handle.write(" ".join(["1"] * 14 + ["oops"]) + "\n")
+    lines = path.read_text().splitlines()
+    with pytest.raises(ValueError, match=rf"{path.name}:{len(lines)}: column filter_active .*oops"):
+        read_log(path)
+
+
+def test_short_row_names_file_and_line(tmp_path) -> None:
+    path = tmp_path / "log.txt"
+    path.write_text("# header\n1 2 3\n")
+    with pytest.raises(ValueError, match=r"log.txt:2: expected 15 columns"):
+        read_log(path)
+
+
+def test_missing_log_names_path(tmp_path) -> None:
+    with pytest.raises(FileNotFoundError, match="nope.txt"):
+        read_log(tmp_path / "nope.txt")
+
+
+def _episode_log(path) -> None:
+    with RoverLogWriter(path) as writer:
+        for i in range(30):
+            # A heading crossing ±180° exercises the unwrap in the orientation plot.
+            writer.write(record(i, yaw_rad=float(np.angle(np.exp(1j * (3.0 + 0.05 * i))))))
+
+
+def test_plot_all_writes_the_three_pngs(tmp_path) -> None:
+    from marsnav.telemetry import plot_all
+
+    log = tmp_path / "log.txt"
+    _episode_log(log)
+    scenario = Scenario([2, 3], [20, 20], [[10, 10], [5, 18]])
+    paths = plot_all(log, scenario, tmp_path / "plots", guarded_radius_m=2.6)
+    assert sorted(p.name for p in paths.values()) == ["obstacle_distance.png", "orientation.png",
+                                                      "trajectory.png"]
+    for p in paths.values():
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
+
+
+def test_plot_all_rejects_an_empty_log(tmp_path) -> None:
+    from marsnav.telemetry import plot_all
+
+    log = tmp_path / "log.txt"
+    with RoverLogWriter(log):
+        pass
+    with pytest.raises(ValueError, match="no data rows"):
+        plot_all(log, None, tmp_path)
+
+
+def test_plot_command_redraws_from_log_and_summary(tmp_path) -> None:
+    import json
+
+    from marsnav.cli import main
+
+    log = tmp_path / "rover_log.txt"
+    _episode_log(log)
+    scenario = Scenario([2, 3], [20, 20], [[10, 10], [5, 18]])
+    (tmp_path / "summary.json").write_text(json.dumps({"scenario": scenario.to_dict()}))
+    out = tmp_path / "again"
+    assert main(["plot", str(log), "--out", str(out)]) == 0
+    assert {p.name for p in out.iterdir()} == {"trajectory.png", "orientation.png",
+                                               "obstacle_distance.png"}
