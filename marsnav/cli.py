@@ -21,7 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("marsnav.sim.cli", "run one closed-loop episode in the MuJoCo physics (F2)"),
     "deploy": ("marsnav.deploy.cli", "run one episode through the real ROS 2 graph"),
     "plot": ("marsnav.deploy.plot_cli", "redraw the deployment plots from a rover log"),
-    "analyze": ("marsnav.controllers.analysis_cli", "analyse the heading loop with python-control"),
+    "analyze": ("marsnav.controllers.analysis_cli", "heading-loop analysis (python-control) and the F0-vs-F1 turning cost"),
     "bench": ("marsnav.benchmarks.cli", "benchmarks: env, filter, train (one JSON line each)"),
     "report": ("marsnav.report.cli", "write docs/REPORT.md from results/ and models/"),
     "demo": ("marsnav.demo", "the main job on the embedded defaults (what `make demo` runs)"),

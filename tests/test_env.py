@@ -8,7 +8,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import marsnav  # noqa: F401  (registers the env)
-from marsnav.env import EnvConfig, MarsRoverEnv, Scenario, nearest_obstacle, sample_scenario, sample_scenarios
+from marsnav.env import (
+    EnvConfig,
+    MarsRoverEnv,
+    Scenario,
+    nearest_obstacle,
+    sample_scenario,
+    sample_scenarios,
+)
 from marsnav.env.config import RewardConfig
 
 BOULDERS = np.array([[5.0, 5.0], [20.0, 20.0], [5.0, 20.0], [20.0, 5.0], [12.5, 20.0], [12.5, 5.0]])
@@ -260,3 +267,14 @@ def test_rgb_array_render_shows_the_map():
 def test_bad_render_mode_is_rejected():
     with pytest.raises(ValueError, match="render_mode"):
         MarsRoverEnv(render_mode="ascii")
+
+
+def test_import_marsnav_loads_no_torch():
+    """The deployed path (ROS nodes, .npz policies) must not need torch or SB3."""
+    import subprocess
+    import sys
+
+    code = ("import sys, marsnav, marsnav.env.rollout, marsnav.controllers; "
+            "print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

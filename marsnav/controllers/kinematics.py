@@ -20,7 +20,7 @@ from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
 from marsnav.env.rollout import EpisodeBatch, Policy
 from marsnav.env.rules import Event
 from marsnav.env.scenario import ScenarioBatch
-from marsnav.env.vec_env import VelocityFilter
+from marsnav.env.interfaces import VelocityFilter
 
 _F0_STEPS = DEFAULT_CONFIG.max_steps
 _WORST_TURN_CYCLES_PER_DRIVE = 2
@@ -37,7 +37,11 @@ costs, or F1 would report turning as timeouts instead of as time. The worst case
   asks for is sliding along a guarded circle of radius ``R = 2 m`` at 0.5 m per step, a heading
   change of ``0.5/2 rad ≈ 14.3°`` per step, which the 10°/s limit turns in 2 cycles.
 
-Hence ``200·(1 + 2) + 18 = 618`` cycles. Runs that still time out (a straight-line rover
+Hence ``200·(1 + 2) + 18 = 618`` cycles. For scale (``marsnav analyze f1-cost``, seed 0, 10,000
+straight-line + ``CBFFilter()`` episodes) the longest successful F1 episode takes 140 cycles; with
+``deployment_filter()`` over 100,000 episodes one success takes 404 cycles, more than twice F0's
+limit. ``tests/test_controllers_f1_safety.py`` checks that turning stays within ``18 + 2·drive
+cycles`` in every episode that does not time out. Runs that still time out (a straight-line rover
 deadlocked in front of a boulder, or one that turns back and forth on a near-zero ``w*``) do so
 because they make no progress, not because turning ran out of time.
 """
@@ -79,7 +83,8 @@ def rollout_f1(
     Returns:
         An :class:`~marsnav.env.rollout.EpisodeBatch` (``steps`` counts cycles, turning ones
         included; ``interventions`` counts cycles where the filter changed the velocity) with
-        ``extra``: ``turn_cycles`` and ``drive_cycles`` (int, ``(n,)``), ``final_yaw_rad``.
+        ``extra``: ``turn_cycles`` and ``drive_cycles`` (int, ``(n,)``), ``final_yaw_rad``
+        ``(n,)`` and ``final_position_m`` ``(n, 2)``.
 
     Same scenarios, policy state and filter ⇒ the same result (no randomness here).
     """
@@ -88,10 +93,18 @@ def rollout_f1(
     if controller.dt_s != config.dt_s:
         raise ValueError(f"controller.dt_s={controller.dt_s} differs from config.dt_s={config.dt_s}; "
                          "the controller's period is the environment's time step, make them equal")
-    config = config.replace(max_steps=max_cycles)
+    if isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1:
+        raise ValueError(f"max_cycles must be an integer >= 1, got {max_cycles!r} "
+                         f"(default DEFAULT_F1_MAX_CYCLES = {DEFAULT_F1_MAX_CYCLES})")
+    # The timeout is classify's own rule, so F1 cannot drift from F0's notion of it.
+    config = config.replace(max_steps=int(max_cycles))
     n = len(scenarios)
     position = scenarios.rover.copy()
-    yaw = np.broadcast_to(np.asarray(initial_yaw_rad, dtype=np.float64), (n,)).copy()
+    try:
+        yaw = np.broadcast_to(np.asarray(initial_yaw_rad, dtype=np.float64), (n,)).copy()
+    except ValueError:
+        raise ValueError(f"initial_yaw_rad must be a scalar or have shape ({n},), got shape "
+                         f"{np.shape(initial_yaw_rad)}") from None
     if not np.all(np.isfinite(yaw)):
         raise ValueError(f"initial_yaw_rad must be finite (rad), got {initial_yaw_rad!r}")
     event = np.zeros(n, dtype=np.int64)
@@ -134,7 +147,8 @@ def rollout_f1(
         outcome = rules.classify(new, target, boulders, steps[live], config)
         event[live] = outcome
         live = live[outcome == Event.NONE]
-    extra = {"turn_cycles": turn_cycles, "drive_cycles": drive_cycles, "final_yaw_rad": yaw}
+    extra = {"turn_cycles": turn_cycles, "drive_cycles": drive_cycles, "final_yaw_rad": yaw,
+             "final_position_m": position}
     if yaw_traj is not None:
         extra["yaw_trajectories"] = [np.asarray(y) for y in yaw_traj]
     return EpisodeBatch(

@@ -4,7 +4,7 @@ fidelity shares (F0 here, F1 in :mod:`marsnav.controllers`, F2 in :mod:`marsnav.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,13 +13,8 @@ from marsnav.env import rules
 from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
 from marsnav.env.rules import Event
 from marsnav.env.scenario import ScenarioBatch
-from marsnav.env.vec_env import VelocityFilter
+from marsnav.env.interfaces import Policy, VelocityFilter
 
-
-class Policy(Protocol):
-    """Anything that maps observations ``(N, 7)`` float32 to directions ``(N, 2)``."""
-
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.floating]: ...
 
 
 @dataclass

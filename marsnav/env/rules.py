@@ -159,9 +159,9 @@ def reward(
 
     Why each term:
 
-    * **progress** ``(D(x) − D(x')) / (v·Δt)`` with ``D`` the distance to the target square: dense,
-      potential-based shaping (Ng et al. 1999), so it cannot change which policy is optimal;
-      a full step straight at the target earns 1.
+    * **progress** ``(D(x) − D(x')) / (v·Δt)`` with ``D`` the distance to the target square: dense
+      shaping that is potential-based (Ng et al. 1999) up to the discount, so it guides learning
+      without rewarding detours; a full step straight at the target earns 1.
     * **step penalty**: every step costs a little, so the fastest route is the best one, and
       standing still (zero action) is never a way to farm reward.
     * **success bonus / collision and out-of-bounds penalties**: the terminal outcomes the

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -11,18 +11,13 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from marsnav.env import rules
 from marsnav.env.config import EnvConfig, RewardConfig
+from marsnav.env.interfaces import VelocityFilter
 from marsnav.env.rover_env import action_space, observation_space
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario, ScenarioBatch, sample_scenarios
 
 _TERMINAL = (Event.COLLISION, Event.OUT_OF_BOUNDS, Event.REACHED_TARGET)
 
-
-class VelocityFilter(Protocol):
-    """What the batched env needs of a safety filter (e.g. :class:`marsnav.safety.CBFFilter`)."""
-
-    def filter(self, position: NDArray[np.float64], boulders: NDArray[np.float64],
-               w_nom: NDArray[np.float64]) -> NDArray[np.float64]: ...
 
 
 class MarsRoverVecEnv(VecEnv):

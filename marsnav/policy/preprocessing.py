@@ -1,12 +1,18 @@
-"""The fixed observation scaling that every copy of the policy applies first.
+"""The fixed observation features every copy of the policy computes first (numpy twin).
 
 The raw observation ``[x, y, xT, yT, d, dx, dy]`` mixes metres on a 25 m map with a unit vector.
-A fixed affine map ``z = M·obs + b`` brings every input to roughly ``[-1, 1]`` and hands the
-network the target *offset* ``(xT − x, yT − y)`` directly, the quantity a go-to-goal law needs.
-It is fixed (not VecNormalize running statistics) so that it is part of the exported weights,
-identical in torch and in numpy, and cannot drift between training and deployment.
+The network sees fixed features instead:
 
-This module is numpy-only: the torch-free deployment path imports it.
+* an affine map ``z = M·obs + b`` that brings every input to roughly ``[-1, 1]`` and hands the
+  network the target *offset* ``(xT − x, yT − y)``, the quantity a go-to-goal law needs;
+* the unit vector towards the target, ``(xT − x, yT − y) / max(‖·‖, ε)``. A tanh MLP cannot
+  divide: from the offset alone its direction gets ill-conditioned as the offset shrinks, and a
+  first trained policy dithered 0.5 m from the target square until the timeout. With the unit
+  vector as an input that failure disappeared.
+
+They are fixed (no VecNormalize running statistics) so that they are part of the exported
+weights, identical in torch (:mod:`marsnav.policy.features`) and in numpy, and cannot drift
+between training and deployment. This module is numpy-only: the deployed path imports it.
 """
 
 from __future__ import annotations
@@ -19,6 +25,10 @@ from numpy.typing import NDArray
 OBS_DIM = 7
 """Length of the observation ``[x, y, xT, yT, d, dx, dy]``."""
 
+TARGET_DIRECTION_EPS_M = 1e-3
+"""``ε`` of the target direction: below 1 mm from the target centre the vector shrinks to 0
+continuously instead of dividing by ~0 (the rover has long stopped there)."""
+
 FEATURE_NAMES: tuple[str, ...] = (
     "(x - L/2) / (L/2)",
     "(y - L/2) / (L/2)",
@@ -27,12 +37,16 @@ FEATURE_NAMES: tuple[str, ...] = (
     "(d - 2) / 4",
     "dx",
     "dy",
+    "(xT - x) / max(|xT - x, yT - y|, eps)",
+    "(yT - y) / max(|xT - x, yT - y|, eps)",
 )
-"""What each row of :func:`affine_scaling` computes (``L`` = map side)."""
+"""What each feature computes (``L`` = map side, ``eps`` = :data:`TARGET_DIRECTION_EPS_M`)."""
+
+FEATURE_DIM = len(FEATURE_NAMES)
 
 
 def affine_scaling(map_size_m: float = 25.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The matrix ``M`` (7, 7) and offset ``b`` (7,) of ``z = M·obs + b`` (see :data:`FEATURE_NAMES`).
+    """The matrix ``M`` (7, 7) and offset ``b`` (7,) of the affine part ``z = M·obs + b``.
 
     Why these rows: absolute position centred on the map (walls matter), target offset (where to
     go), obstacle edge distance centred on the 2 m guarded radius and divided by 4 m so the range
@@ -52,13 +66,25 @@ def affine_scaling(map_size_m: float = 25.0) -> tuple[NDArray[np.float64], NDArr
     return matrix, offset
 
 
-def scaling_metadata(matrix: NDArray[np.float64], offset: NDArray[np.float64]) -> dict[str, Any]:
-    """JSON description of the scaling (the arrays themselves also live in the weights file)."""
+def features(obs: NDArray[np.floating], matrix: NDArray[np.floating], offset: NDArray[np.floating]
+             ) -> NDArray[np.float64]:
+    """Features of observations ``(..., 7)`` → ``(..., 9)`` (float64)."""
+    obs = np.asarray(obs, dtype=np.float64)
+    affine = obs @ np.asarray(matrix, dtype=np.float64).T + np.asarray(offset, dtype=np.float64)
+    to_target = obs[..., 2:4] - obs[..., 0:2]
+    norm = np.maximum(np.hypot(to_target[..., 0], to_target[..., 1]), TARGET_DIRECTION_EPS_M)
+    return np.concatenate([affine, to_target / norm[..., None]], axis=-1)
+
+
+def scaling_metadata(matrix: NDArray[np.floating], offset: NDArray[np.floating]) -> dict[str, Any]:
+    """JSON description of the features (the arrays themselves also live in the weights file)."""
     return {
-        "type": "affine",
-        "formula": "z = matrix @ obs + offset",
+        "type": "affine+target_direction",
+        "formula": "z = concat(matrix @ obs + offset, (t - p) / max(|t - p|, eps)) with p = obs[0:2], "
+                   "t = obs[2:4]",
+        "eps_m": TARGET_DIRECTION_EPS_M,
         "input": ["x", "y", "xT", "yT", "d", "dx", "dy"],
         "features": list(FEATURE_NAMES),
-        "matrix": np.asarray(matrix).tolist(),
-        "offset": np.asarray(offset).tolist(),
+        "matrix": np.asarray(matrix, dtype=np.float64).tolist(),
+        "offset": np.asarray(offset, dtype=np.float64).tolist(),
     }

@@ -30,12 +30,12 @@ import numpy as np
 
 from marsnav.env.config import EnvConfig, RewardConfig
 from marsnav.env.scenario import ScenarioBatch
+from marsnav.policy.loading import METADATA_FORMAT
+from marsnav.policy.loading import ZIP_METADATA_MEMBER as METADATA_MEMBER
 from marsnav.policy.evaluation import EVAL_SEED, eval_scenarios, evaluate_f0
 from marsnav.policy.preprocessing import affine_scaling, scaling_metadata
 
 FILTER_CHOICES = ("deployment", "assignment", "none")
-METADATA_MEMBER = "marsnav_policy.json"
-"""Name of the metadata file appended inside the SB3 ``.zip`` (SB3 ignores unknown members)."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -83,6 +83,13 @@ class TrainSettings:
     progress) so the policy plans its own clearance and the filter only acts as a backstop: a
     policy that drives into the guarded disk and lets the filter slide it along the boundary pays
     for every such step, and is slowed by the filter as well."""
+
+    reward_scale: float = 0.1
+    """Multiplies every weight above before the env sees them (the ratios are the design; this is
+    the units). It keeps returns of order 1–5 instead of 10–60: actor and critic share one
+    optimiser and one gradient-norm clip, and with unscaled returns the critic's loss gradient
+    filled the clip, starving the actor; the first policies trained that way had near-zero,
+    drifting action means in easy states (a 0.5 m dither beside the target until the timeout)."""
 
     # -- network -------------------------------------------------------------------------------
     net_arch: tuple[int, ...] = (64, 64)
@@ -146,10 +153,13 @@ class TrainSettings:
 
     @property
     def reward(self) -> RewardConfig:
-        return RewardConfig(progress=self.progress, step_penalty=self.step_penalty,
-                            success_bonus=self.success_bonus, collision_penalty=self.collision_penalty,
-                            out_of_bounds_penalty=self.out_of_bounds_penalty,
-                            correction_penalty=self.correction_penalty)
+        """The weights the env uses: each design weight times ``reward_scale``."""
+        k = self.reward_scale
+        return RewardConfig(progress=k * self.progress, step_penalty=k * self.step_penalty,
+                            success_bonus=k * self.success_bonus,
+                            collision_penalty=k * self.collision_penalty,
+                            out_of_bounds_penalty=k * self.out_of_bounds_penalty,
+                            correction_penalty=k * self.correction_penalty)
 
     def to_dict(self) -> dict[str, Any]:
         data = dataclasses.asdict(self)
@@ -199,7 +209,7 @@ def policy_metadata(settings: TrainSettings, filter_kwargs: dict[str, Any] | Non
     import stable_baselines3
 
     return {
-        "format": "marsnav-policy/1",
+        "format": METADATA_FORMAT,
         "name": settings.exp_name,
         "algorithm": f"PPO (stable-baselines3 {stable_baselines3.__version__})",
         "observation": {"names": ["x", "y", "xT", "yT", "d", "dx", "dy"], "shape": [7],
@@ -221,14 +231,6 @@ def policy_metadata(settings: TrainSettings, filter_kwargs: dict[str, Any] | Non
         "training": {"seed": settings.seed, "eval_seed": settings.eval_seed,
                      "total_timesteps": settings.total_timesteps, "settings": settings.to_dict()},
     }
-
-
-def read_zip_metadata(path: str | Path) -> dict[str, Any] | None:
-    """The metadata stored inside a ``.zip`` written by :func:`train` (``None`` if absent)."""
-    with zipfile.ZipFile(path) as archive:
-        if METADATA_MEMBER not in archive.namelist():
-            return None
-        return json.loads(archive.read(METADATA_MEMBER).decode("utf-8"))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,98 @@
+"""``marsnav bench train``: the PPO training loop on the batched env vs on SB3's ``DummyVecEnv``.
+
+Both sides run the very same PPO (``marsnav.policy.train.build_model`` with the shipped
+settings: network, ``n_envs``, ``n_steps``, epochs, minibatches) for the same number of env
+steps; only the env differs:
+
+* batched: ``MarsRoverVecEnv`` (all rovers stepped at once in numpy, the filter batched);
+* baseline: ``DummyVecEnv`` of single ``MarsRoverEnv``s, each wrapped in
+  ``marsnav.safety.SafetyFilterWrapper`` when the filter is on (one QP per rover per step).
+
+The runs alternate (baseline, batched, baseline, ...) so that a load spike on the shared machine
+hits both; the figure is the ratio of median steps/s, printed as one JSON line with the medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from typing import Any
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--filter", choices=("on", "off"), default="on",
+                        help="on: the deployment filter in the loop (as ppo_cbf trains); off: none")
+    parser.add_argument("--n-envs", type=int, default=None, help="envs per side (default: the shipped setting)")
+    parser.add_argument("--rollouts", type=int, default=2,
+                        help="PPO iterations (rollout + update) per timed run")
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs per side (median reported)")
+    parser.add_argument("--seed", type=int, default=0)
+
+
+def _timed_learn(model, timesteps: int) -> float:
+    start = time.perf_counter()
+    model.learn(total_timesteps=timesteps, progress_bar=False)
+    return time.perf_counter() - start
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+    from stable_baselines3.common.logger import Logger
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    from marsnav.env import MarsRoverEnv, MarsRoverVecEnv
+    from marsnav.policy.train import TrainSettings, build_model, make_filter
+
+    base = TrainSettings()
+    n_envs = args.n_envs or base.n_envs
+    settings = TrainSettings(n_envs=n_envs, seed=args.seed, eval_seed=args.seed + 1,
+                             batch_size=min(base.batch_size, n_envs * base.n_steps),
+                             filter="deployment" if args.filter == "on" else "none")
+    torch.set_num_threads(settings.torch_threads)
+    timesteps = args.rollouts * settings.n_envs * settings.n_steps
+    reward = settings.reward
+
+    def batched():
+        return VecMonitor(MarsRoverVecEnv(n_envs, seed=args.seed, safety_filter=make_filter(settings.filter),
+                                          reward=reward))
+
+    def dummy():
+        def make(i: int):
+            def thunk():
+                env = MarsRoverEnv(reward=reward)
+                cbf = make_filter(settings.filter)
+                if cbf is not None:
+                    from marsnav.safety import SafetyFilterWrapper
+
+                    env = SafetyFilterWrapper(env, cbf)
+                env.reset(seed=args.seed + i)
+                return env
+            return thunk
+        return VecMonitor(DummyVecEnv([make(i) for i in range(n_envs)]))
+
+    times: dict[str, list[float]] = {"dummy": [], "batched": []}
+    for _ in range(args.repeats):
+        for name, factory in (("dummy", dummy), ("batched", batched)):
+            model = build_model(settings, factory(), MarsRoverVecEnv(1).config)
+            model.set_logger(Logger(None, []))  # no output: time the loop, not the logging
+            times[name].append(_timed_learn(model, timesteps))
+    median = {k: statistics.median(v) for k, v in times.items()}
+    result: dict[str, Any] = {
+        "benchmark": "train",
+        "filter": settings.filter,
+        "n_envs": n_envs,
+        "n_steps": settings.n_steps,
+        "n_epochs": settings.n_epochs,
+        "batch_size": settings.batch_size,
+        "timesteps_per_run": timesteps,
+        "repeats": args.repeats,
+        "dummy_vec_env_steps_per_s": timesteps / median["dummy"],
+        "batched_env_steps_per_s": timesteps / median["batched"],
+        "ratio": median["dummy"] / median["batched"],
+        "median_s": median,
+        "torch_threads": settings.torch_threads,
+    }
+    print(json.dumps(result))
+    return 0

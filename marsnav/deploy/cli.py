@@ -1,0 +1,37 @@
+"""``marsnav deploy [--world PATH] [--policy PATH] --out DIR``: one episode through the ROS 2 graph."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from marsnav.deploy.orchestrator import DEFAULT_POLICY, DEFAULT_WORLD
+
+    parser.add_argument("--world", type=Path, default=DEFAULT_WORLD, help="SDF world (default: %(default)s)")
+    parser.add_argument("--policy", default=str(DEFAULT_POLICY),
+                        help="exported policy .npz or 'straight_line' (default: %(default)s)")
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--backend", choices=("physics", "kinematic"), default="physics",
+                        help="sim node backend: MuJoCo from the SDF (F2) or F1 kinematics")
+    parser.add_argument("--filter", dest="filter_mode", choices=("deployment", "policy", "none"),
+                        default="deployment", help="safety filter in motion_command")
+    parser.add_argument("--workspace", type=Path, default=None,
+                        help="colcon workspace to build into or reuse (default: OUT/ros_ws)")
+    parser.add_argument("--no-video", action="store_true", help="skip rover.mp4 (faster)")
+    parser.add_argument("--timeout", type=float, default=900.0, help="episode timeout in wall seconds")
+
+
+def run(args: argparse.Namespace) -> int:
+    from marsnav.deploy.orchestrator import run_deployment
+
+    summary = run_deployment(args.world, args.policy, args.out, video=not args.no_video,
+                             backend=args.backend, filter_mode=args.filter_mode,
+                             workspace=args.workspace, timeout_s=args.timeout)
+    keys = ("event", "cycles", "sim_time_s", "episode_wall_time_s", "speedup_vs_real_time",
+            "min_clearance_m", "contacts")
+    print(json.dumps({k: summary[k] for k in keys}))
+    print(f"wrote {args.out}/summary.json")
+    return 0 if summary["event"] == "reached_target" else 1

@@ -1,0 +1,130 @@
+"""One deployment episode through the real ROS 2 graph, and its deliverables.
+
+:func:`run_deployment` builds ``ros_nodes/`` with colcon (or reuses the workspace), starts
+``obstacle_detector``, ``motion_command`` and ``sim`` as three processes with the parameters of
+``sim.launch.py``, runs one lockstep episode and writes to the output directory:
+``rover_log.txt``, ``trajectory.png``, ``orientation.png``, ``obstacle_distance.png``,
+``rover.mp4``, ``summary.json`` (plus ``sim_result.json`` and ``ros_logs/``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from marsnav.deploy.graph import Graph, build_workspace, domain_id_for
+from marsnav.deploy.params import graph_parameters
+
+DEFAULT_WORLD = Path(__file__).resolve().parents[2] / "sdf" / "mars_world.sdf"
+DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "models" / "ppo_cbf.npz"
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _check_inputs(world: Path | None, policy: str, scenario_json: Path | None) -> None:
+    if world is not None and not world.is_file():
+        raise FileNotFoundError(f"world file not found: {world}")
+    if world is None and (scenario_json is None or not scenario_json.is_file()):
+        raise FileNotFoundError(f"scenario file not found: {scenario_json}")
+    if policy != "straight_line" and not Path(policy).is_file():
+        raise FileNotFoundError(f"policy model file not found: {policy}")
+
+
+def run_episode(out_dir: str | os.PathLike[str], *, world: str | os.PathLike[str] | None = None,
+                policy: str | os.PathLike[str] = DEFAULT_POLICY, backend: str = "physics",
+                scenario_json: str | os.PathLike[str] | None = None, video: bool = False,
+                filter_mode: str = "deployment", workspace: str | os.PathLike[str] | None = None,
+                domain_id: int | None = None, timeout_s: float = 900.0,
+                **sim_overrides: Any) -> dict[str, Any]:
+    """Run one episode through the three node processes; returns the sim's result dict
+    (with ``node_exit_codes`` and ``log_path`` added). Raises on a node failure or timeout."""
+    out = Path(out_dir).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    world_path = Path(world).resolve() if world is not None else None
+    scenario_path = Path(scenario_json).resolve() if scenario_json is not None else None
+    policy_spec = str(policy) if str(policy) == "straight_line" else str(Path(policy).resolve())
+    _check_inputs(world_path, policy_spec, scenario_path)
+    install = build_workspace(workspace if workspace is not None else out / "ros_ws")
+    log_path = out / "rover_log.txt"
+    result_path = out / "sim_result.json"
+    result_path.unlink(missing_ok=True)
+    params = graph_parameters(str(world_path or ""), policy_spec, str(log_path),
+                              result_path=str(result_path),
+                              video_path=str(out / "rover.mp4") if video else "",
+                              backend=backend, filter_mode=filter_mode,
+                              scenario_json=str(scenario_path or ""), **sim_overrides)
+    domain = domain_id if domain_id is not None else domain_id_for()
+    started = time.monotonic()
+    with Graph(install, params, out / "ros_logs", domain_id=domain) as graph:
+        code = graph.wait_sim(timeout_s)
+    codes = {name: node.process.returncode for name, node in graph.nodes.items()}
+    if code != 0 or not result_path.is_file():
+        raise RuntimeError(f"sim exited with status {code} and no result; see {out / 'ros_logs'}:\n"
+                           f"{graph.nodes['sim'].output()[-3000:]}")
+    result = json.loads(result_path.read_text())
+    result["node_exit_codes"] = codes
+    result["log_path"] = str(log_path)
+    result["processes_wall_time_s"] = time.monotonic() - started
+    result["ros_domain_id"] = domain
+    return result
+
+
+def run_deployment(world: str | os.PathLike[str] | None = None, policy: str | os.PathLike[str] | None = None,
+                   out_dir: str | os.PathLike[str] = "deploy_output", *, video: bool = True,
+                   backend: str = "physics", filter_mode: str = "deployment",
+                   workspace: str | os.PathLike[str] | None = None, **kwargs: Any) -> dict[str, Any]:
+    """The demo's deployment: one episode, the plots, the video and ``summary.json``."""
+    from marsnav.deploy.core import build_filter
+    from marsnav.env.scenario import Scenario
+    from marsnav.telemetry.log import read_log
+    from marsnav.telemetry.plots import plot_all
+
+    world = Path(world if world is not None else DEFAULT_WORLD)
+    policy = policy if policy is not None else DEFAULT_POLICY
+    out = Path(out_dir).resolve()
+    result = run_episode(out, world=world, policy=policy, backend=backend, video=video,
+                         filter_mode=filter_mode, workspace=workspace, **kwargs)
+    scenario = Scenario.from_dict(result["scenario"])
+    safety = build_filter(filter_mode, {})
+    filter_info = {"mode": filter_mode}
+    if safety is not None:
+        config = safety.to_dict()
+        filter_info.update(config, guarded_radius_m=config["boulder_radius_m"] + config["clearance_m"])
+    plots = plot_all(result["log_path"], scenario, out, guarded_radius_m=filter_info.get("guarded_radius_m"))
+    rows = read_log(result["log_path"])
+    policy_path = Path(policy)
+    summary = {
+        "event": result["event"],
+        "cycles": result["cycles"],
+        "sim_time_s": result["sim_time_s"],
+        "episode_wall_time_s": result["wall_time_s"],
+        "speedup_vs_real_time": result["speedup_vs_real_time"],
+        "video_rendered_during_episode": bool(video),
+        "contacts": result["contacts"],
+        "min_clearance_m": result["min_clearance_m"],
+        "min_logged_obstacle_distance_m": min((r.obstacle_distance_m for r in rows), default=None),
+        "filter_active_cycles": int(sum(r.filter_active for r in rows)),
+        "log_rows": len(rows),
+        "missing_commands": result["missing_commands"],
+        "backend": backend,
+        "fidelity": "F3 (ROS 2 graph, 3 processes over DDS, sim " + ("MuJoCo F2" if backend == "physics" else "F1 kinematics") + ")",
+        "world": str(world.resolve()),
+        "world_sha256": _sha256(world),
+        "policy": str(policy_path.resolve()) if policy_path.is_file() else str(policy),
+        "policy_sha256": _sha256(policy_path) if policy_path.is_file() else None,
+        "filter": filter_info,
+        "scenario": result["scenario"],
+        "final_pose": result["final_pose"],
+        "node_exit_codes": result["node_exit_codes"],
+        "ros_domain_id": result["ros_domain_id"],
+        "files": {"log": "rover_log.txt", **{k: p.name for k, p in plots.items()},
+                  **({"video": "rover.mp4"} if video else {}), "sim_result": "sim_result.json"},
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary

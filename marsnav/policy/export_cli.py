@@ -1,0 +1,31 @@
+"""``marsnav export MODEL.zip [--out POLICY.npz]``: the torch-free deployment form of a policy.
+
+Writes ``POLICY.npz`` (the actor's weights, plain arrays) and ``POLICY.json`` (architecture,
+observation scaling, action post-processing, the filter it was trained with, SHA-256 of the
+weights), after checking the numpy network against SB3 on 10,000 random observations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("model", type=Path, help="SB3 .zip written by `marsnav train`")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="the .npz to write (default: beside the model, same name)")
+    parser.add_argument("--check-samples", type=int, default=10_000,
+                        help="random observations on which numpy must match SB3 within 1e-5")
+
+
+def run(args: argparse.Namespace) -> int:
+    from marsnav.policy.export import export_policy
+
+    out = args.out if args.out is not None else args.model.with_suffix(".npz")
+    metadata = export_policy(args.model, out, check_samples=args.check_samples)
+    print(json.dumps({"weights": str(out), "metadata": str(out.with_suffix(".json")),
+                      "weights_sha256": metadata["weights_sha256"],
+                      "max_abs_error": metadata["export_check"]["max_abs_error"]}))
+    return 0

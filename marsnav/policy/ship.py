@@ -1,0 +1,78 @@
+"""Copy a finished training run into ``models/`` with everything a user needs beside it.
+
+``python -m marsnav.policy.ship RUN_DIR NAME [--models-dir models] [--episodes 10000] [--seed S]``
+writes, for ``NAME`` (e.g. ``ppo_cbf``):
+
+* ``NAME.zip``        the SB3 model (``model.save``), with its metadata inside;
+* ``NAME.npz``/``.json`` the torch-free deployment form (``marsnav export``);
+* ``NAME.train.json`` the run's ``settings.json`` (the exact training configuration);
+* ``NAME.curve.png``  the training curve;
+* ``NAME.eval.json``  ``marsnav evaluate`` summaries on held-out scenarios: F0 and F1 with the
+  policy's own filter (when it has one) and F0 without a filter, each with the command that
+  reproduces it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+DEFAULT_EVAL_SEED = 2_026_000
+"""Seed of the shipped evaluations' scenarios: not a training seed, not the callback's seed."""
+
+
+def ship(run_dir: Path, name: str, models_dir: Path, episodes: int, seed: int) -> dict[str, Any]:
+    from marsnav.cli import main as marsnav_main
+    from marsnav.policy.export import export_policy
+    from marsnav.policy.train import plot_training_curve
+
+    models_dir.mkdir(parents=True, exist_ok=True)
+    zip_path = models_dir / f"{name}.zip"
+    shutil.copyfile(run_dir / "model.zip", zip_path)
+    export_policy(zip_path, models_dir / f"{name}.npz")
+    shutil.copyfile(run_dir / "settings.json", models_dir / f"{name}.train.json")
+    plot_training_curve(run_dir, models_dir / f"{name}.curve.png")
+
+    npz = models_dir / f"{name}.npz"
+    metadata = json.loads(npz.with_suffix(".json").read_text())
+    runs = [("F0", "off")]
+    if metadata.get("filter") is not None:
+        runs = [("F0", "on"), ("F1", "on"), ("F0", "off")]
+    evaluations: dict[str, Any] = {}
+    for fidelity, mode in runs:
+        out = models_dir / f".{name}.{fidelity}.{mode}.json"
+        argv = ["evaluate", "--policy", str(npz), "--episodes", str(episodes), "--seed", str(seed),
+                "--filter", mode, "--fidelity", fidelity, "--out", str(out)]
+        if marsnav_main(argv) != 0:
+            raise RuntimeError(f"`marsnav {' '.join(argv)}` failed")
+        result = json.loads(out.read_text())
+        out.unlink()
+        result["command"] = "marsnav " + " ".join(a for a in argv[:-2])
+        evaluations[f"{fidelity}_filter_{mode}"] = result
+    summary = {"name": name, "source_run": run_dir.name,
+               "training_wall_time_s": metadata.get("training", {}).get("wall_time_s"),
+               "evaluations": evaluations}
+    (models_dir / f"{name}.eval.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m marsnav.policy.ship", description=__doc__.split("\n")[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("name")
+    parser.add_argument("--models-dir", type=Path, default=Path("models"))
+    parser.add_argument("--episodes", type=int, default=10_000)
+    parser.add_argument("--seed", type=int, default=DEFAULT_EVAL_SEED)
+    args = parser.parse_args(argv)
+    summary = ship(args.run_dir, args.name, args.models_dir, args.episodes, args.seed)
+    print(json.dumps({k: {m: v[m] for m in ("success_rate", "collision_rate", "time_ratio_mean")}
+                      for k, v in summary["evaluations"].items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

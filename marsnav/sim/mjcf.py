@@ -1,0 +1,268 @@
+"""A MuJoCo model (MJCF text) built from a parsed SDF world — the only description of the rover
+the simulation has (no second, hand-written model).
+
+Mapping:
+
+* every link becomes a body; a non-static model's kinematic tree follows its joints (revolute /
+  continuous → hinge, prismatic → slide, ball → ball, fixed → welded child), its root links get
+  a free joint; static models' links are bodies welded to the world;
+* inertia is taken from ``<inertial>`` exactly (``inertiafromgeom="false"``): geometry never adds
+  mass;
+* collision shapes are geoms in group 3 (hidden in renders) that collide; visual shapes are geoms
+  in group 0 that do not; planes collide as infinite planes, as in Gazebo;
+* each DiffDrive wheel joint gets a velocity servo; DiffDrive itself runs in Python
+  (:mod:`marsnav.sim.diff_drive`).
+
+Names: body ``"<model>/<link>"``, joint ``"<model>/<joint>"``, geom ``"<model>/<link>/<shape>"``
+(collision shapes are prefixed ``c:``, visual ones ``v:``), actuator ``"<model>/<joint>"``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from marsnav.sdf.frames import Transform
+from marsnav.sdf.reader import Geometry, Link, Model, SdfError, Shape, World
+
+
+@dataclass(frozen=True)
+class PhysicsOptions:
+    """The choices the SDF does not make (documented in :mod:`marsnav.sim`)."""
+
+    timestep_s: float = 0.002
+    """MuJoCo step. 2 ms resolves the 20 ms wheel servo and the default contact time constant
+    (``solref`` 0.02 s needs ``dt ≤ 0.01 s``) with margin, and is 500 steps per 1 Hz cycle."""
+    integrator: str = "implicitfast"
+    """Implicit in the velocity-dependent forces: the stiff wheel servo stays stable."""
+    cone: str = "pyramidal"
+    """MuJoCo's friction cone approximation."""
+    noslip_iterations: int = 0
+    """Iterations of MuJoCo's no-slip post-solver (0 = off): it removes the slow creep that soft
+    contacts allow under a steady tangential load."""
+    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+    """Sliding, torsional, rolling friction of every collision shape without ``<mu>``."""
+    wheel_kv: float = 200.0
+    """Velocity-servo gain of each DiffDrive wheel (N·m per rad/s). With the rover's inertia
+    reflected to a wheel (≈ 0.4 kg·m²) the servo's time constant is ≈ 2 ms, one physics step:
+    Gazebo sets the joint velocity outright, which this approaches (the implicit integrator keeps
+    it stable). A softer servo (20) turns 0.5° less over 90° and drives 2 cm less over 10 s."""
+    wheel_max_torque_n_m: float = 20.0
+    """Torque limit of each wheel servo (N·m): 50 N at the tyre, three times what Mars gravity
+    lets the tyres transmit, so it never limits driving but keeps a stalled wheel finite."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.timestep_s) and 0 < self.timestep_s <= 0.01):
+            raise ValueError(f"PhysicsOptions.timestep_s must be in (0, 0.01] s, got {self.timestep_s!r}")
+        if self.integrator not in ("Euler", "implicit", "implicitfast", "RK4"):
+            raise ValueError(f"PhysicsOptions.integrator must be Euler, implicit, implicitfast or RK4, "
+                             f"got {self.integrator!r}")
+        if self.wheel_kv <= 0 or self.wheel_max_torque_n_m <= 0:
+            raise ValueError("PhysicsOptions.wheel_kv and wheel_max_torque_n_m must be > 0")
+
+
+@dataclass
+class BuiltModel:
+    """The MJCF text and the names the simulation needs to find things in it."""
+
+    xml: str
+    body_of_link: dict[tuple[str, str], str] = field(default_factory=dict)
+    collision_geoms: dict[str, list[str]] = field(default_factory=dict)
+    """model name -> names of its collision geoms."""
+    actuator_of_joint: dict[tuple[str, str], str] = field(default_factory=dict)
+
+
+def _f(values) -> str:  # noqa: ANN001 - numbers or arrays
+    return " ".join(repr(float(v)) for v in np.ravel(values))
+
+
+def _pose_attrs(transform: Transform) -> str:
+    return f'pos="{_f(transform.translation)}" quat="{_f(transform.quaternion_wxyz())}"'
+
+
+def _z_to(normal: tuple[float, float, float]) -> Transform:
+    """A rotation taking +z to ``normal`` (MuJoCo planes face +z in their own frame)."""
+    n = np.asarray(normal, dtype=np.float64)
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(z, n)
+    c = float(np.dot(z, n))
+    if np.linalg.norm(v) < 1e-12:
+        return Transform.identity() if c > 0 else Transform(np.diag([1.0, -1.0, -1.0]), np.zeros(3))
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return Transform(np.eye(3) + vx + vx @ vx / (1 + c), np.zeros(3))
+
+
+def _geom_size(geometry: Geometry) -> tuple[str, str]:
+    s = geometry.size
+    if geometry.kind == "box":
+        return "box", _f(np.asarray(s) / 2)
+    if geometry.kind == "sphere":
+        return "sphere", _f(s)
+    if geometry.kind in ("cylinder", "capsule"):
+        return geometry.kind, _f((s[0], s[1] / 2))
+    # A plane's size is only drawn (it collides as infinite); the third number is the grid spacing.
+    return "plane", _f((s[0] / 2, s[1] / 2, 1.0))
+
+
+def _geom(model: Model, link: Link, shape: Shape, options: PhysicsOptions) -> str:
+    kind, size = _geom_size(shape.geometry)
+    pose = shape.pose_in_link
+    if kind == "plane":
+        pose = pose @ _z_to(shape.geometry.normal)
+    name = f"{model.name}/{link.name}/{'c' if shape.role == 'collision' else 'v'}:{shape.name}"
+    attrs = f'name={quoteattr(name)} type="{kind}" size="{size}" {_pose_attrs(pose)}'
+    if shape.role == "collision":
+        mu = shape.friction if shape.friction is not None else options.friction[0]
+        return (f'<geom {attrs} group="3" contype="1" conaffinity="1" '
+                f'friction="{_f((mu, *options.friction[1:]))}" rgba="0.5 0.5 0.5 0.3"/>')
+    rgba = shape.rgba or (0.7, 0.7, 0.7, 1.0)
+    material = ' material="grid"' if kind == "plane" else ""
+    return f'<geom {attrs} group="0" contype="0" conaffinity="0" rgba="{_f(rgba)}"{material}/>'
+
+
+def _inertial(link: Link) -> str:
+    i = link.inertial
+    # Rotate the inertia tensor into the link frame; MuJoCo takes the full tensor there.
+    r = i.pose_in_link.rotation
+    tensor = r @ i.inertia @ r.T
+    full = (tensor[0, 0], tensor[1, 1], tensor[2, 2], tensor[0, 1], tensor[0, 2], tensor[1, 2])
+    return (f'<inertial pos="{_f(i.pose_in_link.translation)}" mass="{_f([i.mass])}" '
+            f'fullinertia="{_f(full)}"/>')
+
+
+def _tree(model: Model) -> tuple[list[str], dict[str, list[str]], dict[str, str]]:
+    """Root links, children per link, and the joint that attaches each non-root link."""
+    parent_joint: dict[str, str] = {}
+    children: dict[str, list[str]] = {name: [] for name in model.links}
+    roots_to_world: list[str] = []
+    for joint in model.joints.values():
+        if joint.child in parent_joint:
+            raise SdfError(f"{model.name}: link '{joint.child}' is the child of two joints "
+                           f"('{parent_joint[joint.child]}' and '{joint.name}'); kinematic loops "
+                           "are not supported")
+        parent_joint[joint.child] = joint.name
+        if joint.parent == "world":
+            roots_to_world.append(joint.child)
+        else:
+            children[joint.parent].append(joint.child)
+    roots = [name for name in model.links if name not in parent_joint]
+    # A cycle leaves links unreachable from every root.
+    reachable, stack = set(), roots + roots_to_world
+    while stack:
+        name = stack.pop()
+        reachable.add(name)
+        stack.extend(children[name])
+    if reachable != set(model.links):
+        raise SdfError(f"{model.name}: the joints form a loop through "
+                       f"{sorted(set(model.links) - reachable)}; kinematic loops are not supported")
+    return roots + roots_to_world, children, parent_joint
+
+
+def _body(model: Model, name: str, parent_pose: Transform, children: dict[str, list[str]],
+          parent_joint: dict[str, str], options: PhysicsOptions, out: list[str], built: BuiltModel,
+          indent: str, free_root: bool = True) -> None:
+    link = model.links[name]
+    body = f"{model.name}/{name}"
+    built.body_of_link[(model.name, name)] = body
+    local = parent_pose.inverse() @ link.pose
+    out.append(f"{indent}<body name={quoteattr(body)} {_pose_attrs(local)}>")
+    inner = indent + "  "
+    joint_name = parent_joint.get(name)
+    if not model.static:
+        if joint_name is None and free_root:
+            out.append(f'{inner}<freejoint name={quoteattr(model.name + "/" + name + "/free")}/>')
+        elif joint_name is not None:
+            joint = model.joints[joint_name]
+            pos = link.pose.inverse().apply(joint.pose.translation)
+            jname = quoteattr(f"{model.name}/{joint.name}")
+            if joint.type in ("revolute", "continuous", "prismatic"):
+                axis = link.pose.rotation.T @ joint.axis
+                kind = "slide" if joint.type == "prismatic" else "hinge"
+                limits = ""
+                if math.isfinite(joint.lower) or math.isfinite(joint.upper):
+                    lo = joint.lower if math.isfinite(joint.lower) else -1e10
+                    hi = joint.upper if math.isfinite(joint.upper) else 1e10
+                    limits = f' limited="true" range="{_f((lo, hi))}"'
+                out.append(f'{inner}<joint name={jname} type="{kind}" pos="{_f(pos)}" axis="{_f(axis)}" '
+                           f'damping="{_f([joint.damping])}"{limits}/>')
+            elif joint.type == "ball":
+                out.append(f'{inner}<joint name={jname} type="ball" pos="{_f(pos)}"/>')
+            # fixed: no joint, the child body is welded to its parent
+    out.append(inner + _inertial(link))
+    for shape in (*link.collisions, *link.visuals):
+        out.append(inner + _geom(model, link, shape, options))
+        if shape.role == "collision":
+            built.collision_geoms.setdefault(model.name, []).append(
+                f"{model.name}/{link.name}/c:{shape.name}")
+    for child in children[name]:
+        _body(model, child, link.pose, children, parent_joint, options, out, built, inner)
+    out.append(f"{indent}</body>")
+
+
+def build_mjcf(world: World, options: PhysicsOptions = PhysicsOptions(),
+               wheel_joints: dict[str, tuple[str, ...]] | None = None,
+               offscreen_size: tuple[int, int] = (1280, 960)) -> BuiltModel:
+    """The MJCF of ``world``.
+
+    Args:
+        world: the parsed SDF world.
+        options: physics choices.
+        wheel_joints: model name -> joint names that get a velocity servo (DiffDrive's joints).
+        offscreen_size: largest render size ``(width, height)`` in pixels.
+    """
+    built = BuiltModel(xml="")
+    g = world.gravity
+    width, height = offscreen_size
+    lines = [
+        f'<mujoco model={quoteattr(world.name)}>',
+        '  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
+        f'  <option timestep="{_f([options.timestep_s])}" gravity="{_f(g)}" integrator="{options.integrator}" cone="{options.cone}" noslip_iterations="{options.noslip_iterations}"/>',
+        f'  <visual><global offwidth="{width}" offheight="{height}"/><quality shadowsize="0"/>'
+        '<headlight ambient="0.35 0.35 0.35" diffuse="0.4 0.4 0.4"/></visual>',
+        '  <asset>',
+        # A 1 m checker on every plane gives the video a scale; the plane's colour tints it.
+        '    <texture name="grid" type="2d" builtin="checker" width="256" height="256" '
+        'rgb1="1 1 1" rgb2="0.86 0.86 0.86"/>',
+        '    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>',
+        '  </asset>',
+        '  <worldbody>',
+        '    <light name="sun" directional="true" pos="12.5 12.5 40" dir="-0.3 0.2 -1" castshadow="false"/>',
+    ]
+    body_lines: list[str] = []
+    for model in world.models.values():
+        if not model.links:
+            continue
+        roots, children, parent_joint = _tree(model)
+        for root in roots:
+            if root in parent_joint:  # attached to the world by a joint: a body under the world
+                joint = model.joints[parent_joint[root]]
+                if joint.type != "fixed" and not model.static:
+                    raise SdfError(f"{model.name}: joint '{joint.name}' to the world is only "
+                                   "supported as a fixed joint")
+                below = {k: v for k, v in parent_joint.items() if k != root}
+                _body(model, root, Transform.identity(), children, below, options, body_lines,
+                      built, "    ", free_root=False)
+            else:
+                _body(model, root, Transform.identity(), children, parent_joint, options, body_lines,
+                      built, "    ")
+    lines += body_lines
+    lines.append("  </worldbody>")
+    actuators = []
+    for model_name, joints in (wheel_joints or {}).items():
+        for joint in joints:
+            if joint not in world.models[model_name].joints:
+                raise SdfError(f"{world.source}: <model name='{model_name}'>: DiffDrive joint "
+                               f"'{joint}' is not a joint of the model")
+            name = f"{model_name}/{joint}"
+            built.actuator_of_joint[(model_name, joint)] = name
+            t = options.wheel_max_torque_n_m
+            actuators.append(f'    <velocity name={quoteattr(name)} joint={quoteattr(name)} '
+                             f'kv="{_f([options.wheel_kv])}" forcerange="{_f((-t, t))}" ctrllimited="false"/>')
+    if actuators:
+        lines += ["  <actuator>", *actuators, "  </actuator>"]
+    lines.append("</mujoco>")
+    built.xml = "\n".join(lines) + "\n"
+    return built

@@ -1,0 +1,323 @@
+"""The MuJoCo stand-in for Gazebo: one SDF world, its DiffDrive and PosePublisher, real contacts.
+
+>>> sim = load_world("sdf/mars_world.sdf")       # doctest: +SKIP
+>>> sim.apply(0.5, 0.0); sim.advance(1.0)         # doctest: +SKIP
+>>> sim.pose()                                    # doctest: +SKIP
+(x_m, y_m, yaw_rad)
+
+Every physics step does what a Gazebo step does for this world: DiffDrive's wheel speeds (from
+the previous step's ``PostUpdate``) drive the wheel servos, MuJoCo integrates, then DiffDrive
+limits the held command into new wheel speeds and PosePublisher publishes when its period is
+due. Rover–boulder contacts are checked every step.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from marsnav.sim import _gl  # noqa: F401  (before mujoco: picks the GL backend)
+
+import mujoco  # noqa: E402
+import numpy as np
+from numpy.typing import NDArray
+
+from marsnav.sdf.frames import Transform
+from marsnav.sdf.reader import Model, SdfError, World, parse_world, read_world
+from marsnav.sdf.world import BOULDER_PREFIX, scenario_from_world
+from marsnav.sim.diff_drive import DiffDrive, DiffDriveParams
+from marsnav.sim.mjcf import BuiltModel, PhysicsOptions, build_mjcf
+from marsnav.sim.pose_publisher import PosePublisher, PosePublisherParams, PoseSample
+
+TRAIL_PERIOD_S = 0.1
+"""The reference point is recorded this often for the video's trail (10 Hz)."""
+PROXIMITY_MARGIN_M = 0.25
+"""Contacts are checked every step once the plan-view bounding circles of rover and boulder are
+closer than this; the rover covers at most 0.05 m between two proximity checks (0.1 s at
+0.5 m/s), and tilting on its wheels moves its outline by far less than the rest."""
+CONTACT_GAP_S = 0.5
+"""A link touching the same boulder again counts as a new contact only after this long apart:
+a rover pushing against a rock makes and breaks its contact points every few steps."""
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The start of one touch between a rover link and a boulder."""
+
+    time_s: float
+    boulder: str
+    """Boulder model name (``boulder_3``)."""
+    link: str
+    """Rover link that touched it (``chassis``, ``left_wheel``, ...)."""
+    position: tuple[float, float, float]
+    """Contact point in the world (m)."""
+    penetration_m: float
+
+
+def plan_radius(model: mujoco.MjModel, data: mujoco.MjData, geom: int, centre: NDArray[np.float64]) -> float:
+    """Radius around ``centre`` (its x, y) of the circle that holds the geom seen from above (m).
+
+    Exact for boxes and cylinders (corners of the box that bounds them, in the world), spheres
+    and capsules use their bounding sphere; planes are unbounded.
+    """
+    kind, size = model.geom_type[geom], model.geom_size[geom]
+    pos, rot = data.geom_xpos[geom], data.geom_xmat[geom].reshape(3, 3)
+    if kind == mujoco.mjtGeom.mjGEOM_BOX:
+        half = size
+    elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        half = np.array([size[0], size[0], size[1]])
+    else:
+        offset = np.hypot(*(pos[:2] - centre[:2]))
+        return float(offset + model.geom_rbound[geom]) if kind != mujoco.mjtGeom.mjGEOM_PLANE else math.inf
+    if kind == mujoco.mjtGeom.mjGEOM_CYLINDER and abs(rot[2, 2]) > 1 - 1e-9:
+        # An upright cylinder: its circle, not the square around it.
+        return float(np.hypot(*(pos[:2] - centre[:2])) + size[0])
+    corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+    world = corners @ rot.T + pos
+    return float(np.max(np.hypot(world[:, 0] - centre[0], world[:, 1] - centre[1])))
+
+
+def _yaw(rotation: NDArray[np.float64]) -> float:
+    return math.atan2(rotation[1, 0], rotation[0, 0])
+
+
+class Simulation:
+    """A world file running in MuJoCo; see :func:`load_world`.
+
+    Args:
+        world: the parsed SDF world; it must hold exactly one model with a DiffDrive plugin.
+        options: physics choices (timestep, friction, wheel servo).
+    """
+
+    def __init__(self, world: World, options: PhysicsOptions = PhysicsOptions()) -> None:
+        self.world = world
+        self.options = options
+        self.rover = self._driven_model(world)
+        drive_plugin = self.rover.plugin("DiffDrive")
+        self.diff_drive = DiffDrive(DiffDriveParams.from_plugin(drive_plugin))
+        pose_plugin = self.rover.plugin("PosePublisher")
+        self.pose_publisher = (PosePublisher(PosePublisherParams.from_plugin(pose_plugin, self.rover.name))
+                               if pose_plugin is not None else None)
+        p = self.diff_drive.params
+        self.built: BuiltModel = build_mjcf(world, options, {self.rover.name: p.left_joints + p.right_joints})
+        try:
+            self.model = mujoco.MjModel.from_xml_string(self.built.xml)
+        except ValueError as error:  # MuJoCo names the MJCF element; say which world it came from
+            raise SdfError(f"{world.source}: MuJoCo rejected the model built from it: {error}") from None
+        self.data = mujoco.MjData(self.model)
+        mujoco.mj_forward(self.model, self.data)
+        self._left = np.array([self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{self.rover.name}/{j}") for j in p.left_joints])
+        self._right = np.array([self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{self.rover.name}/{j}") for j in p.right_joints])
+        # The model origin (the published pose) is rigidly attached to the canonical link.
+        canonical = self.rover.canonical_link
+        self._canonical_body = self._id(mujoco.mjtObj.mjOBJ_BODY, self.built.body_of_link[(self.rover.name, canonical)])
+        self._model_in_canonical = self.rover.links[canonical].pose.inverse() @ self.rover.pose
+        self._setup_contacts()
+        self._step_ns = round(options.timestep_s * 1e9)
+        self._step = 0
+        self._contacts: list[Contact] = []
+        self._last_touch: dict[tuple[int, int], int] = {}
+        self._contact_steps = 0
+        self._gap_steps = max(1, round(CONTACT_GAP_S / options.timestep_s))
+        self._trail_every = max(1, round(TRAIL_PERIOD_S / options.timestep_s))
+        self.trail: list[tuple[float, float]] = [self.pose()[:2]]
+        self._near = self._near_boulder(*self.trail[0])
+        self._renderer = None
+
+    # -- setup ----------------------------------------------------------------------------------
+    @staticmethod
+    def _driven_model(world: World) -> Model:
+        driven = [m for m in world.models.values() if m.plugin("DiffDrive") is not None]
+        if len(driven) != 1:
+            raise SdfError(f"{world.source}: expected exactly one model with a DiffDrive plugin, found "
+                           f"{len(driven)} ({', '.join(m.name for m in driven) or 'none'})")
+        if driven[0].static:
+            raise SdfError(f"{world.source}: <model name='{driven[0].name}'>: a DiffDrive model cannot be static")
+        return driven[0]
+
+    def _id(self, kind: mujoco.mjtObj, name: str) -> int:
+        index = mujoco.mj_name2id(self.model, kind, name)
+        if index < 0:
+            raise SdfError(f"{self.world.source}: internal: {name!r} missing from the MuJoCo model")
+        return index
+
+    def _setup_contacts(self) -> None:
+        """Tag geoms: 1 = rover collision shape, 2 = boulder; a contact pair summing to 3 counts."""
+        self._role = np.zeros(self.model.ngeom, dtype=np.int64)
+        self._geom_owner: dict[int, str] = {}
+        for model_name, geoms in self.built.collision_geoms.items():
+            role = 1 if model_name == self.rover.name else 2 if model_name.startswith(BOULDER_PREFIX) else 0
+            for geom in geoms:
+                gid = self._id(mujoco.mjtObj.mjOBJ_GEOM, geom)
+                self._role[gid] = role
+                # model or link name for reporting
+                self._geom_owner[gid] = geom.split("/")[1] if role == 1 else model_name
+        self.boulder_names = sorted(n for n in self.world.models if n.startswith(BOULDER_PREFIX))
+        # Bounding circles (from MuJoCo's bounding spheres, so conservative): contacts are only
+        # checked while the rover's circle comes within PROXIMITY_MARGIN_M of a boulder's.
+        origin = self.model_transform().translation
+        rover = np.flatnonzero(self._role == 1)
+        boulders = np.flatnonzero(self._role == 2)
+        rover_radius = max(plan_radius(self.model, self.data, g, origin) for g in rover)
+        self._boulder_xy = self.data.geom_xpos[boulders, :2].copy()
+        self._reach = np.array([rover_radius + plan_radius(self.model, self.data, g, self.data.geom_xpos[g])
+                                for g in boulders]) + PROXIMITY_MARGIN_M
+
+    # -- the public interface ----------------------------------------------------------------------
+    @property
+    def time_s(self) -> float:
+        """Sim time (s)."""
+        return self._step * self._step_ns * 1e-9
+
+    def apply(self, linear_m_s: float, angular_rad_s: float) -> None:
+        """Publish a Twist to DiffDrive (``linear.x`` m/s, ``angular.z`` rad/s); held until the next.
+
+        A non-finite command raises ``ValueError`` and leaves the previous command in force.
+        """
+        self.diff_drive.command(linear_m_s, angular_rad_s)
+
+    def advance(self, seconds: float) -> None:
+        """Run the physics for ``seconds`` (a whole number of timesteps).
+
+        Steps run one at a time while DiffDrive's limiters are ramping or the rover is within
+        reach of a boulder (contacts are checked every step there); otherwise the wheel speeds
+        are constant, so MuJoCo runs the steps up to the next trail or pose sample in one call —
+        the same physics, without Python between the steps.
+        """
+        steps = seconds / self.options.timestep_s
+        if not math.isfinite(steps) or steps < 0 or abs(steps - round(steps)) > 1e-6:
+            raise ValueError(f"advance({seconds!r}) must be a non-negative multiple of the "
+                             f"{self.options.timestep_s} s timestep")
+        model, data, drive = self.model, self.data, self.diff_drive
+        ctrl, left, right = data.ctrl, self._left, self._right
+        dt = self.options.timestep_s
+        remaining = round(steps)
+        while remaining > 0:
+            ctrl[left] = drive.left_speed_rad_s
+            ctrl[right] = drive.right_speed_rad_s
+            # At DiffDrive's fixed point its update is a no-op, so it is skipped while steady.
+            if drive.steady and not self._near:
+                count = min(remaining, self._steps_to_next_sample())
+                mujoco.mj_step(model, data, count)
+                self._step += count
+            else:
+                count = 1
+                mujoco.mj_step(model, data)
+                self._step += 1
+                if not drive.steady:
+                    drive.update(dt)
+                if self._near:
+                    self._check_contacts()
+            remaining -= count
+            self._after_steps()
+
+    def _steps_to_next_sample(self) -> int:
+        to_trail = self._trail_every - self._step % self._trail_every
+        if self.pose_publisher is None or self.pose_publisher.params.update_period_ns == 0:
+            return to_trail
+        due_ns = self.pose_publisher.next_due_ns()
+        to_pose = max(1, -(-(due_ns - self._step * self._step_ns) // self._step_ns))
+        return min(to_trail, to_pose)
+
+    def _after_steps(self) -> None:
+        """PosePublisher, the trail and the boulder-proximity flag, at their sample times."""
+        time_ns = self._step * self._step_ns
+        if self._step % self._trail_every == 0:
+            x, y, _ = self.pose()
+            self.trail.append((x, y))
+            self._near = self._near_boulder(x, y)
+        publisher = self.pose_publisher
+        if publisher is not None and publisher.due(time_ns):
+            if publisher.params.publishes_model_pose:
+                publisher.publish(time_ns, *self.pose())
+            else:
+                publisher.skip(time_ns)
+
+    def _near_boulder(self, x: float, y: float) -> bool:
+        if not len(self._boulder_xy):
+            return False
+        d = np.hypot(self._boulder_xy[:, 0] - x, self._boulder_xy[:, 1] - y)
+        return bool(np.any(d < self._reach))
+
+    def _check_contacts(self) -> None:
+        """Record rover–boulder touches of this step (a pair's new touch needs a gap first)."""
+        data = self.data
+        geoms = data.contact.geom[: data.ncon]
+        roles = self._role[geoms]
+        hits = np.flatnonzero(roles[:, 0] + roles[:, 1] == 3)
+        if not hits.size:
+            return
+        self._contact_steps += 1
+        step = self._step
+        for i in hits.tolist():
+            a, b = geoms[i].tolist()
+            key = (a, b) if roles[i, 0] == 1 else (b, a)
+            last = self._last_touch.get(key)
+            self._last_touch[key] = step
+            if last is None or step - last > self._gap_steps:
+                contact = data.contact[i]
+                self._contacts.append(Contact(
+                    self.time_s, self._geom_owner[key[1]], self._geom_owner[key[0]],
+                    tuple(float(v) for v in contact.pos), float(max(0.0, -contact.dist))))
+
+    @property
+    def contact_time_s(self) -> float:
+        """Total time any rover part touched any boulder (s)."""
+        return self._contact_steps * self.options.timestep_s
+
+    def model_transform(self) -> Transform:
+        """World pose of the model frame (the rover's reference point on the ground)."""
+        body = self._canonical_body
+        canonical = Transform(self.data.xmat[body].reshape(3, 3).copy(), self.data.xpos[body].copy())
+        return canonical @ self._model_in_canonical
+
+    def pose(self) -> tuple[float, float, float]:
+        """``(x_m, y_m, yaw_rad)`` of the model origin (the wheel-axle midpoint on the ground)."""
+        t = self.model_transform()
+        return float(t.translation[0]), float(t.translation[1]), _yaw(t.rotation)
+
+    def published_pose(self) -> PoseSample | None:
+        """The last pose PosePublisher published on ``/model/<rover>/pose`` (None before the first)."""
+        return None if self.pose_publisher is None else self.pose_publisher.latest
+
+    def contacts(self) -> tuple[Contact, ...]:
+        """Every rover–boulder touch that started so far (one entry per link–boulder onset)."""
+        return tuple(self._contacts)
+
+    def render(self, width: int = 640, height: int = 480, trail: bool = True) -> NDArray[np.uint8]:
+        """An RGB frame ``(height, width, 3)`` of the whole map from above, with the rover's trail."""
+        from marsnav.sim.render import MapCamera
+
+        if self._renderer is None or self._renderer.size != (width, height):
+            if self._renderer is not None:
+                self._renderer.close()
+            self._renderer = MapCamera(self.model, width, height, self.world)
+        return self._renderer.frame(self.data, self.trail if trail else [])
+
+    def close(self) -> None:
+        """Free the renderer's GL context (the physics needs no cleanup)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def scenario(self):  # noqa: ANN201 - marsnav.env.Scenario
+        """The scenario this world describes (rover start, target, boulders)."""
+        return scenario_from_world(self.world)
+
+
+def load_world(path: str | os.PathLike[str], options: PhysicsOptions = PhysicsOptions()) -> Simulation:
+    """Read an SDF world file and build its simulation."""
+    return Simulation(read_world(Path(path)), options)
+
+
+def load_world_text(text: str, source: str = "<world>", options: PhysicsOptions = PhysicsOptions()) -> Simulation:
+    """Build the simulation of SDF text held in memory (``source`` names it in errors)."""
+    return Simulation(parse_world(text, source), options)

@@ -1,0 +1,127 @@
+"""Run a campaign end to end: shards (incremental, resumable) → summary → table and plots."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import marsnav
+from marsnav.verification import store
+from marsnav.verification.backends import Job, run_local, run_ray
+from marsnav.verification.shard import Arrays, make_filter
+from marsnav.verification.spec import FILTER_OFF, CampaignSpec, Row, Shard
+from marsnav.verification.summary import oracle_row, row_summary
+
+SUMMARY = "summary.json"
+TABLE = "table.md"
+
+
+def filter_description(row: Row) -> tuple[dict[str, Any] | None, str]:
+    """The row's filter configuration (for the JSON) and its human label."""
+    if row.filter_kind == FILTER_OFF:
+        return None, f"{row.policy.name}, no filter"
+    safety_filter = make_filter(row.filter_kind, row.policy)
+    info = dict(safety_filter.to_dict()) if hasattr(safety_filter, "to_dict") else {}
+    radius = float(safety_filter.guarded_radius_m)
+    info["guarded_radius_m"] = radius
+    return info, f"{row.policy.name} + CBF ({row.filter_kind}, R = {radius:.2f} m)"
+
+
+def load_row(out_dir: Path, shards: list[Shard]) -> Arrays:
+    """Concatenate the shard files of one row (or the oracle) in episode order."""
+    parts = []
+    for shard in sorted(shards, key=lambda s: s.lo):
+        arrays = store.read_shard(out_dir, shard)
+        if arrays is None:
+            raise ValueError(f"shard {store.shard_path(out_dir, shard)} is missing or unreadable; "
+                             "run the campaign again with --resume to redo it")
+        parts.append(arrays)
+    return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+
+
+def summarise(spec: CampaignSpec, out_dir: Path) -> dict[str, Any]:
+    """The campaign's figures from its shard files (pure function of the files)."""
+    shards = spec.shards()
+    oracle = load_row(out_dir, [s for s in shards if s.row is None])["oracle_length_m"]
+    rows = []
+    for row in spec.rows:
+        info, label = filter_description(row)
+        arrays = load_row(out_dir, [s for s in shards if s.row == row])
+        rows.append(row_summary(row, arrays, oracle, spec, info, label))
+    return {
+        "marsnav_version": marsnav.__version__,
+        "campaign": spec.to_dict(),
+        "rows": rows,
+        "oracle": oracle_row(oracle, spec),
+    }
+
+
+def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = False, workers: int = 1,
+                 ray_address: str | None = None, use_ray: bool = False, progress: bool = True,
+                 plots: bool = True, worst: int = 12,
+                 on_shard: Callable[[Shard], None] | None = None) -> dict[str, Any]:
+    """Run (or resume) a campaign in ``out_dir`` and write ``summary.json``, ``table.md``, plots.
+
+    Args:
+        spec: what to run.
+        out_dir: the campaign directory (see :mod:`marsnav.verification.store`).
+        resume: continue a campaign already in ``out_dir`` (finished shards are kept).
+        workers: local processes (1 = this process), or Ray CPUs when starting a local Ray.
+        use_ray / ray_address: run the shards on Ray (``ray_address`` None or ``"local"`` starts a
+            private instance, ``"auto"`` joins the running cluster, else a cluster address).
+        progress: show a tqdm bar (episodes done).
+        plots: draw the figures (matplotlib, Agg).
+        worst: trajectories in the worst-episodes grid (one per row, at most this many).
+        on_shard: called after each shard file is written (progress hooks, tests).
+
+    Returns:
+        the summary dictionary (also in ``summary.json``); ``summary["run"]`` holds the only
+        figures that vary between identical runs (wall time, backend).
+    """
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    out = Path(out_dir)
+    # Describe every row up front: a missing filter or model fails before any work is done.
+    for row in spec.rows:
+        filter_description(row)
+    store.prepare(out, spec, resume)
+    todo = [s for s in spec.shards() if store.read_shard(out, s) is None]
+    jobs: list[Job] = [(s, spec.seed, spec.block_size, spec.config, spec.oracle_radius) for s in todo]
+    started = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sum(s.size for s in todo), unit="ep", desc=f"campaign {out.name}",
+                   smoothing=0.05, dynamic_ncols=True)
+    runner = run_ray(jobs, ray_address, workers) if use_ray else run_local(jobs, workers)
+    try:
+        for shard, arrays in runner:
+            store.write_shard(out, shard, arrays)
+            if bar is not None:
+                bar.update(shard.size)
+            if on_shard is not None:
+                on_shard(shard)
+    finally:
+        runner.close()
+        if bar is not None:
+            bar.close()
+    elapsed = time.perf_counter() - started
+    summary = summarise(spec, out)
+    summary["run"] = {"wall_time_s": elapsed, "shards_run": len(todo),
+                      "shards_total": len(spec.shards()), "resumed": resume,
+                      "backend": ("ray " + (ray_address or "local")) if use_ray else f"local x{workers}"}
+    (out / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    from marsnav.verification.report import markdown_table
+
+    (out / TABLE).write_text(markdown_table(summary) + "\n", encoding="utf-8")
+    if plots:
+        from marsnav.verification.plots import write_plots
+
+        write_plots(spec, out, summary, worst=worst)
+    return summary

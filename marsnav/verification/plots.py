@@ -1,0 +1,171 @@
+"""Campaign figures: outcomes per row, time relative to the oracle, clearances, worst episodes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from marsnav.env.rules import Event
+from marsnav.verification.campaign import load_row
+from marsnav.verification.shard import campaign_scenarios, make_filter, make_policy, rollout
+from marsnav.verification.spec import CampaignSpec
+from marsnav.verification.summary import OUTCOMES, worst_episodes
+
+_COLOURS = {"reached_target": "tab:green", "collision": "tab:red", "out_of_bounds": "tab:orange",
+            "timeout": "tab:gray"}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_outcomes(summary: dict[str, Any], path: Path) -> None:
+    """Stacked bars: share of each outcome per row."""
+    plt = _pyplot()
+    rows = summary["rows"]
+    fig, ax = plt.subplots(figsize=(9, 0.45 * len(rows) + 1.5))
+    labels = [f"{r['fidelity']} {r['label']}" for r in rows]
+    left = np.zeros(len(rows))
+    for outcome in OUTCOMES:
+        share = np.array([r["counts"][outcome] / r["episodes"] for r in rows])
+        ax.barh(labels, share, left=left, color=_COLOURS[outcome], label=outcome)
+        left += share
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("share of episodes")
+    ax.invert_yaxis()
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("Outcomes per row")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_time_ratio(rows: list[tuple[str, np.ndarray]], path: Path) -> None:
+    """Histogram of time / oracle time over the successful episodes of each row."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    finite = [r[np.isfinite(r)] for _, r in rows]
+    top = max([np.percentile(r, 99.5) for r in finite if r.size] + [1.1])
+    bins = np.linspace(min([r.min() for r in finite if r.size] + [1.0]), top, 80)
+    for (label, _), ratio in zip(rows, finite):
+        if ratio.size:
+            ax.hist(np.clip(ratio, bins[0], bins[-1]), bins=bins, histtype="step", density=True, label=label)
+    ax.axvline(1.0, color="k", lw=0.8)
+    ax.set_xlabel("time to target / oracle time (successful episodes)")
+    ax.set_ylabel("density")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_clearance(rows: list[tuple[str, np.ndarray]], clearance_rule_m: float, path: Path) -> None:
+    """Histogram of each episode's smallest clearance to a boulder edge along the segments."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    allv = np.concatenate([v for _, v in rows])
+    bins = np.linspace(max(float(np.min(allv)), -1.0), float(np.percentile(allv, 99.5)), 80)
+    for label, values in rows:
+        ax.hist(np.clip(values, bins[0], bins[-1]), bins=bins, histtype="step", density=True, label=label)
+    ax.axvline(clearance_rule_m, color="tab:red", lw=1, ls="--", label="required clearance")
+    ax.set_xlabel("min clearance to a boulder edge along the path (m)")
+    ax.set_ylabel("density")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def worst_trajectories(spec: CampaignSpec, out_dir: Path, count: int) -> list[dict[str, Any]]:
+    """Re-run each row's worst episode with trajectories recorded.
+
+    The scenario is re-run alone; batched arithmetic can differ in the last bit with the batch
+    size, so if the lone run does not reproduce the recorded outcome the whole shard is re-run.
+    """
+    found = []
+    shards = spec.shards()
+    for row in spec.rows[:count]:
+        row_shards = [s for s in shards if s.row == row]
+        arrays = load_row(out_dir, row_shards)
+        index = worst_episodes(arrays, 1)[0]
+        shard = next(s for s in row_shards if s.lo <= index < s.hi)
+        policy = make_policy(row.policy, spec.seed, shard.lo)
+        safety_filter = make_filter(row.filter_kind, row.policy)
+        alone = campaign_scenarios(spec.seed, index, index + 1, spec.block_size, spec.config)
+        batch = rollout(row.fidelity, policy, alone, safety_filter, spec.config, record_trajectories=True)
+        position = 0
+        if (int(batch.event[0]) != int(arrays["event"][index]) or int(batch.steps[0]) != int(arrays["steps"][index])
+                or row.policy.name == "random"):
+            scenarios = campaign_scenarios(spec.seed, shard.lo, shard.hi, spec.block_size, spec.config)
+            policy = make_policy(row.policy, spec.seed, shard.lo)
+            batch = rollout(row.fidelity, policy, scenarios, safety_filter, spec.config, record_trajectories=True)
+            position = index - shard.lo
+            alone = scenarios
+        found.append({"row": row, "index": index, "scenario": alone[position],
+                      "trajectory": batch.trajectories[position], "event": Event(int(batch.event[position])).label,
+                      "steps": int(batch.steps[position]),
+                      "clearance": float(batch.min_segment_clearance_m[position])})
+    return found
+
+
+def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path) -> None:
+    """Grid of the worst episodes: boulders, guarded disks, target, trajectory."""
+    plt = _pyplot()
+    from matplotlib.patches import Circle, Rectangle
+
+    cols = min(4, len(found))
+    rows = (len(found) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.8 * rows), squeeze=False)
+    config = spec.config
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    for ax, item in zip(axes.ravel(), found):
+        ax.set_axis_on()
+        scenario, traj = item["scenario"], item["trajectory"]
+        for c in scenario.boulders:
+            ax.add_patch(Circle(c, config.boulder_radius_m, color="saddlebrown", alpha=0.8))
+            ax.add_patch(Circle(c, config.guarded_radius_m, fill=False, ls="--", color="saddlebrown"))
+        h = config.target_half_size_m
+        ax.add_patch(Rectangle(scenario.target - h, 2 * h, 2 * h, color="tab:green", alpha=0.4))
+        ax.plot(traj[:, 0], traj[:, 1], "-", color="tab:blue", lw=1)
+        ax.plot(*scenario.rover, "o", color="tab:blue", ms=4)
+        ax.set_xlim(0, config.map_size_m)
+        ax.set_ylim(0, config.map_size_m)
+        ax.set_aspect("equal")
+        ax.tick_params(labelsize=6)
+        row = item["row"]
+        ax.set_title(f"{row.key} #{item['index']}\n{item['event']}, {item['steps']} steps, "
+                     f"clearance {item['clearance']:.2f} m", fontsize=7)
+    fig.suptitle("Worst episode of each row")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_plots(spec: CampaignSpec, out_dir: Path, summary: dict[str, Any], worst: int = 12) -> list[Path]:
+    """Write every campaign figure into ``out_dir``; returns the files."""
+    shards = spec.shards()
+    oracle = load_row(out_dir, [s for s in shards if s.row is None])["oracle_length_m"]
+    ratios, clearances = [], []
+    for row, entry in zip(spec.rows, summary["rows"]):
+        arrays = load_row(out_dir, [s for s in shards if s.row == row])
+        success = arrays["event"] == int(Event.REACHED_TARGET)
+        oracle_time = oracle / spec.config.speed_m_s
+        ratios.append((f"{row.fidelity} {entry['label']}", (arrays["time_s"] / oracle_time)[success]))
+        clearances.append((f"{row.fidelity} {entry['label']}", arrays["min_segment_clearance_m"]))
+    paths = [out_dir / "outcomes.png", out_dir / "time_ratio.png", out_dir / "clearance.png"]
+    plot_outcomes(summary, paths[0])
+    plot_time_ratio(ratios, paths[1])
+    plot_clearance(clearances, spec.config.clearance_m, paths[2])
+    if worst > 0:
+        paths.append(out_dir / "worst_episodes.png")
+        plot_worst(worst_trajectories(spec, out_dir, worst), spec, paths[-1])
+    return paths
+

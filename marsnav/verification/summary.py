@@ -1,0 +1,133 @@
+"""From shard files to numbers: per-row counts, rates, bounds and time relative to the oracle.
+
+The summary is a pure function of the shard arrays (read in episode order), so the same seeds
+give the same summary whatever backend ran the shards and however often the campaign was
+interrupted and resumed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from marsnav.env.rules import Event
+from marsnav.verification.shard import Arrays
+from marsnav.verification.spec import CampaignSpec, Row
+from marsnav.verification.stats import clopper_pearson_upper, ratio_summary, wilson_interval
+
+OUTCOMES = tuple(e.label for e in Event if e != Event.NONE)
+
+
+def chord_factor(radius_m: float, step_m: float) -> float:
+    """How much longer than a chord of length ≤ ``step_m`` the arc over it on a circle of radius
+    ``radius_m`` can be (≥ 1; 1.00262 for 0.5 m steps on 2 m disks).
+
+    A rover judged at 1 Hz samples can cut a guarded disk between two safe samples by at most
+    such a chord; replacing each cut by its arc gives a collision-free path at most this factor
+    longer. So a successful episode's path length ``ℓ`` obeys ``ℓ · chord_factor ≥ oracle``; a
+    violation means the oracle (or the rollout) is wrong.
+    """
+    half = min(step_m / (2.0 * radius_m), 1.0)
+    theta = 2.0 * math.asin(half)
+    return theta * radius_m / step_m if theta > 0 else 1.0
+
+
+def faster_than_oracle(path_length_m: NDArray[np.float64], oracle_length_m: NDArray[np.float64],
+                       factor: float) -> NDArray[np.bool_]:
+    """Episodes whose path beats the oracle by more than the 1 Hz chord allowance (and 1 nm)."""
+    return path_length_m * factor < oracle_length_m - 1e-9
+
+
+def _percentiles(values: NDArray[np.float64], qs: tuple[float, ...]) -> dict[str, float | None]:
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return {f"p{q:g}": None for q in qs}
+    return {f"p{q:g}": float(np.percentile(values, q)) for q in qs}
+
+
+def row_summary(row: Row, arrays: Arrays, oracle_length_m: NDArray[np.float64], spec: CampaignSpec,
+                filter_info: dict[str, Any] | None, label: str) -> dict[str, Any]:
+    """All figures of one row from its concatenated per-episode arrays."""
+    config = spec.config
+    n = int(arrays["event"].shape[0])
+    event = arrays["event"]
+    counts = {label_: int(np.sum(event == int(Event[label_.upper()]))) for label_ in OUTCOMES}
+    success = event == int(Event.REACHED_TARGET)
+    k_success, k_collision = counts["reached_target"], counts["collision"]
+    oracle_time = oracle_length_m / config.speed_m_s
+    time_s = arrays["time_s"].astype(np.float64)
+    ratio = np.where(success, time_s / np.where(oracle_time > 0, oracle_time, np.nan), np.nan)
+    factor = chord_factor(spec.oracle_radius, config.step_length_m)
+    faster = success & faster_than_oracle(arrays["path_length_m"], oracle_length_m, factor)
+    clearance = arrays["min_clearance_m"].astype(np.float64)
+    segment = arrays["min_segment_clearance_m"].astype(np.float64)
+    low, high = wilson_interval(k_success, n)
+    out: dict[str, Any] = {
+        "key": row.key,
+        "label": label,
+        "policy": row.policy.name,
+        "fidelity": row.fidelity,
+        "filter": row.filter_kind,
+        "filter_config": filter_info,
+        "episodes": n,
+        "counts": counts,
+        "success_rate": k_success / n,
+        "success_wilson95": [low, high],
+        "collision_rate": k_collision / n,
+        "collision_cp95_upper": clopper_pearson_upper(k_collision, n),
+        "time_to_target_s": ratio_summary(time_s[success]),
+        "time_over_oracle": ratio_summary(ratio),
+        "min_clearance_m": {"min": float(np.min(clearance)), **_percentiles(clearance, (0.1, 1, 50))},
+        "min_segment_clearance_m": {"min": float(np.min(segment)), **_percentiles(segment, (0.1, 1, 50))},
+        "interventions_per_episode": float(np.mean(arrays["interventions"])),
+        "episodes_with_intervention": int(np.sum(arrays["interventions"] > 0)),
+        "faster_than_oracle": int(np.sum(faster)),
+    }
+    # Wall-clock extras (F2 reports one per episode) are timing, not results: they differ between
+    # identical runs, so they stay in the shard files but out of the summary.
+    extras = {name[6:]: arrays[name] for name in sorted(arrays)
+              if name.startswith("extra_") and "wall_time" not in name}
+    if extras:
+        out["extra_totals"] = {name: float(np.sum(value)) for name, value in extras.items()}
+        out["extra_episodes_nonzero"] = {name: int(np.sum(value != 0)) for name, value in extras.items()}
+    return out
+
+
+def oracle_row(oracle_length_m: NDArray[np.float64], spec: CampaignSpec) -> dict[str, Any]:
+    """The oracle's own row: every reachable scenario solved at the lower bound."""
+    n = int(oracle_length_m.shape[0])
+    reachable = np.isfinite(oracle_length_m)
+    k = int(np.sum(reachable))
+    low, high = wilson_interval(k, n)
+    return {
+        "key": "oracle",
+        "label": f"oracle (shortest path, R = {spec.oracle_radius:.2f} m)",
+        "policy": "oracle",
+        "fidelity": "-",
+        "filter": "-",
+        "episodes": n,
+        "counts": {"reached_target": k, "unreachable": n - k},
+        "success_rate": k / n,
+        "success_wilson95": [low, high],
+        "collision_rate": 0.0,
+        "collision_cp95_upper": clopper_pearson_upper(0, n),
+        "time_to_target_s": ratio_summary(oracle_length_m[reachable] / spec.config.speed_m_s),
+        "time_over_oracle": ratio_summary(np.ones(k)),
+        "path_length_m": ratio_summary(oracle_length_m[reachable]),
+    }
+
+
+def worst_episodes(arrays: Arrays, count: int = 1) -> list[int]:
+    """Indices (within the row) of its worst episodes: collisions first, then leaving the map,
+    then timeouts, then the smallest segment clearance."""
+    severity = {int(Event.COLLISION): 0, int(Event.OUT_OF_BOUNDS): 1, int(Event.TIMEOUT): 2,
+                int(Event.REACHED_TARGET): 3}
+    codes = arrays["event"].astype(np.int64)
+    rank = np.full(codes.shape, 3)
+    for code, value in severity.items():
+        rank[codes == code] = value
+    order = np.lexsort((arrays["min_segment_clearance_m"], rank))
+    return [int(i) for i in order[:count]]

@@ -1,0 +1,27 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>marsnav_ros</name>
+  <version>0.1.0</version>
+  <description>ROS 2 nodes of marsnav: obstacle detector, motion command (policy, CBF safety
+    filter, heading controller) and a built-in simulator standing in for Gazebo + ros_gz_bridge.</description>
+  <maintainer email="marsnav@example.com">marsnav</maintainer>
+  <license>MIT</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <!-- The Gazebo launch file only; the nodes and the built-in sim do not need them. -->
+  <exec_depend>ros_gz_sim</exec_depend>
+  <exec_depend>ros_gz_bridge</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- The marsnav Python distribution (pip install -e . at the repository root). -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,87 @@
+"""F1 with the safety filter: the straight-line baseline on seeded campaigns.
+
+Findings these tests pin down (seed 0, 10,000 scenarios):
+
+* With the plain ``CBFFilter()`` F1 is *not* collision-free: the rover drives along a heading up
+  to 1° off ``w*``, so a sample may land up to ``v·Δt·2·sin(0.5°) ≈ 8.7 mm`` inside the guarded
+  disk or past a wall (measured: 13 collisions and 1 out_of_bounds, at most 0.14 mm deep). The
+  test checks that every violation stays within that bound, not that violations exist.
+* With the margin for the heading error (``deployment_filter(footprint_m=1, pose_error_m=0)``,
+  guarded radius 2.024 m) and with the full ``deployment_filter()`` there are 0 collisions and 0
+  out_of_bounds. A deadlock in front of a boulder is a timeout, not a collision: the success
+  rate is reported and only checked against a sanity floor.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from marsnav.controllers import DEFAULT_F1_MAX_CYCLES, StraightLinePolicy, rollout_f1
+from marsnav.controllers.fidelity_cost import summarize
+from marsnav.env import DEFAULT_CONFIG, sample_scenarios
+from marsnav.env.rules import Event
+
+SEED = 0
+HEADING_ERROR_BOUND_M = DEFAULT_CONFIG.step_length_m * 2 * math.sin(math.radians(1.0) / 2)
+"""Largest distance between where ``w*`` would put the rover and where a drive along a heading
+within 1° of it does, in one step (chord of a 1° arc of radius 0.5 m)."""
+
+
+def _safety():
+    safety = pytest.importorskip("marsnav.safety")
+    if not hasattr(safety, "CBFFilter"):
+        pytest.skip("marsnav.safety.CBFFilter is not available yet")
+    return safety
+
+
+def _filter(kind: str):
+    safety = _safety()
+    if kind == "cbf":
+        return safety.CBFFilter()
+    if not hasattr(safety, "deployment_filter"):
+        pytest.skip("marsnav.safety.deployment_filter is not available yet")
+    if kind == "heading-margin":
+        return safety.deployment_filter(footprint_m=DEFAULT_CONFIG.clearance_m, pose_error_m=0.0)
+    return safety.deployment_filter()
+
+
+def _campaign(kind: str, episodes: int, record_property):
+    scenarios = sample_scenarios(np.random.default_rng(SEED), episodes)
+    result = rollout_f1(StraightLinePolicy(), scenarios, _filter(kind))
+    summary = summarize(result)
+    record_property(f"f1_{kind}_{episodes}", summary)
+    print(f"F1 straight line + {kind} filter, {episodes} episodes: {summary}")
+    return result, summary
+
+
+@pytest.mark.parametrize("episodes", [10_000, pytest.param(100_000, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("kind", ["heading-margin", "deployment"])
+def test_f1_with_the_margin_for_heading_error_is_collision_free(kind, episodes, record_property):
+    result, summary = _campaign(kind, episodes, record_property)
+    assert summary["counts"]["collision"] == 0, summary
+    assert summary["counts"]["out_of_bounds"] == 0, summary
+    assert np.all(result.min_clearance_m >= DEFAULT_CONFIG.clearance_m)
+    assert summary["success_rate"] > 0.99, summary
+    # The turning budget behind DEFAULT_F1_MAX_CYCLES: the first turn plus two per drive cycle,
+    # for every episode that makes progress. A deadlock may chatter instead: w* of a few mm/s
+    # that flips direction each cycle costs a 180° turn per flip (seed 0, episode 63964 of
+    # 100,000 with deployment_filter(): wedged between the wall and a guarded disk that closes
+    # the gap, 467 turning cycles); it ends in a timeout either way.
+    turn_budget = math.ceil(180 / 10) + 2 * result.extra["drive_cycles"]
+    progressing = result.event != Event.TIMEOUT
+    assert np.all(result.extra["turn_cycles"][progressing] <= turn_budget[progressing])
+    assert summary["counts"]["timeout"] == int(np.sum(result.steps == DEFAULT_F1_MAX_CYCLES))
+
+
+@pytest.mark.parametrize("episodes", [10_000, pytest.param(100_000, marks=pytest.mark.slow)])
+def test_f1_plain_cbf_violations_stay_within_the_heading_error_bound(episodes, record_property):
+    result, summary = _campaign("cbf", episodes, record_property)
+    depth = DEFAULT_CONFIG.clearance_m - result.min_clearance_m
+    assert np.all(depth <= HEADING_ERROR_BOUND_M), float(depth.max())
+    final = result.extra["final_position_m"][result.event == Event.OUT_OF_BOUNDS]
+    overshoot = np.maximum(-final, final - DEFAULT_CONFIG.map_size_m)
+    assert np.all(overshoot <= HEADING_ERROR_BOUND_M), overshoot
+    assert summary["success_rate"] > 0.99, summary

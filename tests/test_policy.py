@@ -1,0 +1,330 @@
+"""Policy: a real tiny training run end to end, numpy-vs-SB3 equivalence, and bad input.
+
+One module-scoped tiny training (a few thousand steps through ``marsnav train``) feeds every test
+that needs a trained model, so the whole file stays well under a minute.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from marsnav.cli import main
+from marsnav.env import EnvConfig, Scenario, ScenarioBatch
+from marsnav.env.rollout import rollout_f0
+from marsnav.policy.evaluation import straight_line_lower_bound_steps, summarize
+from marsnav.policy.loading import PolicyFileError, load_policy, weights_sha256
+from marsnav.policy.preprocessing import FEATURE_DIM, affine_scaling, features
+
+TINY = ["--total-timesteps", "4096", "--n-envs", "8", "--n-steps", "128", "--batch-size", "256",
+        "--n-epochs", "2", "--eval-freq", "2048", "--eval-episodes", "40", "--no-progress-bar"]
+
+
+def _train(tmp: Path, *extra: str) -> Path:
+    assert main(["train", *TINY, "--runs-dir", str(tmp), *extra]) == 0
+    runs = sorted(tmp.iterdir())
+    assert len(runs) == 1
+    return runs[0]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """``marsnav train --no-filter`` (tiny) then ``marsnav export``: the files of a real run."""
+    root = tmp_path_factory.mktemp("tiny")
+    run_dir = _train(root / "runs", "--no-filter", "--exp-name", "tiny", "--seed", "3")
+    npz = root / "export" / "tiny.npz"
+    assert main(["export", str(run_dir / "model.zip"), "--out", str(npz)]) == 0
+    return {"run": run_dir, "zip": run_dir / "model.zip", "npz": npz, "json": npz.with_suffix(".json")}
+
+
+def random_obs(n: int, seed: int = 0) -> np.ndarray:
+    from marsnav.policy.export import random_observations
+
+    return random_observations(np.random.default_rng(seed), n)
+
+
+# -- the end-to-end run ------------------------------------------------------------------------
+def test_train_writes_a_complete_run(trained: dict[str, Path]) -> None:
+    run = trained["run"]
+    assert re.fullmatch(r"tiny__3__\d{10}", run.name)
+    for name in ("settings.json", "model.zip", "progress.csv", "eval.csv", "curve.png"):
+        assert (run / name).is_file(), name
+    saved = json.loads((run / "settings.json").read_text())
+    assert saved["settings"]["seed"] == 3 and saved["settings"]["filter"] == "none"
+    assert saved["filter"] is None
+    assert saved["reward"]["correction_penalty"] == pytest.approx(
+        saved["settings"]["correction_penalty"] * saved["settings"]["reward_scale"])
+    # Periodic held-out evaluation: at the start, at 2048 steps and at the end, with rates.
+    rows = (run / "eval.csv").read_text().strip().splitlines()
+    header = rows[0].split(",")
+    assert {"success_rate", "collision_rate", "timeout_rate", "out_of_bounds_rate",
+            "intervention_rate"} <= set(header)
+    assert len(rows) - 1 >= 3
+    last = dict(zip(header, rows[-1].split(",")))
+    rates = [float(last[k]) for k in ("success_rate", "collision_rate", "timeout_rate", "out_of_bounds_rate")]
+    assert sum(rates) == pytest.approx(1.0)
+    assert int(last["timesteps"]) == 4096
+    assert "eval/success_rate" in (run / "progress.csv").read_text().splitlines()[0]
+
+
+def test_exported_policy_matches_sb3_on_10000_random_observations(trained: dict[str, Path]) -> None:
+    from stable_baselines3 import PPO
+
+    model = PPO.load(trained["zip"], device="cpu")
+    obs = random_obs(10_000, seed=7)
+    expected = model.predict(obs, deterministic=True)[0]
+    numpy_policy = load_policy(trained["npz"])
+    np.testing.assert_allclose(numpy_policy.act(obs), expected, atol=1e-5, rtol=0)
+    # One observation at a time gives the same answers, with shape (2,).
+    for row in obs[:20]:
+        single = numpy_policy.act(row)
+        assert single.shape == (2,)
+        np.testing.assert_allclose(single, model.predict(row, deterministic=True)[0], atol=1e-5, rtol=0)
+    # The .zip loads behind the same interface; both are real functions of the observation.
+    np.testing.assert_allclose(load_policy(trained["zip"]).act(obs), expected, atol=0, rtol=0)
+    assert np.std(expected, axis=0).min() > 1e-3
+
+
+def test_metadata_records_what_deployment_needs(trained: dict[str, Path]) -> None:
+    policy = load_policy(trained["npz"])
+    meta = policy.metadata
+    assert meta["filter"] is None  # trained with --no-filter
+    assert meta["architecture"]["hidden"] == [64, 64] and meta["architecture"]["activation"] == "tanh"
+    assert meta["observation_scaling"]["features"] and len(meta["observation_scaling"]["matrix"]) == 7
+    assert meta["action_postprocessing"]["clip"] == [-1.0, 1.0]
+    assert meta["training"]["seed"] == 3 and meta["training"]["eval_seed"] != 3
+    assert meta["reward"]["success_bonus"] > 0
+    with np.load(trained["npz"], allow_pickle=False) as archive:
+        assert weights_sha256({k: archive[k] for k in archive.files}) == meta["weights_sha256"]
+    assert load_policy(trained["zip"]).metadata["filter"] is None
+    assert load_policy(trained["json"]).metadata == meta
+
+
+def test_trained_policy_runs_in_the_batched_rollout(trained: dict[str, Path]) -> None:
+    from marsnav.policy.evaluation import eval_scenarios
+
+    scenarios = eval_scenarios(64, seed=99)
+    batch = rollout_f0(load_policy(trained["npz"]), scenarios)
+    assert len(batch) == 64 and np.all(batch.steps >= 1)
+
+
+def test_evaluate_prints_a_json_summary(trained: dict[str, Path], capsys: pytest.CaptureFixture[str],
+                                        tmp_path: Path) -> None:
+    out = tmp_path / "eval.json"
+    assert main(["evaluate", "--policy", str(trained["npz"]), "--episodes", "60", "--seed", "11",
+                 "--filter", "off", "--out", str(out)]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary == json.loads(out.read_text())
+    assert summary["episodes"] == 60 and sum(summary["counts"].values()) == 60
+    assert set(summary["counts"]) == {"collision", "out_of_bounds", "reached_target", "timeout"}
+    for key in ("success_rate", "mean_time_s", "p95_time_s", "time_ratio_mean", "interventions_per_episode"):
+        assert key in summary
+    assert summary["interventions_per_episode"] == 0.0  # no filter, nothing to intervene
+
+
+def test_evaluate_refuses_training_seed_and_missing_filter(trained: dict[str, Path],
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["evaluate", "--policy", str(trained["npz"]), "--episodes", "5", "--seed", "3",
+                 "--filter", "off"]) == 1
+    assert "trained with" in capsys.readouterr().err
+    assert main(["evaluate", "--policy", str(trained["npz"]), "--episodes", "5", "--seed", "4",
+                 "--filter", "on"]) == 1
+    assert "without a safety filter" in capsys.readouterr().err
+
+
+# -- bad input ---------------------------------------------------------------------------------
+def _copy_export(trained: dict[str, Path], tmp_path: Path) -> Path:
+    npz = tmp_path / "p.npz"
+    npz.write_bytes(trained["npz"].read_bytes())
+    npz.with_suffix(".json").write_text(trained["json"].read_text())
+    return npz
+
+
+def test_missing_files_are_named(trained: dict[str, Path], tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match=re.escape(str(tmp_path / "nope.npz"))):
+        load_policy(tmp_path / "nope.npz")
+    with pytest.raises(FileNotFoundError, match="nope.zip"):
+        load_policy(tmp_path / "nope.zip")
+    npz = _copy_export(trained, tmp_path)
+    npz.with_suffix(".json").unlink()
+    with pytest.raises(FileNotFoundError, match=re.escape(str(npz.with_suffix(".json")))):
+        load_policy(npz)
+    with pytest.raises(ValueError, match="expected an exported .npz"):
+        load_policy(tmp_path / "policy.pt")
+
+
+def test_wrong_hash_is_rejected(trained: dict[str, Path], tmp_path: Path) -> None:
+    npz = _copy_export(trained, tmp_path)
+    with np.load(npz, allow_pickle=False) as archive:
+        arrays = {k: archive[k].copy() for k in archive.files}
+    arrays["out_bias"][0] += 1e-3  # a tiny, plausible-looking tampering
+    np.savez(npz, **arrays)
+    with pytest.raises(PolicyFileError, match=r"p\.npz have SHA-256 .* but .*p\.json expects"):
+        load_policy(npz)
+
+
+def test_corrupt_files_are_rejected(trained: dict[str, Path], tmp_path: Path) -> None:
+    npz = _copy_export(trained, tmp_path)
+    data = bytearray(npz.read_bytes())
+    npz.write_bytes(bytes(data[: len(data) // 2]))  # truncated download
+    with pytest.raises(PolicyFileError, match=r"p\.npz are corrupt"):
+        load_policy(npz)
+    npz.write_bytes(b"definitely not a zip archive")
+    with pytest.raises(PolicyFileError, match=r"p\.npz are corrupt"):
+        load_policy(npz)
+    npz.write_bytes(trained["npz"].read_bytes())
+    npz.with_suffix(".json").write_text("{not json")
+    with pytest.raises(PolicyFileError, match=r"p\.json is not valid JSON"):
+        load_policy(npz)
+    bad_zip = tmp_path / "model.zip"
+    bad_zip.write_bytes(b"PK\x03\x04 garbage")
+    with pytest.raises(PolicyFileError, match="model.zip"):
+        load_policy(bad_zip)
+
+
+def test_pickled_arrays_are_never_loaded(trained: dict[str, Path], tmp_path: Path) -> None:
+    npz = _copy_export(trained, tmp_path)
+    with np.load(npz, allow_pickle=False) as archive:
+        arrays = {k: archive[k] for k in archive.files}
+    arrays["out_bias"] = np.array([{"evil": 1}], dtype=object)
+    np.savez(npz, **arrays)
+    with pytest.raises(PolicyFileError, match="corrupt or not an .npz of plain arrays"):
+        load_policy(npz)
+
+
+@pytest.mark.parametrize("shape", [(6,), (3, 8), (2, 3, 7), ()])
+def test_wrong_observation_shape_is_a_clear_value_error(trained: dict[str, Path], shape) -> None:
+    for policy in (load_policy(trained["npz"]), load_policy(trained["zip"])):
+        with pytest.raises(ValueError, match=re.escape("(7,) or (N, 7)")):
+            policy.act(np.zeros(shape, dtype=np.float32))
+
+
+def test_non_finite_observation_never_gives_an_action(trained: dict[str, Path]) -> None:
+    obs = random_obs(4)
+    obs[2, 4] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        load_policy(trained["npz"]).act(obs)
+
+
+def test_export_of_a_missing_model_names_it(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["export", str(tmp_path / "absent.zip")]) == 1
+    assert "absent.zip" in capsys.readouterr().err
+
+
+# -- pieces ------------------------------------------------------------------------------------
+def test_numpy_features_match_the_torch_extractor() -> None:
+    import gymnasium as gym
+    import torch
+
+    from marsnav.policy.features import FixedAffineScaling
+
+    matrix, offset = affine_scaling()
+    space = gym.spaces.Box(-np.inf, np.inf, (7,), np.float32)
+    extractor = FixedAffineScaling(space, matrix.tolist(), offset.tolist())
+    obs = random_obs(2000, seed=3)
+    obs[0, 2:4] = obs[0, 0:2]  # rover exactly on the target: the direction must stay finite (0)
+    ours = features(obs, matrix, offset)
+    theirs = extractor(torch.as_tensor(obs)).numpy()
+    assert ours.shape == (2000, FEATURE_DIM) and np.all(np.isfinite(ours))
+    np.testing.assert_allclose(ours, theirs, atol=1e-5, rtol=0)
+    np.testing.assert_array_equal(ours[0, 7:], [0.0, 0.0])
+    np.testing.assert_allclose(np.hypot(ours[1:, 7], ours[1:, 8]), 1.0, atol=1e-9)
+
+
+def test_lower_bound_and_summary_on_a_hand_made_scenario() -> None:
+    # Rover at x=2, target square spanning x in [19, 21]: 17 m to go = 34 steps, nothing in the way.
+    scenario = Scenario([2.0, 12.5], [20.0, 12.5], [[10.0, 2.0], [10.0, 23.0]])
+    batch_s = ScenarioBatch.stack([scenario])
+    assert straight_line_lower_bound_steps(batch_s).tolist() == [34]
+    from marsnav.controllers import StraightLinePolicy
+
+    config = EnvConfig(num_boulders=2)
+    summary = summarize(rollout_f0(StraightLinePolicy(), batch_s, config=config), batch_s, config)
+    assert summary["counts"]["reached_target"] == 1
+    assert summary["mean_time_s"] == 34.0 and summary["time_ratio_mean"] == 1.0
+
+
+def test_every_setting_is_documented_and_validated() -> None:
+    import dataclasses
+
+    from marsnav.policy.train import TrainSettings
+    from marsnav.policy.train_cli import field_docs
+
+    docs = field_docs(TrainSettings)
+    assert {f.name for f in dataclasses.fields(TrainSettings)} == set(docs)
+    assert all(len(text) > 10 for text in docs.values())
+    settings = TrainSettings()
+    assert TrainSettings.from_dict(json.loads(json.dumps(settings.to_dict()))) == settings
+    with pytest.raises(ValueError, match="eval_seed must differ"):
+        TrainSettings(seed=5, eval_seed=5)
+    with pytest.raises(ValueError, match="filter must be one of"):
+        TrainSettings(filter="maybe")
+    with pytest.raises(ValueError, match="unknown training setting"):
+        TrainSettings.from_dict({"learning_rat": 1e-3})
+
+
+def test_deployment_path_imports_no_torch_in_the_policy_modules() -> None:
+    """The .npz loader and its features are numpy + stdlib only."""
+    root = Path(__file__).resolve().parents[1] / "marsnav" / "policy"
+    allowed = {"__future__", "hashlib", "json", "zipfile", "pathlib", "typing", "numpy",
+               "numpy.typing", "marsnav.policy.preprocessing"}
+    for name in ("loading.py", "preprocessing.py"):
+        tree = ast.parse((root / name).read_text())
+        top_level = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+        modules = {a.name for n in top_level if isinstance(n, ast.Import) for a in n.names}
+        modules |= {n.module for n in top_level if isinstance(n, ast.ImportFrom)}
+        assert modules <= allowed, (name, modules - allowed)
+
+
+def test_npz_loads_with_torch_unavailable(trained: dict[str, Path]) -> None:
+    """Load and run the exported policy in a fresh interpreter where ``import torch`` fails."""
+    block = "import sys; sys.modules['torch'] = None; sys.modules['stable_baselines3'] = None\n"
+    probe = subprocess.run([sys.executable, "-c", block + "import marsnav"], capture_output=True, text=True)
+    if probe.returncode != 0:
+        pytest.skip("`import marsnav` itself needs torch (marsnav.env imports SB3's VecEnv eagerly); "
+                    "the policy modules are checked by the AST test above")
+    code = block + (
+        "from marsnav.policy import load_policy\n"
+        f"p = load_policy({str(trained['npz'])!r})\n"
+        "print(p.act([3.0, 4.0, 20.0, 20.0, 5.0, 1.0, 0.0]).tolist())\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert len(json.loads(result.stdout)) == 2
+
+
+def test_filter_in_the_loop_run_records_the_filter(tmp_path: Path) -> None:
+    safety = pytest.importorskip("marsnav.safety")
+    run = _train(tmp_path, "--exp-name", "tinycbf", "--total-timesteps", "2048", "--eval-episodes", "20")
+    meta = load_policy(run / "model.zip").metadata
+    assert meta["filter"] == safety.deployment_filter().to_dict()
+    rebuilt = safety.CBFFilter(**meta["filter"])
+    assert rebuilt.to_dict() == meta["filter"]
+    header, *rows = (run / "eval.csv").read_text().strip().splitlines()
+    last = dict(zip(header.split(","), rows[-1].split(",")))
+    assert float(last["collision_rate"]) == 0.0  # the filter guards more than the 2 m rule
+    # Its filter comes back from the metadata for `marsnav evaluate --filter on`, at F0 and F1.
+    for fidelity in ("F0", "F1"):
+        out = tmp_path / f"{fidelity}.json"
+        assert main(["evaluate", "--policy", str(run / "model.zip"), "--episodes", "16", "--seed", "8",
+                     "--filter", "on", "--fidelity", fidelity, "--out", str(out)]) == 0
+        summary = json.loads(out.read_text())
+        assert summary["filter"] == meta["filter"] and summary["fidelity"] == fidelity
+        assert summary["counts"]["collision"] == 0 and summary["episodes"] == 16
+
+
+def test_bench_train_prints_one_json_line(capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("marsnav.safety")
+    assert main(["bench", "train", "--n-envs", "4", "--rollouts", "1", "--repeats", "1"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    result = json.loads(lines[-1])
+    assert result["benchmark"] == "train" and result["filter"] == "deployment"
+    assert result["timesteps_per_run"] == 4 * 128
+    assert result["ratio"] == pytest.approx(result["batched_env_steps_per_s"] / result["dummy_vec_env_steps_per_s"])

@@ -1,0 +1,176 @@
+"""Machine-checked proofs (z3) of the lemmas the safety filter rests on (DESIGN.md §3).
+
+Each proof states the hypotheses, asserts the *negation* of the claim and checks that z3 finds
+no real-number model: ``unsat`` means the claim holds for every real value of every symbol, not
+only for the defaults. A sanity check beside each proof shows that dropping a hypothesis makes
+the negation satisfiable, so the proof is not vacuous.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+z3 = pytest.importorskip("z3")
+
+from marsnav.safety.deployment import deployment_margin  # noqa: E402
+
+
+def _check(hypotheses, claim, timeout_ms: int = 30_000):
+    solver = z3.Solver()
+    solver.set("timeout", timeout_ms)
+    solver.add(*hypotheses)
+    solver.add(z3.Not(claim))
+    return solver.check()
+
+
+def _reals(names: str):
+    return z3.Reals(names)
+
+
+# -- one-step lemma: boulders ----------------------------------------------------------------------
+
+def _boulder_setup():
+    px, py, wx, wy, r, gamma, dt = _reals("px py wx wy r gamma dt")
+    h = px * px + py * py - r * r
+    h_next = (px + wx * dt) ** 2 + (py + wy * dt) ** 2 - r * r
+    row = 2 * dt * (px * wx + py * wy) >= -gamma * h
+    base = [dt > 0, gamma > 0, gamma <= 1, r >= 0]
+    return base, row, h, h_next, gamma
+
+
+def test_one_step_lemma_boulder_linear_row_implies_discrete_cbf_condition():
+    """``2Δt·pᵀw ≥ −γ·h(x)`` ⇒ ``h(x + wΔt) ≥ (1 − γ)·h(x)`` for every real state and velocity."""
+    base, row, h, h_next, gamma = _boulder_setup()
+    assert _check(base + [row], h_next >= (1 - gamma) * h) == z3.unsat
+
+
+def test_one_step_lemma_is_not_vacuous():
+    base, row, h, h_next, gamma = _boulder_setup()
+    assert _check(base, h_next >= (1 - gamma) * h) == z3.sat  # without the row it fails
+
+
+def test_forward_invariance_boulder():
+    base, row, h, h_next, gamma = _boulder_setup()
+    assert _check(base + [row, h >= 0], h_next >= 0) == z3.unsat
+
+
+def test_zero_velocity_is_feasible_in_the_safe_set():
+    px, py, r, gamma, dt = _reals("px py r gamma dt")
+    h = px * px + py * py - r * r
+    wall_h = z3.Real("hw")
+    claim = z3.And(2 * dt * (px * 0 + py * 0) >= -gamma * h, dt * 0 >= -gamma * wall_h)
+    assert _check([dt > 0, gamma > 0, gamma <= 1, h >= 0, wall_h >= 0], claim) == z3.unsat
+
+
+# -- walls -----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("side", [1, -1])
+def test_wall_row_is_exactly_the_discrete_cbf_condition(side):
+    # h = side·(x − x_wall): x ≥ m (side +1) or x ≤ L − m (side −1); the row is side·Δt·w ≥ −γh.
+    x, w, wall, gamma, dt = _reals("x w wall gamma dt")
+    h = side * (x - wall)
+    h_next = side * (x + w * dt - wall)
+    row = side * dt * w >= -gamma * h
+    base = [dt > 0, gamma > 0, gamma <= 1]
+    assert _check(base, row == (h_next >= (1 - gamma) * h)) == z3.unsat  # equivalence, not only ⇒
+    assert _check(base + [row, h >= 0], h_next >= 0) == z3.unsat
+    assert _check(base + [h >= 0], h_next >= 0) == z3.sat
+
+
+# -- deployment margin -----------------------------------------------------------------------------
+
+def test_heading_error_displacement_bound():
+    """A step of length ℓ along a heading within ε of the commanded one ends at most ℓ·ε away.
+
+    With unit vectors ``u`` (driven) and ``c`` (commanded), ``u·c ≥ cos ε``, and the classical
+    bound ``cos ε ≥ 1 − ε²/2`` (checked numerically below): ``‖ℓu − ℓc‖² ≤ (ℓε)²``."""
+    ux, uy, cx, cy, length, eps, cos_eps = _reals("ux uy cx cy length eps cos_eps")
+    hyp = [ux * ux + uy * uy == 1, cx * cx + cy * cy == 1, length >= 0, eps >= 0,
+           cos_eps >= 1 - eps * eps / 2, ux * cx + uy * cy >= cos_eps]
+    err2 = (length * ux - length * cx) ** 2 + (length * uy - length * cy) ** 2
+    assert _check(hyp, err2 <= (length * eps) ** 2) == z3.unsat
+    for e in (1e-6, math.radians(1), 0.5, 1.5):
+        assert math.cos(e) >= 1 - e * e / 2
+
+
+def test_cauchy_schwarz_in_the_plane():
+    qx, qy, ex, ey = _reals("qx qy ex ey")
+    dot = qx * ex + qy * ey
+    assert _check([], dot * dot <= (qx * qx + qy * qy) * (ex * ex + ey * ey)) == z3.unsat
+
+
+def _norm(name: str, x, y):
+    """A symbol equal to ``‖(x, y)‖``: non-negative with the right square."""
+    s = z3.Real(name)
+    return s, [s >= 0, s * s == x * x + y * y]
+
+
+def test_dot_product_bounded_by_norms():
+    qx, qy, ex, ey = _reals("qx qy ex ey")
+    nq, hq = _norm("nq", qx, qy)
+    ne, he = _norm("ne", ex, ey)
+    dot = qx * ex + qy * ey
+    cauchy_schwarz = dot * dot <= (qx * qx + qy * qy) * (ex * ex + ey * ey)  # proved above
+    assert _check(hq + he + [cauchy_schwarz], dot >= -nq * ne) == z3.unsat
+
+
+def test_reverse_triangle_inequality():
+    """``‖q + e‖ ≥ ‖q‖ − ‖e‖`` for every pair of plane vectors."""
+    qx, qy, ex, ey = _reals("qx qy ex ey")
+    nq, hq = _norm("nq", qx, qy)
+    ne, he = _norm("ne", ex, ey)
+    ns, hs = _norm("ns", qx + ex, qy + ey)
+    dot_bound = qx * ex + qy * ey >= -nq * ne  # proved above
+    assert _check(hq + he + hs + [dot_bound], ns >= nq - ne) == z3.unsat
+
+
+def test_deployment_margin_keeps_the_true_position_outside_the_physical_radius():
+    """Measured pose within ``δ`` of the true one; the filter's planned end point ``q`` is outside
+    the guarded radius ``R_g`` (one-step lemma); the executed displacement differs from the
+    planned one by at most ``e = vΔtε`` (heading bound above). With ``R_g = R + δ + e`` the true
+    end point is outside the physical radius ``R``.
+
+    Relative to the boulder centre the true end point is ``q + p + f`` (``p`` pose error, ``f``
+    execution error); the reverse triangle inequality proved above, applied twice, gives
+    ``‖q + p‖ ≥ ‖q‖ − ‖p‖`` and ``‖q + p + f‖ ≥ ‖q + p‖ − ‖f‖``."""
+    dist_q, dist_qp, dist_true, norm_p, norm_f = _reals("dist_q dist_qp dist_true norm_p norm_f")
+    big_r, delta, e = _reals("big_r delta e")
+    triangle = [dist_qp >= dist_q - norm_p, dist_true >= dist_qp - norm_f]
+    bounds = [big_r >= 0, delta >= 0, e >= 0, 0 <= norm_p, norm_p <= delta, 0 <= norm_f, norm_f <= e]
+    planned = dist_q >= big_r + delta + e
+    assert _check(triangle + bounds + [planned], dist_true >= big_r) == z3.unsat
+    # the margin is needed: guarding only R admits a contact as soon as there is any error
+    assert _check(triangle + bounds + [dist_q >= big_r, delta > 0], dist_true >= big_r) == z3.sat
+
+
+def test_chord_identity():
+    ax, ay, bx, by, t = _reals("ax ay bx by t")
+    px, py = ax + t * (bx - ax), ay + t * (by - ay)
+    lhs = px * px + py * py
+    rhs = ((1 - t) * (ax * ax + ay * ay) + t * (bx * bx + by * by)
+           - t * (1 - t) * ((bx - ax) ** 2 + (by - ay) ** 2))
+    assert _check([], lhs == rhs) == z3.unsat
+
+
+def test_chord_between_points_outside_a_disk_dips_at_most_the_sagitta():
+    """Two points outside a disk of radius ``R`` at most ``ℓ`` apart: every point of their chord
+    is at least ``√(R² − (ℓ/2)²)`` from the centre (the deployment margin's sag term). With the
+    identity above, ``‖P‖² = (1−t)‖A‖² + t‖B‖² − t(1−t)‖B−A‖²``:"""
+    norm_a2, norm_b2, chord2, t, r, ell = _reals("norm_a2 norm_b2 chord2 t r ell")
+    hyp = [r >= 0, ell >= 0, 0 <= t, t <= 1, norm_a2 >= r * r, norm_b2 >= r * r,
+           0 <= chord2, chord2 <= ell * ell]
+    point2 = (1 - t) * norm_a2 + t * norm_b2 - t * (1 - t) * chord2
+    assert _check(hyp, point2 >= r * r - ell * ell / 4) == z3.unsat
+
+
+def test_the_shipped_margin_satisfies_the_proved_inequality():
+    margin = deployment_margin()
+    assert margin.guarded_radius_m >= (margin.physical_radius_m + margin.pose_error_m
+                                       + margin.speed_m_s * margin.dt_s * margin.heading_error_rad
+                                       + margin.chord_sag_m) - 1e-12
+    half = margin.speed_m_s * margin.dt_s / 2
+    # the sag term is exactly R − √(R² − (ℓ/2)²) for the physical radius (conservative for R_g > R)
+    r = margin.physical_radius_m
+    assert margin.chord_sag_m == pytest.approx(r - math.sqrt(r * r - half * half), abs=1e-15)

@@ -1,0 +1,205 @@
+"""Campaigns: seeding independent of sharding, consistency checks, backends, resume, CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from marsnav.env import sample_scenarios
+from marsnav.env.rules import Event
+from marsnav.verification import markdown_table
+from marsnav.verification.campaign import run_campaign
+from marsnav.verification.shard import campaign_scenarios
+from marsnav.verification.spec import CampaignSpec, PolicySpec, Row
+from marsnav.verification.summary import chord_factor, faster_than_oracle, worst_episodes
+
+STRAIGHT = PolicySpec("straight_line")
+SHARDS = {"F0": 100, "F1": 100, "F2": 20}
+
+
+def small_spec(episodes=300, rows=None, seed=7):
+    rows = rows or (Row(STRAIGHT, "F0", "off"), Row(STRAIGHT, "F0", "assignment"),
+                    Row(STRAIGHT, "F1", "deployment"))
+    return CampaignSpec(rows=tuple(rows), episodes=episodes, seed=seed, shard_sizes=dict(SHARDS), block_size=200)
+
+
+def results(summary):
+    return {k: v for k, v in summary.items() if k != "run"}
+
+
+def test_scenario_i_does_not_depend_on_sharding():
+    whole = campaign_scenarios(3, 0, 25, 10, sample_scenarios.__defaults__[0])
+    parts = [campaign_scenarios(3, lo, min(lo + 7, 25), 10, sample_scenarios.__defaults__[0])
+             for lo in range(0, 25, 7)]
+    for name in ("rover", "target", "boulders"):
+        np.testing.assert_array_equal(getattr(whole, name), np.concatenate([getattr(p, name) for p in parts]))
+    block1 = sample_scenarios(np.random.default_rng([3, 1]), 10)
+    np.testing.assert_array_equal(whole.rover[10:20], block1.rover)
+
+
+def test_chord_factor():
+    assert chord_factor(2.0, 0.5) == pytest.approx(1.0026226, abs=1e-6)
+    assert chord_factor(2.65, 0.5) < chord_factor(2.0, 0.5)
+    assert chord_factor(2.0, 1e-6) == pytest.approx(1.0)
+    flags = faster_than_oracle(np.array([10.0, 9.99, 9.9]), np.array([10.0, 10.0, 10.0]), chord_factor(2.0, 0.5))
+    assert flags.tolist() == [False, False, True]
+
+
+def test_spec_rejects_bad_input():
+    with pytest.raises(ValueError, match="divisor"):
+        CampaignSpec(rows=(Row(STRAIGHT, "F0", "off"),), episodes=10, seed=0, shard_sizes={"F0": 7})
+    with pytest.raises(ValueError, match="duplicate"):
+        CampaignSpec(rows=(Row(STRAIGHT, "F0", "off"),) * 2, episodes=10, seed=0)
+    with pytest.raises(ValueError, match="fidelity"):
+        CampaignSpec(rows=(Row(STRAIGHT, "F9", "off"),), episodes=10, seed=0)
+    with pytest.raises(ValueError, match="episodes"):
+        CampaignSpec(rows=(Row(STRAIGHT, "F0", "off"),), episodes=0, seed=0)
+
+
+def test_worst_episodes_order():
+    arrays = {"event": np.array([3, 4, 1, 3, 2]), "min_segment_clearance_m": np.array([0.5, 2.0, 0.9, 0.1, 1.0])}
+    assert worst_episodes(arrays, 5) == [2, 4, 1, 3, 0]
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    return out, run_campaign(small_spec(), out, workers=1, progress=False, plots=True, worst=3)
+
+
+def test_campaign_figures_are_consistent(serial_run):
+    out, summary = serial_run
+    assert summary["marsnav_version"]
+    assert summary["campaign"]["seed"] == 7
+    off, on, f1 = summary["rows"]
+    for row in summary["rows"]:
+        assert sum(row["counts"].values()) == row["episodes"] == 300
+        assert row["faster_than_oracle"] == 0
+        assert row["time_over_oracle"]["min"] >= 1 / chord_factor(2.0, 0.5) - 1e-9
+        lo, hi = row["success_wilson95"]
+        assert lo <= row["success_rate"] <= hi
+    # The filter turns a straight line that hits boulders into one that never does.
+    assert off["counts"]["collision"] > 30
+    assert on["counts"]["collision"] == 0 and f1["counts"]["collision"] == 0
+    assert on["min_clearance_m"]["min"] >= 1.0 - 1e-9
+    assert on["collision_cp95_upper"] == pytest.approx(1 - 0.05 ** (1 / 300))
+    assert f1["filter_config"]["guarded_radius_m"] > 2.5
+    assert "deployment" in f1["label"] and "assignment" in on["label"]
+    assert summary["oracle"]["counts"]["unreachable"] == 0
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert results(on_disk) == json.loads(json.dumps(results(summary)))
+    for name in ("table.md", "outcomes.png", "time_ratio.png", "clearance.png", "worst_episodes.png"):
+        assert (out / name).stat().st_size > 0
+
+
+def test_episodes_match_a_direct_rollout(serial_run):
+    """The campaign's numbers are the rollout's numbers on the campaign's scenarios."""
+    from marsnav.controllers import StraightLinePolicy
+    from marsnav.env.rollout import rollout_f0
+
+    _, summary = serial_run
+    scenarios = campaign_scenarios(7, 0, 300, 200, small_spec().config)
+    direct = rollout_f0(StraightLinePolicy(), scenarios)
+    assert summary["rows"][0]["counts"] == direct.counts()
+
+
+def test_markdown_table_has_every_row(serial_run):
+    _, summary = serial_run
+    table = markdown_table(summary)
+    lines = [line for line in table.splitlines() if line.startswith("| F") or line.startswith("| –")]
+    assert len(lines) == len(summary["rows"]) + 1
+    assert "oracle" in lines[-1]
+    assert f"{summary['rows'][0]['counts']['collision']:,}" in lines[0]
+
+
+def test_local_processes_give_identical_results(serial_run, tmp_path):
+    _, serial = serial_run
+    parallel = run_campaign(small_spec(), tmp_path, workers=2, progress=False, plots=False)
+    assert results(parallel) == results(serial)
+
+
+def test_resume_after_interruption_gives_identical_results(serial_run, tmp_path):
+    _, serial = serial_run
+    seen = []
+
+    def interrupt(shard):
+        seen.append(shard)
+        if len(seen) == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(small_spec(), tmp_path, workers=1, progress=False, plots=False, on_shard=interrupt)
+    assert len(list((tmp_path / "shards").glob("*.npz"))) == 4
+    with pytest.raises(ValueError, match="--resume"):
+        run_campaign(small_spec(), tmp_path, workers=1, progress=False, plots=False)
+    resumed = run_campaign(small_spec(), tmp_path, resume=True, workers=1, progress=False, plots=False)
+    assert resumed["run"]["shards_run"] == len(small_spec().shards()) - 4
+    assert results(resumed) == results(serial)
+
+
+def test_resume_refuses_another_campaign(tmp_path):
+    run_campaign(small_spec(episodes=100), tmp_path, workers=1, progress=False, plots=False)
+    with pytest.raises(ValueError, match="different campaign"):
+        run_campaign(small_spec(episodes=100, seed=8), tmp_path, resume=True, workers=1, progress=False)
+
+
+def test_ray_local_mode_gives_identical_results(tmp_path):
+    ray = pytest.importorskip("ray")
+    spec = small_spec(episodes=200, rows=(Row(STRAIGHT, "F0", "assignment"),))
+    serial = run_campaign(spec, tmp_path / "serial", workers=1, progress=False, plots=False)
+    try:
+        on_ray = run_campaign(spec, tmp_path / "ray", workers=1, use_ray=True, ray_address="local",
+                              progress=False, plots=False)
+    finally:
+        ray.shutdown()
+    assert not ray.is_initialized()
+    assert results(on_ray) == results(serial)
+    assert on_ray["run"]["backend"] == "ray local"
+
+
+def test_cli_writes_summary_table_and_plots(tmp_path, capsys):
+    from marsnav.cli import main
+
+    out = tmp_path / "cli"
+    code = main(["verify", "--policies", "straight_line", "random", "--fidelity", "F0", "--filter", "off",
+                 "--episodes", "120", "--shard-size", "40", "--seed", "3", "--out", str(out),
+                 "--workers", "1", "--no-progress", "--worst", "2"])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["key"] for r in summary["rows"]] == ["F0-straight_line-off", "F0-random-off"]
+    assert summary["campaign"]["shard_sizes"]["F0"] == 40
+    assert (out / "table.md").read_text().startswith("| fidelity")
+    assert "oracle" in capsys.readouterr().out
+    assert main(["verify", "--policies", "nonsense", "--out", str(tmp_path / "x")]) == 1
+
+
+def test_cli_rejects_a_missing_model(tmp_path, capsys):
+    from marsnav.cli import main
+
+    code = main(["verify", "--policies", "ppo_cbf", "--models-dir", str(tmp_path), "--out", str(tmp_path / "o")])
+    assert code == 1
+    assert "ppo_cbf.npz do not exist" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_f0_straight_line_with_filter_at_scale(tmp_path):
+    spec = CampaignSpec(rows=(Row(STRAIGHT, "F0", "assignment"),), episodes=100_000, seed=1)
+    summary = run_campaign(spec, tmp_path, workers=2, progress=False, plots=False)
+    row = summary["rows"][0]
+    assert row["counts"]["collision"] == 0
+    assert row["collision_cp95_upper"] <= 3.0e-5
+    assert row["faster_than_oracle"] == 0
+    assert int(np.sum(row["counts"]["reached_target"])) > 0.99 * 100_000
+    assert Event.REACHED_TARGET.label in row["counts"]
+
+
+def test_f2_rows_run_and_report_contacts(tmp_path):
+    pytest.importorskip("mujoco")
+    spec = CampaignSpec(rows=(Row(STRAIGHT, "F2", "off"),), episodes=2, seed=0,
+                        shard_sizes={"F0": 100, "F1": 100, "F2": 1}, block_size=200)
+    summary = run_campaign(spec, tmp_path, workers=1, progress=False, plots=False)
+    row = summary["rows"][0]
+    assert sum(row["counts"].values()) == 2
+    assert "contacts" in row["extra_totals"]
+    assert not any("wall_time" in name for name in row["extra_totals"])  # timing is not a result
+    assert "ep. with contact" in markdown_table(summary)
