@@ -11,10 +11,23 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from marsnav.controllers import HeadingController, StraightLinePolicy, rollout_f1
-from marsnav.deploy.core import (MotionCore, ObstacleDetector, Watchdog, build_filter, policy_from_spec,
-                                 quaternion_from_yaw, yaw_from_quaternion)
-from marsnav.deploy.params import (MOTION_COMMAND_DEFAULTS, SIM_DEFAULTS, graph_parameters, to_ros_args,
-                                   validate_motion_command, validate_sim)
+from marsnav.deploy.core import (
+    MotionCore,
+    ObstacleDetector,
+    Watchdog,
+    build_filter,
+    policy_from_spec,
+    quaternion_from_yaw,
+    yaw_from_quaternion,
+)
+from marsnav.deploy.params import (
+    MOTION_COMMAND_DEFAULTS,
+    SIM_DEFAULTS,
+    graph_parameters,
+    to_ros_args,
+    validate_motion_command,
+    validate_sim,
+)
 from marsnav.deploy.simcore import EpisodeJudge, KinematicRover, PoseFaults
 from marsnav.env import ScenarioBatch, nearest_obstacle, sample_scenario
 from marsnav.env.rules import Event
@@ -100,6 +113,21 @@ def test_missing_policy_file_names_the_path(tmp_path) -> None:
         policy_from_spec(str(missing))
 
 
+def test_deployed_policy_is_never_unpickled(tmp_path) -> None:
+    archive = tmp_path / "ppo.zip"
+    archive.write_bytes(b"PK\x03\x04 not even opened")
+    with pytest.raises(ValueError, match=r"only exported \.npz policies.*marsnav export"):
+        policy_from_spec(str(archive))
+
+
+def test_corrupt_policy_file_names_the_file(tmp_path) -> None:
+    corrupt = tmp_path / "ppo.npz"
+    corrupt.write_bytes(b"garbage")
+    corrupt.with_suffix(".json").write_text("{}")
+    with pytest.raises(ValueError, match=str(tmp_path / "ppo.")):  # names the file at fault
+        policy_from_spec(str(corrupt))
+
+
 def valid_motion(**changes):
     params = dict(MOTION_COMMAND_DEFAULTS, policy="straight_line", target=[20.0, 20.0])
     params.update(changes)
@@ -163,7 +191,7 @@ def test_kinematic_backend_is_f1() -> None:
             command = c.step(0.0, x, y, yaw, float(np.float32(reading.distance_m)), reading.direction)
             rover.apply(command.linear_m_s, command.angular_rad_s)
             rover.advance(1.0)
-            event = judge.judge(*rover.pose()[:2], rover.contacts())
+            event = judge.judge(*rover.pose()[:2])
         assert event == Event(int(expected.event[0])) and judge.cycles == int(expected.steps[0])
         np.testing.assert_allclose(rover.pose()[:2], expected.trajectories[0][-1], atol=1e-9)
 
@@ -178,9 +206,12 @@ def test_pose_faults_drop_a_fraction_and_delay() -> None:
     assert got[:2] == [None, None] and got[2][0] == 0.0 and got[4][0] == 2.0
 
 
-def test_judge_counts_contacts_as_collision() -> None:
+def test_judge_applies_the_env_rules_with_the_f1_time_limit() -> None:
     scenario = sample_scenario(np.random.default_rng(0))
-    judge = EpisodeJudge(scenario)
-    far = scenario.rover
-    assert judge.judge(*far, ()) == Event.NONE
-    assert judge.judge(*far, ("touch",)) == Event.COLLISION
+    judge = EpisodeJudge(scenario, max_cycles=3)
+    assert judge.judge(*scenario.rover) == Event.NONE
+    assert judge.judge(*(scenario.boulders[0] + [1.5, 0.0])) == Event.COLLISION
+    assert judge.judge(*scenario.target) == Event.REACHED_TARGET
+    assert judge.judge(*scenario.rover) == Event.TIMEOUT
+    assert judge.judge(-1.0, 5.0) == Event.OUT_OF_BOUNDS
+    assert judge.min_clearance_m == pytest.approx(0.5)

@@ -286,14 +286,11 @@ def test_deployment_path_imports_no_torch_in_the_policy_modules() -> None:
 def test_npz_loads_with_torch_unavailable(trained: dict[str, Path]) -> None:
     """Load and run the exported policy in a fresh interpreter where ``import torch`` fails."""
     block = "import sys; sys.modules['torch'] = None; sys.modules['stable_baselines3'] = None\n"
-    probe = subprocess.run([sys.executable, "-c", block + "import marsnav"], capture_output=True, text=True)
-    if probe.returncode != 0:
-        pytest.skip("`import marsnav` itself needs torch (marsnav.env imports SB3's VecEnv eagerly); "
-                    "the policy modules are checked by the AST test above")
     code = block + (
         "from marsnav.policy import load_policy\n"
         f"p = load_policy({str(trained['npz'])!r})\n"
         "print(p.act([3.0, 4.0, 20.0, 20.0, 5.0, 1.0, 0.0]).tolist())\n"
+        "assert p.metadata['filter'] is None\n"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
@@ -328,3 +325,16 @@ def test_bench_train_prints_one_json_line(capsys: pytest.CaptureFixture[str]) ->
     assert result["benchmark"] == "train" and result["filter"] == "deployment"
     assert result["timesteps_per_run"] == 4 * 128
     assert result["ratio"] == pytest.approx(result["batched_env_steps_per_s"] / result["dummy_vec_env_steps_per_s"])
+
+
+def test_ship_copies_a_run_into_models_with_its_evaluation(trained: dict[str, Path], tmp_path: Path) -> None:
+    from marsnav.policy.ship import ship
+
+    summary = ship(trained["run"], "tiny", tmp_path, episodes=20, seed=5)
+    for suffix in (".zip", ".npz", ".json", ".train.json", ".eval.json", ".curve.png"):
+        assert (tmp_path / f"tiny{suffix}").is_file(), suffix
+    assert list(summary["evaluations"]) == ["F0_filter_off"]  # trained without a filter
+    entry = json.loads((tmp_path / "tiny.eval.json").read_text())["evaluations"]["F0_filter_off"]
+    assert entry["episodes"] == 20 and entry["command"].startswith("marsnav evaluate --policy")
+    assert load_policy(tmp_path / "tiny.npz").metadata["weights_sha256"] == \
+        load_policy(trained["npz"]).metadata["weights_sha256"]

@@ -15,8 +15,12 @@ from pathlib import Path
 
 import pytest
 
-from marsnav.deploy.params import (MOTION_COMMAND_DEFAULTS, NODE_EXECUTABLES, OBSTACLE_DETECTOR_DEFAULTS,
-                                   SIM_DEFAULTS)
+from marsnav.deploy.params import (
+    MOTION_COMMAND_DEFAULTS,
+    NODE_EXECUTABLES,
+    OBSTACLE_DETECTOR_DEFAULTS,
+    SIM_DEFAULTS,
+)
 
 PKG = Path(__file__).resolve().parents[1] / "ros_nodes"
 

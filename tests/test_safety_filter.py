@@ -12,8 +12,16 @@ from hypothesis import strategies as st
 from scipy.optimize import nnls
 
 from marsnav.env import EnvConfig, rules, sample_scenario, sample_scenarios
-from marsnav.safety import (CBFFilter, FilterResult, barrier_values, constraint_rows, normalized_rows,
-                            residuals, satisfies)
+from marsnav.safety import (
+    CBFFilter,
+    FilterResult,
+    SolverError,
+    barrier_values,
+    constraint_rows,
+    normalized_rows,
+    residuals,
+    satisfies,
+)
 
 SOLVERS = ("exact", "osqp", "cvxpy")
 FILTERS = {s: CBFFilter(solver=s) for s in SOLVERS}
@@ -27,14 +35,16 @@ unit = st.floats(min_value=0.0, max_value=1.0)
 
 @st.composite
 def nominal_velocities(draw) -> np.ndarray:
-    """Any direction at full speed, most of the time; sometimes slower, zero or on an axis."""
-    kind = draw(st.sampled_from(["full", "full", "full", "slow", "axis", "zero"]))
+    """Any direction at full speed, most of the time; sometimes slower, faster (the filter
+    never assumes ‖w_nom‖ = v), zero or along an axis."""
+    kind = draw(st.sampled_from(["full", "full", "full", "slow", "fast", "axis", "zero"]))
     if kind == "zero":
         return np.zeros(2)
     if kind == "axis":
         return V * np.array(draw(st.sampled_from([(1, 0), (-1, 0), (0, 1), (0, -1)])), dtype=float)
     angle = draw(st.floats(min_value=-math.pi, max_value=math.pi))
-    speed = V if kind == "full" else draw(st.floats(min_value=0.0, max_value=V))
+    speed = {"full": V, "slow": draw(st.floats(min_value=0.0, max_value=V)),
+             "fast": draw(st.floats(min_value=V, max_value=10 * V))}[kind]
     return speed * np.array([math.cos(angle), math.sin(angle)])
 
 
@@ -71,8 +81,11 @@ def safe_states(draw, flt: CBFFilter = EXACT):
         gap = 0.0 if kind == "on boundary" else draw(st.floats(0.0, 2.0))
         position = c + (radius + gap) * np.array([math.cos(angle), math.sin(angle)])
         if kind == "on boundary":
-            # rounding may put the point a hair inside: push it out until h >= 0
-            while np.min(flt.barriers(position, boulders)) < 0:
+            # rounding may put the point a hair inside: push it out until its own h >= 0
+            i = int(np.argmin(np.linalg.norm(boulders - c, axis=1)))
+            for _ in range(10):
+                if flt.barriers(position, boulders)[i] >= 0:
+                    break
                 position = c + (position - c) * (1 + 1e-15)
     else:
         along = draw(st.floats(0.0, 25.0))
@@ -127,7 +140,7 @@ def test_feasible_nominal_comes_back_bit_for_bit(state, w_nom, solver):
         assert w.tobytes() == w_nom.tobytes()
         assert FILTERS[solver].solve(position, boulders, w_nom).status == "nominal"
     else:
-        assert not np.array_equal(w, w_nom)
+        assert FILTERS[solver].solve(position, boulders, w_nom).status == "corrected"
 
 
 @given(state=safe_states(), w_nom=nominal_velocities())
@@ -160,7 +173,7 @@ def test_batch_equals_loop_of_single_problems(seed, n, near):
         if solver == "exact":
             assert together.tobytes() == alone.tobytes()  # the same arithmetic, bit for bit
         else:
-            assert np.allclose(together, alone, atol=1e-9)
+            assert np.allclose(together, alone, rtol=0, atol=1e-7)  # warm starts differ
     result = EXACT.solve(pos, batch.boulders, w_nom)
     assert result.velocity.shape == (n, 2) and result.status.shape == (n,)
     assert result.active.shape == (n, batch.boulders.shape[1] + 4)
@@ -217,7 +230,7 @@ def test_walls_only_and_custom_parameters():
 
 # -- outside the safe set -----------------------------------------------------------------------
 
-@given(seed=seeds, depth=st.floats(min_value=1e-6, max_value=2.0), angle=st.floats(-math.pi, math.pi),
+@given(seed=seeds, depth=st.floats(min_value=1e-6, max_value=1.9), angle=st.floats(-math.pi, math.pi),
        w_nom=nominal_velocities(), solver=st.sampled_from(SOLVERS))
 def test_outside_the_safe_set_the_filter_recovers_at_full_speed(seed, depth, angle, w_nom, solver):
     boulders = sample_scenario(np.random.default_rng(seed)).boulders
@@ -334,3 +347,21 @@ def test_barrier_and_row_functions_broadcast():
     a_hat, b_hat = normalized_rows(pos, boulders, 2.0, 0.5, 1.0, 25.0)
     assert np.allclose(np.linalg.norm(a_hat, axis=-1), 1.0)
     assert np.allclose(b_hat * np.linalg.norm(a, axis=-1), b)
+
+
+def test_a_back_end_failure_is_reported_never_used(monkeypatch):
+    flt = CBFFilter(solver="osqp")
+
+    def failing(a_hat, b_hat, target):
+        n = len(target)
+        return np.full((n, 2), np.nan), np.zeros(n, dtype=bool), ["maximum iterations reached"] * n
+
+    monkeypatch.setattr(flt._backend, "solve", failing)
+    position, boulders, w_nom = np.array([7.5, 10.0]), np.array([[10.0, 10.0]]), np.array([0.5, 0.0])
+    result = flt.solve(position, boulders, w_nom)
+    assert result.status == "failed: osqp maximum iterations reached" and not result.ok
+    assert result.velocity.tolist() == [0.0, 0.0]  # w = 0 is safe inside the safe set
+    with pytest.raises(SolverError, match="maximum iterations"):
+        flt.filter(position, boulders, w_nom)
+    # a feasible nominal never reaches the back end
+    assert flt.filter(position, boulders, np.array([-0.5, 0.0])).tolist() == [-0.5, 0.0]

@@ -173,3 +173,42 @@ def test_plugin_parameter_errors_name_the_parameter():
     drive = world.models["rover_blue"].plugin("DiffDrive")
     with pytest.raises(SdfError, match=r"<plugin name='gz::sim::systems::DiffDrive'>/<wheel_radius>: expected a number"):
         drive.number("wheel_radius")
+
+
+# --- properties: composition against an independent rotation library ----------------------------
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+coordinate = st.floats(-10.0, 10.0, allow_nan=False, width=32)
+angle = st.floats(-3.0, 3.0, allow_nan=False, width=32)
+pose6 = st.tuples(coordinate, coordinate, coordinate, angle, angle, angle)
+
+
+def _scipy(pose):
+    x, y, z, roll, pitch, yaw = pose
+    # SDFormat's rpy is extrinsic x, then y, then z: scipy's lower-case "xyz".
+    return Rotation.from_euler("xyz", [roll, pitch, yaw]), np.array([x, y, z])
+
+
+@settings(max_examples=40)
+@given(model_pose=pose6, frame_pose=pose6, link_pose=pose6)
+def test_chained_poses_match_an_independent_composition(model_pose, frame_pose, link_pose):
+    text = f"""<sdf version="1.9"><world name="w"><model name="m">
+      <pose>{' '.join(map(repr, model_pose))}</pose>
+      <link name="base"/>
+      <frame name="f" attached_to="base"><pose>{' '.join(map(repr, frame_pose))}</pose></frame>
+      <link name="l"><pose relative_to="f">{' '.join(map(repr, link_pose))}</pose></link>
+    </model></world></sdf>"""
+    link = parse_world(text).models["m"].links["l"]
+    rotation, translation = Rotation.identity(), np.zeros(3)
+    for pose in (model_pose, frame_pose, link_pose):
+        r, t = _scipy(pose)
+        translation = translation + rotation.apply(t)
+        rotation = rotation * r
+    np.testing.assert_allclose(link.pose.translation, translation, atol=1e-9)
+    np.testing.assert_allclose(link.pose.rotation, rotation.as_matrix(), atol=1e-9)
+    # and the quaternion MuJoCo gets describes the same rotation
+    w, x, y, z = link.pose.quaternion_wxyz()
+    np.testing.assert_allclose(Rotation.from_quat([x, y, z, w]).as_matrix(), rotation.as_matrix(), atol=1e-9)

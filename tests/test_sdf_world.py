@@ -231,3 +231,18 @@ def test_world_command_rejects_a_bad_scenario(tmp_path, capsys):
 def test_read_world_missing_file_names_it(tmp_path):
     with pytest.raises(FileNotFoundError, match="nothere.sdf"):
         read_world(tmp_path / "nothere.sdf")
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+position = st.tuples(st.floats(0, 25, allow_nan=False), st.floats(0, 25, allow_nan=False))
+
+
+@settings(max_examples=30)
+@given(rover=position, target=position, boulders=st.lists(position, min_size=0, max_size=8))
+def test_any_scenario_round_trips_exactly(rover, target, boulders):
+    from marsnav.sdf.world import scenario_from_world
+
+    sc = Scenario(rover, target, np.array(boulders).reshape(-1, 2))
+    assert scenario_from_world(parse_world(world_sdf(sc))) == sc

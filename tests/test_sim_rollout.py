@@ -97,7 +97,7 @@ def test_shipped_world_episode_with_video(tmp_path):
     assert summary["event"] == "reached_target"
     assert summary["contacts"] == 0
     assert summary["filter_interventions"] > 0
-    assert summary["physics_x_real_time"] > 50
+    # Speed is measured by `python -m marsnav.sim.bench`, not asserted here (DESIGN.md §9).
 
 
 @pytest.mark.slow

@@ -22,11 +22,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="colcon workspace to build into or reuse (default: OUT/ros_ws)")
     parser.add_argument("--no-video", action="store_true", help="skip rover.mp4 (faster)")
     parser.add_argument("--timeout", type=float, default=900.0, help="episode timeout in wall seconds")
+    parser.add_argument("--parity", type=int, default=0, metavar="N",
+                        help="instead of one episode: N seeded scenarios at F3 (ROS graph) and F2 "
+                        "(in-process physics), compared; writes OUT/parity.json")
+    parser.add_argument("--seed", type=int, default=0, help="scenario seed for --parity")
 
 
 def run(args: argparse.Namespace) -> int:
     from marsnav.deploy.orchestrator import run_deployment
 
+    if args.parity:
+        from marsnav.deploy.parity import f3_vs_f2
+
+        summary = f3_vs_f2(args.out, n=args.parity, seed=args.seed, policy=args.policy,
+                           filter_mode=args.filter_mode, workspace=args.workspace)
+        print(json.dumps({k: v for k, v in summary.items() if k != "rows"}))
+        return 0 if summary["same_events"] and summary["f3_contacts"] == 0 else 1
     summary = run_deployment(args.world, args.policy, args.out, video=not args.no_video,
                              backend=args.backend, filter_mode=args.filter_mode,
                              workspace=args.workspace, timeout_s=args.timeout)

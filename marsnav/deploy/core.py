@@ -185,7 +185,8 @@ class Watchdog:
 
 
 def policy_from_spec(spec: str) -> tuple[Policy, dict[str, Any]]:
-    """``straight_line`` (the classical baseline) or a path to an exported policy file."""
+    """``straight_line`` (the classical baseline) or the path of an exported ``.npz`` policy
+    (weights loaded without pickle, SHA-256 checked against its metadata)."""
     if spec == "straight_line":
         from marsnav.controllers.nominal import StraightLinePolicy
 
@@ -193,11 +194,15 @@ def policy_from_spec(spec: str) -> tuple[Policy, dict[str, Any]]:
     from pathlib import Path
 
     path = Path(spec)
+    if path.suffix != ".npz":
+        # DESIGN.md §10: the deployed path never unpickles (an SB3 .zip can run code on load).
+        raise ValueError(f"policy {path}: the deployed rover loads only exported .npz policies; "
+                         "convert it with `marsnav export`")
     if not path.is_file():
         raise FileNotFoundError(f"policy model file not found: {path}")
-    from marsnav.policy import load_policy
+    from marsnav.policy.loading import load_npz
 
-    policy = load_policy(path)
+    policy = load_npz(path)
     return policy, dict(getattr(policy, "metadata", {}) or {})
 
 

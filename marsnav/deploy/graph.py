@@ -93,6 +93,7 @@ class NodeProcess:
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / f"{executable}.log"
         self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in wait()
+        self.signalled = False
         self.process = subprocess.Popen(["bash", "-c", command], env=dict(env), stdout=self._log,
                                         stderr=subprocess.STDOUT, start_new_session=True)
 
@@ -106,6 +107,7 @@ class NodeProcess:
     def signal(self, signum: int = signal.SIGINT) -> None:
         if self.running():
             self.process.send_signal(signum)
+            self.signalled = True
 
     def wait(self, timeout_s: float) -> int | None:
         """Exit status, or ``None`` if still running after ``timeout_s``."""
@@ -117,8 +119,10 @@ class NodeProcess:
         return code
 
     def stop(self, timeout_s: float = 10.0) -> int:
-        """SIGINT, then SIGKILL if it does not exit in time (only this process, by its pid)."""
-        self.signal(signal.SIGINT)
+        """SIGINT (once: a second one could land while the interpreter is finalising), then
+        SIGKILL if it does not exit in time (only this process, by its pid)."""
+        if not self.signalled:
+            self.signal(signal.SIGINT)
         code = self.wait(timeout_s)
         if code is None:
             self.process.kill()
@@ -127,7 +131,8 @@ class NodeProcess:
         return code
 
     def output(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text(errors="replace")
 
 

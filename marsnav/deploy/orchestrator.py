@@ -19,8 +19,20 @@ from typing import Any
 from marsnav.deploy.graph import Graph, build_workspace, domain_id_for
 from marsnav.deploy.params import graph_parameters
 
-DEFAULT_WORLD = Path(__file__).resolve().parents[2] / "sdf" / "mars_world.sdf"
-DEFAULT_POLICY = Path(__file__).resolve().parents[2] / "models" / "ppo_cbf.npz"
+ROOT = Path(__file__).resolve().parents[2]
+
+
+DEFAULT_WORLD = ROOT / "sdf" / "mars_world.sdf"
+DEFAULT_POLICY = ROOT / "models" / "ppo_cbf.npz"
+
+
+def _display(path: Path) -> str:
+    """Repository-relative when inside the repository (a summary that reads the same anywhere)."""
+    resolved = path.resolve()
+    try:
+        return resolved.relative_to(ROOT).as_posix()
+    except ValueError:
+        return str(resolved)
 
 
 def _sha256(path: Path) -> str:
@@ -114,9 +126,9 @@ def run_deployment(world: str | os.PathLike[str] | None = None, policy: str | os
         "missing_commands": result["missing_commands"],
         "backend": backend,
         "fidelity": "F3 (ROS 2 graph, 3 processes over DDS, sim " + ("MuJoCo F2" if backend == "physics" else "F1 kinematics") + ")",
-        "world": str(world.resolve()),
+        "world": _display(world),
         "world_sha256": _sha256(world),
-        "policy": str(policy_path.resolve()) if policy_path.is_file() else str(policy),
+        "policy": _display(policy_path) if policy_path.is_file() else str(policy),
         "policy_sha256": _sha256(policy_path) if policy_path.is_file() else None,
         "filter": filter_info,
         "scenario": result["scenario"],

@@ -157,10 +157,11 @@ def graph_parameters(world_file: str, policy: str, log_path: str, *, result_path
               "filter": filter_mode, "use_sim_time": use_sim_time}
     if not world_file and scenario_json:
         import json
+        from pathlib import Path
 
         from marsnav.env.scenario import Scenario
 
-        scenario = Scenario.from_dict(json.loads(open(scenario_json).read()))
+        scenario = Scenario.from_dict(json.loads(Path(scenario_json).read_text()))
         detector["obstacles"] = [float(v) for v in scenario.boulders.reshape(-1)]
         motion["target"] = [float(v) for v in scenario.target]
     # The sim is the clock: it never follows /clock itself.

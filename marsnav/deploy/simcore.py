@@ -90,8 +90,7 @@ def physics_rover(world_path: str | Path) -> RoverBackend:
 
 @dataclass
 class EpisodeJudge:
-    """The outcome of each 1 Hz sample: the env's rules on the reference point, and any physical
-    contact between rover and boulder counts as a collision."""
+    """The outcome of each 1 Hz sample: the env's rules on the reference point."""
 
     scenario: Scenario
     config: EnvConfig = field(default_factory=EnvConfig)
@@ -99,16 +98,15 @@ class EpisodeJudge:
     cycles: int = 0
     min_clearance_m: float = math.inf
 
-    def judge(self, x: float, y: float, contacts: Sequence[object]) -> Event:
-        """Classify the sample after one more cycle; ``contacts`` are every physical
-        rover–boulder touch so far (any is a collision)."""
+    def judge(self, x: float, y: float) -> Event:
+        """Classify the sample after one more cycle (the rule of F1 and F2: the reference point
+        against the clearance, the map and the target; physical contacts are counted by the
+        backend, as F2 counts them, and do not end the episode)."""
         self.cycles += 1
         position = np.array([x, y])
         clearance = float(rules.nearest_obstacle(position, self.scenario.boulders,
                                                  self.config.boulder_radius_m)[0])
         self.min_clearance_m = min(self.min_clearance_m, clearance)
-        if len(contacts):
-            return Event.COLLISION
         config = self.config.replace(max_steps=self.max_cycles)
         return Event(int(rules.classify(position, self.scenario.target, self.scenario.boulders,
                                         np.asarray(self.cycles), config)))

@@ -13,10 +13,10 @@ from numpy.typing import NDArray
 
 from marsnav.env import rules
 from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
+from marsnav.env.interfaces import VelocityFilter
 from marsnav.env.rollout import EpisodeBatch, Policy, rollout_f0
 from marsnav.env.rules import Event
 from marsnav.env.scenario import ScenarioBatch, sample_scenarios
-from marsnav.env.interfaces import VelocityFilter
 
 EVAL_SEED = 20_250_777
 """Seed of the held-out scenarios the training callback evaluates on. Training draws its

@@ -30,9 +30,9 @@ import numpy as np
 
 from marsnav.env.config import EnvConfig, RewardConfig
 from marsnav.env.scenario import ScenarioBatch
+from marsnav.policy.evaluation import EVAL_SEED, eval_scenarios, evaluate_f0
 from marsnav.policy.loading import METADATA_FORMAT
 from marsnav.policy.loading import ZIP_METADATA_MEMBER as METADATA_MEMBER
-from marsnav.policy.evaluation import EVAL_SEED, eval_scenarios, evaluate_f0
 from marsnav.policy.preprocessing import affine_scaling, scaling_metadata
 
 FILTER_CHOICES = ("deployment", "assignment", "none")
@@ -84,6 +84,10 @@ class TrainSettings:
     policy that drives into the guarded disk and lets the filter slide it along the boundary pays
     for every such step, and is slowed by the filter as well."""
 
+    turn_penalty: float = 0.0
+    """Per turning cycle the deployed rover would need between consecutive moves (heading change
+    > 1°: ``ceil(Δθ / 10°)`` cycles), see :mod:`marsnav.policy.turn_penalty`. Deployment turns in
+    place, so a wobbling direction costs real time there though none in the assignment's env."""
     reward_scale: float = 0.1
     """Multiplies every weight above before the env sees them (the ratios are the design; this is
     the units). It keeps returns of order 1–5 instead of 10–60: actor and critic share one
@@ -346,8 +350,13 @@ def train(settings: TrainSettings, env_config: EnvConfig | None = None) -> Path:
 
     # The batched env (every rover stepped at once in numpy) with the filter in the loop;
     # VecMonitor adds the episode returns and lengths SB3 logs as rollout/ep_*.
-    env = VecMonitor(MarsRoverVecEnv(settings.n_envs, seed=settings.seed, safety_filter=safety_filter,
-                                     reward=settings.reward, config=env_config))
+    env = MarsRoverVecEnv(settings.n_envs, seed=settings.seed, safety_filter=safety_filter,
+                          reward=settings.reward, config=env_config)
+    if settings.turn_penalty:
+        from marsnav.policy.turn_penalty import TurnPenalty
+
+        env = TurnPenalty(env, settings.reward_scale * settings.turn_penalty)
+    env = VecMonitor(env)
     model = build_model(settings, env, env_config)
     # CSV always (progress.csv); TensorBoard events in tb/ when tensorboard is installed.
     outputs = [make_output_format("csv", str(run_dir))]
@@ -414,6 +423,7 @@ def plot_training_curve(run_dir: str | Path, out: str | Path) -> Path:
         steps = [float(r["timesteps"]) for r in evals]
         ax2.plot(steps, [float(r["success_rate"]) for r in evals], "o-", label="success rate")
         ax2.plot(steps, [float(r["collision_rate"]) for r in evals], "s-", label="collision rate")
+        ax2.plot(steps, [float(r["timeout_rate"]) for r in evals], "x-", label="timeout rate")
         ax2.plot(steps, [float(r["intervention_rate"]) for r in evals], "^-",
                  label="filter interventions / step")
         ax2.legend(fontsize=8)

@@ -34,6 +34,7 @@ WALL_NAMES: tuple[str, ...] = ("x_min", "x_max", "y_min", "y_max")
 # barrier equally well, so the normal falls back to +x (the same convention as nearest_obstacle)
 # and the length is floored to keep every number finite.
 _MIN_OFFSET_M = 1e-12
+_WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
 
 def _as_problem(position: ArrayLike, boulders: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -88,8 +89,7 @@ def wall_constraints(position: ArrayLike, map_size_m: float, wall_margin_m: floa
                      dt_s: float) -> tuple[FloatArray, FloatArray]:
     """Rows of the exact wall CBF condition: ``a`` shape ``(..., 4, 2)`` (s), ``b`` ``(..., 4)`` (m)."""
     h = wall_barrier(position, map_size_m, wall_margin_m)
-    normals = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-    a = np.broadcast_to(dt_s * normals, h.shape + (2,)).copy()
+    a = np.broadcast_to(dt_s * _WALL_NORMALS, h.shape + (2,)).copy()
     return a, -gamma * h
 
 
@@ -119,9 +119,11 @@ def normalized_rows(position: ArrayLike, boulders: ArrayLike, guarded_radius_m: 
     a_hat[..., 0] = np.where(degenerate, 1.0, a_hat[..., 0])
     a_hat[..., 1] = np.where(degenerate, 0.0, a_hat[..., 1])
     b_hat = (-gamma * h) / ((2.0 * dt_s) * norm)
-    a_w, b_w = wall_constraints(position, map_size_m, wall_margin_m, gamma, dt_s)
-    return (np.concatenate([a_hat, a_w / dt_s], axis=-2),
-            np.concatenate([b_hat, b_w / dt_s], axis=-1))
+    # Wall rows divided by their norm Δt: exactly the unit normals and (−γh)/Δt.
+    h_w = wall_barrier(position, map_size_m, wall_margin_m)
+    a_w = np.broadcast_to(_WALL_NORMALS, h_w.shape + (2,))
+    return (np.concatenate([a_hat, a_w], axis=-2),
+            np.concatenate([b_hat, (-gamma * h_w) / dt_s], axis=-1))
 
 
 def satisfies(a: ArrayLike, b: ArrayLike, w: ArrayLike) -> NDArray[np.bool_]:

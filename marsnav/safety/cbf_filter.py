@@ -19,8 +19,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from marsnav.safety import barriers, exact
-from marsnav.safety.result import (STATUS_CORRECTED, STATUS_FAILED, STATUS_NOMINAL, STATUS_RECOVERY,
-                                   FilterResult, SolverError)
+from marsnav.safety.result import (
+    STATUS_CORRECTED,
+    STATUS_FAILED,
+    STATUS_NOMINAL,
+    STATUS_RECOVERY,
+    FilterResult,
+    SolverError,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -165,10 +171,14 @@ class CBFFilter:
         violated barriers as fast as the rover can: ``w_r = v·g``, ``g`` the unit sum of their
         unit gradients (for one violated barrier, straight away from the boulder or wall at full
         speed — the steepest ascent of ``h`` at ``‖w‖ ≤ v``), minimally corrected by the QP so
-        that every barrier that still holds keeps its CBF condition. This is the limit of a
-        slack penalty going to infinity for the violated rows: the rover's own wish ``w_nom``
-        then no longer matters. The result is finite, ``‖w*‖ ≤ v``, and flagged
-        ``outside_safe_set`` with status ``recovery``.
+        that every barrier that still holds keeps its CBF condition. For one violated barrier
+        (the only case the placement rules and the deployment margin produce) this is the limit
+        of a slack with a penalty going to infinity, at ``‖w‖ ≤ v``: restoring ``h`` outranks
+        the policy's wish ``w_nom``, which no longer matters. For several at once the unit sum
+        of their gradients is a simple choice that raises each of them while their normals are
+        less than 90° apart; if they cancel exactly, the most violated row's normal is used.
+        The result is finite, ``‖w*‖ ≤ v`` and flagged ``outside_safe_set``, status
+        ``recovery`` (all three solvers share this rule and differ only in the QP).
         """
         position, boulders, w_nom, single = _validate(position, boulders, w_nom)
         w, status, h, active = self._solve_batch(position, boulders, w_nom)
@@ -186,7 +196,8 @@ class CBFFilter:
                 and isinstance(w_nom, np.ndarray)):
             return None
         if (position.shape != (2,) or w_nom.shape != (2,) or boulders.ndim != 2
-                or boulders.shape[1:] != (2,)):
+                or boulders.shape[1:] != (2,) or position.dtype != np.float64
+                or w_nom.dtype != np.float64 or boulders.dtype != np.float64):
             return None
         px, py = position.tolist()
         wx, wy = w_nom.tolist()

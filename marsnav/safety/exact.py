@@ -21,6 +21,7 @@ Two implementations of one algorithm:
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -35,6 +36,11 @@ the projection and intersection formulas is ~1e-16)."""
 PARALLEL_TOL = 1e-12
 """Two lines whose unit normals have a cross product below this have no usable vertex."""
 _BIND_TOL = 1e-9
+
+
+@functools.lru_cache(maxsize=64)
+def _pairs(k: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    return np.triu_indices(k, 1)
 
 
 def solve_qp(a_hat: FloatArray, b_hat: FloatArray, target: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
@@ -77,7 +83,7 @@ def solve_qp(a_hat: FloatArray, b_hat: FloatArray, target: FloatArray) -> tuple[
     proj_ok = (a0 * a0 + a1 * a1) > 0.5
 
     # Vertices: each pair of lines, by Cramer's rule.
-    i, j = np.triu_indices(k, 1)
+    i, j = _pairs(k)
     det = a0[:, i] * a1[:, j] - a1[:, i] * a0[:, j]
     vert_ok = np.abs(det) > PARALLEL_TOL
     safe_det = np.where(vert_ok, det, 1.0)

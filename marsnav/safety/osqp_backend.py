@@ -17,7 +17,7 @@ FloatArray = NDArray[np.float64]
 
 # Tight tolerances plus solution polishing: the filter's answer is compared with the exact
 # solver's at 1e-6, and polishing recovers the active set's exact solution.
-_SETTINGS = dict(verbose=False, eps_abs=1e-10, eps_rel=1e-10, eps_prim_inf=1e-9, eps_dual_inf=1e-9,
+_SETTINGS = dict(verbose=False, eps_abs=1e-9, eps_rel=1e-9, eps_prim_inf=1e-9, eps_dual_inf=1e-9,
                  polishing=True, polish_refine_iter=5, max_iter=20000, warm_starting=True)
 
 
@@ -51,11 +51,22 @@ class OSQPBackend:
         statuses = []
         solver = self._workspace(m)
         for r in range(n):
+            if np.all(a_hat[r] @ target[r] >= b_hat[r]):
+                # The target is feasible (a recovery velocity no other row objects to): it is
+                # the minimiser, and OSQP would only polish an empty active set.
+                w[r], ok[r] = target[r], True
+                statuses.append("solved")
+                continue
             # Column-major data of the dense (m, 2) pattern.
             solver.update(q=-target[r], l=b_hat[r], Ax=np.ascontiguousarray(a_hat[r].T).ravel())
             x0, y0 = self._last[m]
             solver.warm_start(x=x0, y=y0)
             result = solver.solve(raise_error=False)
+            if result.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+                # A warm start from a very different problem can stall ADMM: retry once cold,
+                # and check that status too.
+                solver.warm_start(x=np.zeros(2), y=np.zeros(m))
+                result = solver.solve(raise_error=False)
             status = result.info.status
             if result.info.status_val == osqp.SolverStatus.OSQP_SOLVED and np.all(np.isfinite(result.x)):
                 w[r] = result.x

@@ -38,11 +38,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from marsnav.controllers import StraightLinePolicy
+    from marsnav.env.scenario import ScenarioBatch
     from marsnav.safety import deployment_filter
     from marsnav.sdf.world import SHIPPED_WORLD, read_scenario
     from marsnav.sim import load_world
     from marsnav.sim.rollout import rollout_f2
-    from marsnav.env.scenario import ScenarioBatch
 
     seconds = float(args.seconds)
     sim = load_world(SHIPPED_WORLD)

@@ -16,7 +16,7 @@ from marsnav.env import rules
 from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
 from marsnav.env.rules import Event
 from marsnav.sim.loop import Cycle, control_cycle, default_controller
-from marsnav.sim.mjcf import PhysicsOptions
+from marsnav.sim.mjcf import DEFAULT_PHYSICS, PhysicsOptions
 from marsnav.sim.simulation import load_world
 
 LOG_NAME = "rover_log.txt"
@@ -43,7 +43,7 @@ def run_episode(world_path: str | os.PathLike[str], policy: Any, out_dir: str | 
                 safety_filter: Any = None, controller: Any = None, config: EnvConfig = DEFAULT_CONFIG,
                 max_cycles: int | None = None, video: bool = True, frames_per_cycle: int = 2,
                 fps: float = 10.0, size: tuple[int, int] = (640, 480), plots: bool = True,
-                options: PhysicsOptions = PhysicsOptions()) -> dict[str, Any]:
+                options: PhysicsOptions = DEFAULT_PHYSICS) -> dict[str, Any]:
     """Run the world's scenario to its end in the physics and write the deliverables.
 
     Args:

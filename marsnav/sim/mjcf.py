@@ -51,8 +51,10 @@ class PhysicsOptions:
     Gazebo sets the joint velocity outright, which this approaches (the implicit integrator keeps
     it stable). A softer servo (20) turns 0.5° less over 90° and drives 2 cm less over 10 s."""
     wheel_max_torque_n_m: float = 20.0
-    """Torque limit of each wheel servo (N·m): 50 N at the tyre, three times what Mars gravity
-    lets the tyres transmit, so it never limits driving but keeps a stalled wheel finite."""
+    """Torque limit of each wheel servo (N·m): 50 N at the tyre, ten times the ≈ 5 N of friction
+    a wheel's share of the rover's weight allows under Mars gravity, so it never limits driving
+    (the tyre slips first, as under Gazebo's unlimited velocity command) but keeps a stalled
+    wheel's torque finite."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.timestep_s) and 0 < self.timestep_s <= 0.01):
@@ -62,6 +64,9 @@ class PhysicsOptions:
                              f"got {self.integrator!r}")
         if self.wheel_kv <= 0 or self.wheel_max_torque_n_m <= 0:
             raise ValueError("PhysicsOptions.wheel_kv and wheel_max_torque_n_m must be > 0")
+
+
+DEFAULT_PHYSICS = PhysicsOptions()
 
 
 @dataclass
@@ -202,7 +207,7 @@ def _body(model: Model, name: str, parent_pose: Transform, children: dict[str, l
     out.append(f"{indent}</body>")
 
 
-def build_mjcf(world: World, options: PhysicsOptions = PhysicsOptions(),
+def build_mjcf(world: World, options: PhysicsOptions = DEFAULT_PHYSICS,
                wheel_joints: dict[str, tuple[str, ...]] | None = None,
                offscreen_size: tuple[int, int] = (1280, 960)) -> BuiltModel:
     """The MJCF of ``world``.

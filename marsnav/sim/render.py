@@ -30,8 +30,7 @@ class MapCamera:
     """
 
     def __init__(self, model, width: int, height: int, world=None) -> None:  # noqa: ANN001
-        from marsnav.sim import _gl  # noqa: F401
-        import mujoco
+        import mujoco  # the GL backend was chosen by marsnav.sim._gl on package import
 
         self._mujoco = mujoco
         self.size = (width, height)

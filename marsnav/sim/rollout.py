@@ -18,11 +18,11 @@ from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario, ScenarioBatch
 from marsnav.sdf.world import world_sdf
 from marsnav.sim.loop import control_cycle, default_controller
-from marsnav.sim.mjcf import PhysicsOptions
+from marsnav.sim.mjcf import DEFAULT_PHYSICS, PhysicsOptions
 from marsnav.sim.simulation import Simulation, load_world_text
 
 
-def simulate_scenario(scenario: Scenario, options: PhysicsOptions = PhysicsOptions(),
+def simulate_scenario(scenario: Scenario, options: PhysicsOptions = DEFAULT_PHYSICS,
                       config: EnvConfig = DEFAULT_CONFIG) -> Simulation:
     """The simulation of ``scenario``'s world, built from its SDF text in memory."""
     return load_world_text(world_sdf(scenario, config=config), "<scenario world>", options)
@@ -37,7 +37,7 @@ def _default_max_cycles() -> int:
 def rollout_f2(policy: Any, scenarios: ScenarioBatch, safety_filter: Any = None, controller: Any = None,
                config: EnvConfig = DEFAULT_CONFIG, max_cycles: int | None = None,
                record_trajectories: bool = False,
-               options: PhysicsOptions = PhysicsOptions()) -> EpisodeBatch:
+               options: PhysicsOptions = DEFAULT_PHYSICS) -> EpisodeBatch:
     """Run one closed-loop episode per scenario in the physics.
 
     Each 1 Hz cycle: :func:`marsnav.sim.loop.control_cycle` (pose → observe → policy → filter →

@@ -8,7 +8,22 @@
 Every physics step does what a Gazebo step does for this world: DiffDrive's wheel speeds (from
 the previous step's ``PostUpdate``) drive the wheel servos, MuJoCo integrates, then DiffDrive
 limits the held command into new wheel speeds and PosePublisher publishes when its period is
-due. Rover–boulder contacts are checked every step.
+due. Rover–boulder contacts are checked every step while a boulder is within reach.
+
+Tuning (:class:`~marsnav.sim.mjcf.PhysicsOptions`, DiffDrive limits in
+:mod:`marsnav.sdf.rover_spec`), measured on the shipped world (``tests/test_sim.py``):
+
+* 0.5 m/s for 10 s covers 4.89 m (−2.2 %: the 0.5 s start ramp at 1 m/s² costs 0.125 m, which
+  the braking ramp returns: 5.00 m once stopped); lateral drift < 1 cm, yaw < 0.05°.
+* 10°/s for 9 s turns 88.0° (−2.0°). Why not 90: each 0.2 m wide tyre touches the ground at
+  both rims, 0.5 m and 0.7 m from the turn centre, and under MuJoCo's soft (velocity-
+  proportional) friction their scrub balances at an effective track of ``(0.5² + 0.7²)/0.6 =
+  1.233 m`` instead of DiffDrive's 1.2 m, so the rover turns ≈ 2.7 % slower than commanded —
+  the same physics a wide tyre shows in Gazebo. The heading controller closes the loop on the
+  measured yaw, so the error never accumulates.
+* Speed: the bare MuJoCo loop runs ≈ 120–150× real time on one core at the 2 ms step; the
+  emulation ≈ 95× (driving or turning) and a whole closed-loop episode ≈ 60–90×, near
+  boulders where contacts are checked every step included (``python -m marsnav.sim.bench``).
 """
 
 from __future__ import annotations
@@ -18,9 +33,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from marsnav.sim import _gl  # noqa: F401  (before mujoco: picks the GL backend)
-
-import mujoco  # noqa: E402
+import mujoco  # marsnav/sim/__init__.py has already chosen the GL backend (marsnav.sim._gl)
 import numpy as np
 from numpy.typing import NDArray
 
@@ -28,7 +41,7 @@ from marsnav.sdf.frames import Transform
 from marsnav.sdf.reader import Model, SdfError, World, parse_world, read_world
 from marsnav.sdf.world import BOULDER_PREFIX, scenario_from_world
 from marsnav.sim.diff_drive import DiffDrive, DiffDriveParams
-from marsnav.sim.mjcf import BuiltModel, PhysicsOptions, build_mjcf
+from marsnav.sim.mjcf import DEFAULT_PHYSICS, BuiltModel, PhysicsOptions, build_mjcf
 from marsnav.sim.pose_publisher import PosePublisher, PosePublisherParams, PoseSample
 
 TRAIL_PERIOD_S = 0.1
@@ -91,7 +104,7 @@ class Simulation:
         options: physics choices (timestep, friction, wheel servo).
     """
 
-    def __init__(self, world: World, options: PhysicsOptions = PhysicsOptions()) -> None:
+    def __init__(self, world: World, options: PhysicsOptions = DEFAULT_PHYSICS) -> None:
         self.world = world
         self.options = options
         self.rover = self._driven_model(world)
@@ -155,8 +168,8 @@ class Simulation:
                 # model or link name for reporting
                 self._geom_owner[gid] = geom.split("/")[1] if role == 1 else model_name
         self.boulder_names = sorted(n for n in self.world.models if n.startswith(BOULDER_PREFIX))
-        # Bounding circles (from MuJoCo's bounding spheres, so conservative): contacts are only
-        # checked while the rover's circle comes within PROXIMITY_MARGIN_M of a boulder's.
+        # Plan-view bounding circles (rover around its reference point, boulders around their
+        # centres): contacts are only checked while these come within PROXIMITY_MARGIN_M.
         origin = self.model_transform().translation
         rover = np.flatnonzero(self._role == 1)
         boulders = np.flatnonzero(self._role == 2)
@@ -313,11 +326,11 @@ class Simulation:
         return scenario_from_world(self.world)
 
 
-def load_world(path: str | os.PathLike[str], options: PhysicsOptions = PhysicsOptions()) -> Simulation:
+def load_world(path: str | os.PathLike[str], options: PhysicsOptions = DEFAULT_PHYSICS) -> Simulation:
     """Read an SDF world file and build its simulation."""
     return Simulation(read_world(Path(path)), options)
 
 
-def load_world_text(text: str, source: str = "<world>", options: PhysicsOptions = PhysicsOptions()) -> Simulation:
+def load_world_text(text: str, source: str = "<world>", options: PhysicsOptions = DEFAULT_PHYSICS) -> Simulation:
     """Build the simulation of SDF text held in memory (``source`` names it in errors)."""
     return Simulation(parse_world(text, source), options)

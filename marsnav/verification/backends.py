@@ -71,7 +71,11 @@ def run_ray(jobs: list[Job], address: str | None, workers: int) -> Iterator[tupl
         if address in (None, "local"):
             ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
         else:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+            try:
+                ray.init(address=address, include_dashboard=False, log_to_driver=False)
+            except ConnectionError as error:
+                raise ValueError(f"cannot reach a Ray cluster at {address!r} ({error}); start one "
+                                 "with `ray start --head`, or use --ray local") from error
         started = True
     try:
         remote = ray.remote(num_cpus=1)(_call)

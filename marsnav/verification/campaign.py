@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import resource
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -21,6 +22,15 @@ SUMMARY = "summary.json"
 TABLE = "table.md"
 
 
+def _cpu_seconds() -> float:
+    """User + system CPU time of this process and its finished children (local workers; Ray
+    workers are not children and are not counted). On a shared machine this, not the wall
+    time, says what a campaign costs."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def filter_description(row: Row) -> tuple[dict[str, Any] | None, str]:
     """The row's filter configuration (for the JSON) and its human label."""
     if row.filter_kind == FILTER_OFF:
@@ -30,6 +40,22 @@ def filter_description(row: Row) -> tuple[dict[str, Any] | None, str]:
     radius = float(safety_filter.guarded_radius_m)
     info["guarded_radius_m"] = radius
     return info, f"{row.policy.name} + CBF ({row.filter_kind}, R = {radius:.2f} m)"
+
+
+def filter_radii(spec: CampaignSpec) -> tuple[float, ...]:
+    """Guarded radii of the campaign's filters: each gets its own oracle (the fastest any rover
+    that keeps that filter's clearance can be)."""
+    radii = set()
+    for row in spec.rows:
+        info, _ = filter_description(row)
+        if info is not None:
+            radii.add(float(info["guarded_radius_m"]))
+    return tuple(sorted(radii))
+
+
+def campaign_shards(spec: CampaignSpec) -> list[Shard]:
+    """Every shard of the campaign, including the oracles at the filters' radii."""
+    return spec.shards(filter_radii(spec))
 
 
 def load_row(out_dir: Path, shards: list[Shard]) -> Arrays:
@@ -46,13 +72,22 @@ def load_row(out_dir: Path, shards: list[Shard]) -> Arrays:
 
 def summarise(spec: CampaignSpec, out_dir: Path) -> dict[str, Any]:
     """The campaign's figures from its shard files (pure function of the files)."""
-    shards = spec.shards()
-    oracle = load_row(out_dir, [s for s in shards if s.row is None])["oracle_length_m"]
+    shards = campaign_shards(spec)
+
+    def oracle_at(radius: float | None) -> np.ndarray:
+        if radius is not None and radius == spec.oracle_radius:
+            radius = None
+        picked = [s for s in shards if s.row is None and s.oracle_radius_m == radius]
+        return load_row(out_dir, picked)["oracle_length_m"]
+
+    oracle = oracle_at(None)
     rows = []
     for row in spec.rows:
         info, label = filter_description(row)
         arrays = load_row(out_dir, [s for s in shards if s.row == row])
-        rows.append(row_summary(row, arrays, oracle, spec, info, label))
+        radius = None if info is None else float(info["guarded_radius_m"])
+        filter_oracle = None if radius is None else oracle_at(radius)
+        rows.append(row_summary(row, arrays, oracle, spec, info, label, filter_oracle, radius))
     return {
         "marsnav_version": marsnav.__version__,
         "campaign": spec.to_dict(),
@@ -90,9 +125,11 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
     for row in spec.rows:
         filter_description(row)
     store.prepare(out, spec, resume)
-    todo = [s for s in spec.shards() if store.read_shard(out, s) is None]
+    all_shards = campaign_shards(spec)
+    todo = [s for s in all_shards if store.read_shard(out, s) is None]
     jobs: list[Job] = [(s, spec.seed, spec.block_size, spec.config, spec.oracle_radius) for s in todo]
     started = time.perf_counter()
+    cpu_started = _cpu_seconds()
     bar = None
     if progress:
         from tqdm import tqdm
@@ -112,9 +149,10 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
         if bar is not None:
             bar.close()
     elapsed = time.perf_counter() - started
+    cpu = _cpu_seconds() - cpu_started
     summary = summarise(spec, out)
-    summary["run"] = {"wall_time_s": elapsed, "shards_run": len(todo),
-                      "shards_total": len(spec.shards()), "resumed": resume,
+    summary["run"] = {"wall_time_s": elapsed, "cpu_time_s": cpu, "shards_run": len(todo),
+                      "shards_total": len(all_shards), "resumed": resume,
                       "backend": ("ray " + (ray_address or "local")) if use_ray else f"local x{workers}"}
     (out / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     from marsnav.verification.report import markdown_table

@@ -47,37 +47,52 @@ def plot_outcomes(summary: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def plot_time_ratio(rows: list[tuple[str, np.ndarray]], path: Path) -> None:
-    """Histogram of time / oracle time over the successful episodes of each row."""
+def _panels(rows: list[tuple[str, str, np.ndarray]]):
+    """One subplot per fidelity (rows are ``(fidelity, label, values)``)."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    finite = [r[np.isfinite(r)] for _, r in rows]
+    fidelities = list(dict.fromkeys(f for f, _, _ in rows))
+    fig, axes = plt.subplots(1, len(fidelities), figsize=(6.5 * len(fidelities), 4.5), squeeze=False)
+    return plt, fig, dict(zip(fidelities, axes[0]))
+
+
+def plot_time_ratio(rows: list[tuple[str, str, np.ndarray]], path: Path) -> None:
+    """Histogram of time / oracle time over the successful episodes, one panel per fidelity."""
+    plt, fig, axes = _panels(rows)
+    finite = [r[np.isfinite(r)] for _, _, r in rows]
     top = max([np.percentile(r, 99.5) for r in finite if r.size] + [1.1])
     bins = np.linspace(min([r.min() for r in finite if r.size] + [1.0]), top, 80)
-    for (label, _), ratio in zip(rows, finite):
+    for (fidelity, label, _), ratio in zip(rows, finite):
         if ratio.size:
-            ax.hist(np.clip(ratio, bins[0], bins[-1]), bins=bins, histtype="step", density=True, label=label)
-    ax.axvline(1.0, color="k", lw=0.8)
-    ax.set_xlabel("time to target / oracle time (successful episodes)")
-    ax.set_ylabel("density")
-    ax.legend(fontsize=7)
+            axes[fidelity].hist(np.clip(ratio, bins[0], bins[-1]), bins=bins, histtype="step",
+                                density=True, label=label)
+    for fidelity, ax in axes.items():
+        ax.axvline(1.0, color="k", lw=0.8)
+        ax.set_yscale("log")
+        ax.set_title(fidelity)
+        ax.set_xlabel("time to target / oracle time (successful episodes)")
+        ax.set_ylabel("density")
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def plot_clearance(rows: list[tuple[str, np.ndarray]], clearance_rule_m: float, path: Path) -> None:
-    """Histogram of each episode's smallest clearance to a boulder edge along the segments."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    allv = np.concatenate([v for _, v in rows])
+def plot_clearance(rows: list[tuple[str, str, np.ndarray]], clearance_rule_m: float, path: Path) -> None:
+    """Histogram of each episode's smallest clearance to a boulder edge along the segments,
+    one panel per fidelity."""
+    plt, fig, axes = _panels(rows)
+    allv = np.concatenate([v for _, _, v in rows])
     bins = np.linspace(max(float(np.min(allv)), -1.0), float(np.percentile(allv, 99.5)), 80)
-    for label, values in rows:
-        ax.hist(np.clip(values, bins[0], bins[-1]), bins=bins, histtype="step", density=True, label=label)
-    ax.axvline(clearance_rule_m, color="tab:red", lw=1, ls="--", label="required clearance")
-    ax.set_xlabel("min clearance to a boulder edge along the path (m)")
-    ax.set_ylabel("density")
-    ax.legend(fontsize=7)
+    for fidelity, label, values in rows:
+        axes[fidelity].hist(np.clip(values, bins[0], bins[-1]), bins=bins, histtype="step",
+                            density=True, label=label)
+    for fidelity, ax in axes.items():
+        ax.axvline(clearance_rule_m, color="tab:red", lw=1, ls="--", label="required clearance")
+        ax.set_yscale("log")
+        ax.set_title(fidelity)
+        ax.set_xlabel("min clearance to a boulder edge along the path (m)")
+        ax.set_ylabel("density")
+        ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -115,8 +130,10 @@ def worst_trajectories(spec: CampaignSpec, out_dir: Path, count: int) -> list[di
     return found
 
 
-def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path) -> None:
-    """Grid of the worst episodes: boulders, guarded disks, target, trajectory."""
+def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path,
+               filter_radii: dict[str, float] | None = None) -> None:
+    """Grid of the worst episodes: boulders, the rule's 2 m disks (dashed), the filter's guarded
+    disks where they differ (dotted), target, trajectory."""
     plt = _pyplot()
     from matplotlib.patches import Circle, Rectangle
 
@@ -129,9 +146,12 @@ def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path) -> N
     for ax, item in zip(axes.ravel(), found):
         ax.set_axis_on()
         scenario, traj = item["scenario"], item["trajectory"]
+        guarded = (filter_radii or {}).get(item["row"].key)
         for c in scenario.boulders:
             ax.add_patch(Circle(c, config.boulder_radius_m, color="saddlebrown", alpha=0.8))
             ax.add_patch(Circle(c, config.guarded_radius_m, fill=False, ls="--", color="saddlebrown"))
+            if guarded is not None and abs(guarded - config.guarded_radius_m) > 1e-6:
+                ax.add_patch(Circle(c, guarded, fill=False, ls=":", color="tab:purple"))
         h = config.target_half_size_m
         ax.add_patch(Rectangle(scenario.target - h, 2 * h, 2 * h, color="tab:green", alpha=0.4))
         ax.plot(traj[:, 0], traj[:, 1], "-", color="tab:blue", lw=1)
@@ -158,14 +178,16 @@ def write_plots(spec: CampaignSpec, out_dir: Path, summary: dict[str, Any], wors
         arrays = load_row(out_dir, [s for s in shards if s.row == row])
         success = arrays["event"] == int(Event.REACHED_TARGET)
         oracle_time = oracle / spec.config.speed_m_s
-        ratios.append((f"{row.fidelity} {entry['label']}", (arrays["time_s"] / oracle_time)[success]))
-        clearances.append((f"{row.fidelity} {entry['label']}", arrays["min_segment_clearance_m"]))
+        ratios.append((row.fidelity, entry["label"], (arrays["time_s"] / oracle_time)[success]))
+        clearances.append((row.fidelity, entry["label"], arrays["min_segment_clearance_m"]))
     paths = [out_dir / "outcomes.png", out_dir / "time_ratio.png", out_dir / "clearance.png"]
     plot_outcomes(summary, paths[0])
     plot_time_ratio(ratios, paths[1])
     plot_clearance(clearances, spec.config.clearance_m, paths[2])
     if worst > 0:
         paths.append(out_dir / "worst_episodes.png")
-        plot_worst(worst_trajectories(spec, out_dir, worst), spec, paths[-1])
+        radii = {r["key"]: r["filter_config"]["guarded_radius_m"] for r in summary["rows"]
+                 if r.get("filter_config")}
+        plot_worst(worst_trajectories(spec, out_dir, worst), spec, paths[-1], radii)
     return paths
 

@@ -23,13 +23,15 @@ def markdown_table(summary: dict[str, Any]) -> str:
     Columns: fidelity, policy and filter (with its guarded radius), episodes, success rate with
     its Wilson 95% interval, collisions and the Clopper–Pearson 95% upper bound on the collision
     probability, out-of-map and timeout counts, time relative to the oracle (mean / p50 / p95,
-    successful episodes), smallest clearance to a boulder edge at the 1 Hz samples and along the
+    successful episodes; the oracle avoids the env's 2 m disks), mean time relative to the oracle
+    around the row's own filter disks (the fastest possible while keeping that clearance), smallest clearance to a boulder edge at the 1 Hz samples and along the
     segments (m), and filter interventions per episode.
     """
     header = ("| fidelity | policy + filter | episodes | success % (Wilson 95%) | collisions | "
               "P(collision) ≤ (CP 95%) | out of map | timeout | time / oracle mean · p50 · p95 | "
+              "time / filter-radius oracle mean | "
               "min clearance sample · segment (m) | interventions / ep |")
-    rule = "|" + "|".join(["---"] * 11) + "|"
+    rule = "|" + "|".join(["---"] * 12) + "|"
     lines = [header, rule]
     for row in summary["rows"]:
         counts, ratio = row["counts"], row["time_over_oracle"]
@@ -43,6 +45,7 @@ def markdown_table(summary: dict[str, Any]) -> str:
             f"{_pct(row['success_rate'])} ({_pct(low)}–{_pct(high)}) | {collisions} | "
             f"{_bound(row['collision_cp95_upper'])} | {counts['out_of_bounds']:,} | {counts['timeout']:,} | "
             f"{_num(ratio['mean'])} · {_num(ratio['p50'])} · {_num(ratio['p95'])} | "
+            f"{_num(row.get('time_over_filter_oracle', {}).get('mean'))} | "
             f"{_num(row['min_clearance_m']['min'])} · {_num(row['min_segment_clearance_m']['min'])} | "
             f"{row['interventions_per_episode']:.2f} |")
     oracle = summary.get("oracle")
@@ -50,7 +53,7 @@ def markdown_table(summary: dict[str, Any]) -> str:
         t = oracle["time_to_target_s"]
         lines.append(
             f"| – | {oracle['label']} | {oracle['episodes']:,} | {_pct(oracle['success_rate'])} | 0 | – | – | "
-            f"{oracle['counts']['unreachable']:,} unreachable | 1 (mean time {_num(t['mean'], 1)} s) | – | – |")
+            f"{oracle['counts']['unreachable']:,} unreachable | 1 (mean time {_num(t['mean'], 1)} s) | – | – | – |")
     campaign = summary["campaign"]
     lines.append("")
     lines.append(f"Seed {campaign['seed']}, {campaign['episodes']:,} scenarios per row, marsnav "

@@ -135,7 +135,8 @@ def run_shard(shard: Shard, seed: int, block_size: int, config: EnvConfig, oracl
     """Run one shard: the oracle's lengths, or one row's episodes. Pure and deterministic."""
     scenarios = campaign_scenarios(seed, shard.lo, shard.hi, block_size, config)
     if shard.row is None:
-        length = oracle_lengths(scenarios.rover, scenarios.target, scenarios.boulders, oracle_radius_m,
+        radius = oracle_radius_m if shard.oracle_radius_m is None else shard.oracle_radius_m
+        length = oracle_lengths(scenarios.rover, scenarios.target, scenarios.boulders, radius,
                                 config.target_half_size_m, config.map_size_m)
         return {"oracle_length_m": length}
     row: Row = shard.row

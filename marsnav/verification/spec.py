@@ -86,15 +86,23 @@ def filter_kind_for(policy: PolicySpec, fidelity: str) -> str:
 
 @dataclass(frozen=True)
 class Shard:
-    """Episodes ``[lo, hi)`` of one row (or of the oracle when ``row`` is None)."""
+    """Episodes ``[lo, hi)`` of one row, or the oracle's lengths when ``row`` is None."""
 
     row: Row | None
     lo: int
     hi: int
+    oracle_radius_m: float | None = None
+    """For an oracle shard at a radius other than the campaign's main one (a filter's guarded
+    radius); None for rows and for the main oracle."""
 
     @property
     def key(self) -> str:
-        name = "oracle" if self.row is None else self.row.key
+        if self.row is not None:
+            name = self.row.key
+        elif self.oracle_radius_m is None:
+            name = "oracle"
+        else:
+            name = f"oracle_R{self.oracle_radius_m:.6f}"
         return f"{name}__{self.lo:09d}-{self.hi:09d}"
 
     @property
@@ -138,10 +146,13 @@ class CampaignSpec:
     def oracle_radius(self) -> float:
         return self.config.guarded_radius_m if self.oracle_radius_m is None else self.oracle_radius_m
 
-    def shards(self) -> list[Shard]:
-        """Every task of the campaign: oracle blocks first, then each row's shards in order."""
-        out = [Shard(None, lo, min(lo + self.block_size, self.episodes))
-               for lo in range(0, self.episodes, self.block_size)]
+    def shards(self, filter_radii: tuple[float, ...] = ()) -> list[Shard]:
+        """Every task of the campaign: oracle blocks first (the main radius, then each filter
+        radius in ``filter_radii`` that differs from it), then each row's shards in order."""
+        blocks = range(0, self.episodes, self.block_size)
+        out = [Shard(None, lo, min(lo + self.block_size, self.episodes)) for lo in blocks]
+        for radius in sorted(set(filter_radii) - {self.oracle_radius}):
+            out += [Shard(None, lo, min(lo + self.block_size, self.episodes), radius) for lo in blocks]
         for row in self.rows:
             size = self.shard_sizes[row.fidelity]
             out += [Shard(row, lo, min(lo + size, self.episodes)) for lo in range(0, self.episodes, size)]

@@ -79,7 +79,8 @@ def prepare(out_dir: Path, spec: CampaignSpec, resume: bool) -> None:
             differ = sorted(k for k in set(existing) | set(wanted) if existing.get(k) != wanted.get(k))
             raise ValueError(f"{out_dir} holds a different campaign (differs in {differ}); use "
                              "another --out, or the same options to resume it")
-        if not resume:
+        started = any((out_dir / SHARD_DIR).glob("*.npz"))
+        if not resume and started:
             raise ValueError(f"{out_dir} already holds this campaign; pass --resume to continue it "
                              "(finished shards are kept) or choose another --out")
         return

@@ -49,8 +49,15 @@ def _percentiles(values: NDArray[np.float64], qs: tuple[float, ...]) -> dict[str
 
 
 def row_summary(row: Row, arrays: Arrays, oracle_length_m: NDArray[np.float64], spec: CampaignSpec,
-                filter_info: dict[str, Any] | None, label: str) -> dict[str, Any]:
-    """All figures of one row from its concatenated per-episode arrays."""
+                filter_info: dict[str, Any] | None, label: str,
+                filter_oracle_length_m: NDArray[np.float64] | None = None,
+                filter_radius_m: float | None = None) -> dict[str, Any]:
+    """All figures of one row from its concatenated per-episode arrays.
+
+    ``oracle_length_m`` is the campaign's common oracle (the env's 2 m rule); for a row with a
+    filter, ``filter_oracle_length_m`` is the oracle around that filter's guarded disks
+    (radius ``filter_radius_m``): the fastest a rover keeping the filter's clearance can be.
+    """
     config = spec.config
     n = int(arrays["event"].shape[0])
     event = arrays["event"]
@@ -65,6 +72,9 @@ def row_summary(row: Row, arrays: Arrays, oracle_length_m: NDArray[np.float64], 
     clearance = arrays["min_clearance_m"].astype(np.float64)
     segment = arrays["min_segment_clearance_m"].astype(np.float64)
     low, high = wilson_interval(k_success, n)
+    # How deep collisions went (m past the clearance rule at the worst sample): separates a real
+    # hit from a touch that rounding put 1e-16 m inside the rule's strict inequality.
+    depth = (config.clearance_m - clearance)[event == int(Event.COLLISION)]
     out: dict[str, Any] = {
         "key": row.key,
         "label": label,
@@ -78,6 +88,9 @@ def row_summary(row: Row, arrays: Arrays, oracle_length_m: NDArray[np.float64], 
         "success_wilson95": [low, high],
         "collision_rate": k_collision / n,
         "collision_cp95_upper": clopper_pearson_upper(k_collision, n),
+        "collision_depth_m": {"max": float(np.max(depth)) if depth.size else None,
+                              "min": float(np.min(depth)) if depth.size else None,
+                              "below_1e-9_m": int(np.sum(depth < 1e-9))},
         "time_to_target_s": ratio_summary(time_s[success]),
         "time_over_oracle": ratio_summary(ratio),
         "min_clearance_m": {"min": float(np.min(clearance)), **_percentiles(clearance, (0.1, 1, 50))},
@@ -88,6 +101,13 @@ def row_summary(row: Row, arrays: Arrays, oracle_length_m: NDArray[np.float64], 
     }
     # Wall-clock extras (F2 reports one per episode) are timing, not results: they differ between
     # identical runs, so they stay in the shard files but out of the summary.
+    if filter_oracle_length_m is not None and filter_radius_m is not None:
+        filter_time = filter_oracle_length_m / config.speed_m_s
+        out["filter_oracle_radius_m"] = filter_radius_m
+        out["time_over_filter_oracle"] = ratio_summary(
+            np.where(success, time_s / np.where(filter_time > 0, filter_time, np.nan), np.nan))
+        out["faster_than_filter_oracle"] = int(np.sum(success & faster_than_oracle(
+            arrays["path_length_m"], filter_oracle_length_m, chord_factor(filter_radius_m, config.step_length_m))))
     extras = {name[6:]: arrays[name] for name in sorted(arrays)
               if name.startswith("extra_") and "wall_time" not in name}
     if extras:

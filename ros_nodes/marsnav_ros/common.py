@@ -47,7 +47,9 @@ def run(name: str, make_node: Callable[[], Node], args: list[str] | None = None,
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    # Ours until the process exits: a second signal during the shutdown must not cut it short.
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, stop)
     node: Node | None = None
     try:
         try:
@@ -73,5 +75,3 @@ def run(name: str, make_node: Callable[[], Node], args: list[str] | None = None,
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)

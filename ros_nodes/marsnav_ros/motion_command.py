@@ -25,7 +25,13 @@ from rclpy.node import Node
 from std_msgs.msg import Float32
 
 from marsnav.controllers.heading import HeadingController
-from marsnav.deploy.core import MotionCore, Watchdog, build_filter, policy_from_spec, yaw_from_quaternion
+from marsnav.deploy.core import (
+    MotionCore,
+    Watchdog,
+    build_filter,
+    policy_from_spec,
+    yaw_from_quaternion,
+)
 from marsnav.deploy.params import MOTION_COMMAND_DEFAULTS, TOPICS, validate_motion_command
 from marsnav.telemetry.log import RoverLogWriter
 from marsnav_ros.common import declare_parameters, run
@@ -50,6 +56,8 @@ class MotionCommandNode(Node):
                                      speed_m_s=params["speed_m_s"], dt_s=self.period_s)
         controller = HeadingController(max_turn_rate_rad_s=math.radians(params["max_turn_rate_deg_s"]),
                                        align_tolerance_rad=math.radians(params["align_tolerance_deg"]),
+                                       # speed 0 is a valid "hold still" setting; the
+                                       # controller's limit must be positive
                                        max_speed_m_s=max(params["speed_m_s"], 1e-9), dt_s=self.period_s)
         self.core = MotionCore(policy, target, controller, safety_filter, speed_m_s=params["speed_m_s"],
                                boulder_radius_m=params["boulder_radius_m"],

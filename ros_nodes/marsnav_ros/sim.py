@@ -125,7 +125,7 @@ class SimNode(Node):
         self.inbox.clear()
         return True
 
-    def loop(self, node: Node, stop: StopRequest) -> None:
+    def loop(self, stop: StopRequest) -> None:
         import rclpy
 
         wall0 = time.monotonic()
@@ -141,6 +141,9 @@ class SimNode(Node):
             self.publish_clock()
             self.publish_pose(pose)
             self.wait_command(stop, 0.25)
+        if not stop and not self.inbox:
+            raise TimeoutError(f"no command from motion_command within {self.p['expected_nodes_timeout_s']} s "
+                               "of the first pose; see its log")
         self.faults.filter(pose, first=True)
         episode_wall0 = time.monotonic()
         event: Event | str = Event.NONE
@@ -159,7 +162,7 @@ class SimNode(Node):
             self.advance()
             pose = self.rover.pose()
             self.trajectory.append([self.time_s, *pose])
-            event = self.judge.judge(pose[0], pose[1], self.rover.contacts())
+            event = self.judge.judge(pose[0], pose[1])
             self.publish_clock()
             out = self.faults.filter(pose)
             if out is not None:
@@ -235,7 +238,7 @@ def _contact_dict(contact: Any) -> dict[str, Any]:
 
 
 def main(args: list[str] | None = None) -> None:
-    sys.exit(run("sim", SimNode, args, loop=lambda node, stop: node.loop(node, stop)))
+    sys.exit(run("sim", SimNode, args, loop=lambda node, stop: node.loop(stop)))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,80 @@
+"""``marsnav report``: the report is built from files, and says what is missing."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from marsnav.deploy.params import TOPICS
+from marsnav.report import build_report, ros_graph_mermaid
+
+
+def test_mermaid_graph_has_every_node_and_topic() -> None:
+    text = ros_graph_mermaid()
+    assert text.startswith("```mermaid") and text.endswith("```")
+    for topic in TOPICS.values():
+        assert topic in text
+    for node in ("sim", "obstacle_detector", "motion_command"):
+        assert node in text
+
+
+def write_inputs(tmp_path, success_rate: float, speedup: float):
+    models, results, deploy = tmp_path / "models", tmp_path / "results", tmp_path / "deploy_run"
+    models.mkdir(parents=True)
+    (models / "ppo_x.npz").write_bytes(b"")
+    (models / "ppo_x.json").write_text(json.dumps({
+        "algorithm": "PPO (stable-baselines3 2.x)",
+        "architecture": {"input_dim": 7, "hidden": [64, 64], "activation": "tanh", "output_dim": 2},
+        "observation": {"names": ["x", "y", "xT", "yT", "d", "dx", "dy"]},
+        "reward": {"progress": 1.0, "collision_penalty": 50.0},
+        "filter": None,
+        "training": {"total_timesteps": 123456, "seed": 7, "settings": {"learning_rate": 0.0003}},
+    }))
+    (models / "ppo_x.eval.json").write_text(json.dumps({"evaluations": {
+        "F0_filter_off": {"episodes": 1000, "success_rate": success_rate, "command": "marsnav evaluate"}}}))
+    (results / "f3").mkdir(parents=True)
+    (results / "f3" / "parity.json").write_text(json.dumps({
+        "episodes": 20, "seed": 0, "policy": "models/ppo_x.npz", "filter": "deployment",
+        "same_events": True, "event_mismatches": [], "f3_events": {"reached_target": 20},
+        "f2_events": {"reached_target": 20}, "f3_contacts": 0, "f2_contacts": 0,
+        "max_cycle_difference": 0, "f3_speedup_vs_real_time": {"median": speedup, "min": 1.0, "max": 99.0}}))
+    deploy.mkdir()
+    for name in ("trajectory.png", "orientation.png", "obstacle_distance.png", "rover.mp4", "rover_log.txt"):
+        (deploy / name).write_bytes(np.random.default_rng(0).bytes(16))
+    (deploy / "summary.json").write_text(json.dumps({
+        "event": "reached_target", "cycles": 61, "sim_time_s": 61.0, "episode_wall_time_s": 1.5,
+        "speedup_vs_real_time": 40.7, "contacts": [], "min_clearance_m": 1.72, "filter_active_cycles": 20,
+        "filter": {"guarded_radius_m": 2.652}, "fidelity": "F3", "world": "sdf/w.sdf",
+        "policy": "models/ppo_x.npz", "video_rendered_during_episode": True}))
+    return models, results, deploy
+
+
+def test_report_numbers_come_from_the_files(tmp_path) -> None:
+    out = tmp_path / "docs" / "REPORT.md"
+    models, results, deploy = write_inputs(tmp_path, success_rate=0.9731, speedup=47.25)
+    text = build_report(out, models, results, deploy).read_text()
+    assert "0.9731" in text and "47.2×" in text and "123456" in text and "MLP 7 → [64, 64] → 2" in text
+    assert "61" in text and "2.652" in text and "```mermaid" in text
+    assert "![trajectory](deploy/trajectory.png)" in text
+    assert (tmp_path / "docs" / "deploy" / "rover.mp4").exists()
+    # Change the files, and the report changes with them.
+    models, results, deploy = write_inputs(tmp_path / "again", success_rate=0.5, speedup=12.0)
+    text = build_report(out, models, results, deploy).read_text()
+    assert "0.9731" not in text and "0.5" in text and "12.0×" in text
+
+
+def test_report_says_what_is_missing(tmp_path) -> None:
+    text = build_report(tmp_path / "docs" / "REPORT.md", tmp_path / "none", tmp_path / "none", None).read_text()
+    assert "No exported policy metadata" in text and "No campaign results" in text and "No deployment yet" in text
+
+
+def test_report_command(tmp_path) -> None:
+    from marsnav.cli import main
+
+    models, results, deploy = write_inputs(tmp_path, success_rate=0.8, speedup=33.0)
+    out = tmp_path / "docs" / "REPORT.md"
+    assert main(["report", "--out", str(out), "--models", str(models), "--results", str(results),
+                 "--deploy", str(deploy)]) == 0
+    assert "33.0×" in out.read_text()
+    assert main(["report", "--out", str(out), "--deploy", str(tmp_path / "nope")]) == 1

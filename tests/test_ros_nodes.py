@@ -1,0 +1,285 @@
+"""The ROS 2 nodes for real: colcon-built into a temporary workspace, started from its install
+space as separate processes, talking over DDS (rclpy, Fast DDS) on a ROS_DOMAIN_ID of this run.
+
+Black-box tests publish and read topics from a test node; episode tests run the three nodes
+with the sim node in lockstep and read the sim's result and motion_command's TXT log.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from geometry_msgs.msg import Pose, Twist  # noqa: E402
+from std_msgs.msg import Float32  # noqa: E402
+
+from marsnav.deploy.core import quaternion_from_yaw  # noqa: E402
+from marsnav.deploy.graph import Graph, NodeProcess, build_workspace, domain_id_for, ros_environment  # noqa: E402
+from marsnav.deploy.orchestrator import DEFAULT_POLICY, DEFAULT_WORLD, run_episode  # noqa: E402
+from marsnav.deploy.params import graph_parameters  # noqa: E402
+from marsnav.env import nearest_obstacle, sample_scenario  # noqa: E402
+from marsnav.telemetry import read_log  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+_domains = itertools.count()
+
+
+def next_domain() -> int:
+    """A fresh ROS_DOMAIN_ID per test (derived from the pid), so tests cannot hear each other."""
+    return (domain_id_for() + next(_domains) * 7) % 100 + 1
+
+
+def deployment_policy() -> str:
+    """The shipped policy when it is there; the classical baseline otherwise."""
+    return str(DEFAULT_POLICY) if DEFAULT_POLICY.is_file() else "straight_line"
+
+
+@pytest.fixture(scope="session")
+def install(tmp_path_factory) -> Path:
+    return build_workspace(tmp_path_factory.mktemp("ros_ws"))
+
+
+class Probe:
+    """A test-side rclpy node on its own context (publishes the pose, records the outputs)."""
+
+    def __init__(self, domain: int) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("probe", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.pose_pub = self.node.create_publisher(Pose, "/model/rover_blue/pose", 10)
+        self.distances: list[float] = []
+        self.directions: list[Pose] = []
+        self.twists: list[tuple[float, float]] = []
+        self.node.create_subscription(Float32, "/distance_of_closest_obstacle",
+                                      lambda m: self.distances.append(m.data), 10)
+        self.node.create_subscription(Pose, "/direction_of_closest_obstacle", self.directions.append, 10)
+        self.node.create_subscription(Twist, "/rover_blue_cmd_vel",
+                                      lambda m: self.twists.append((m.linear.x, m.angular.z)), 10)
+
+    def publish_pose(self, x: float, y: float, yaw: float) -> None:
+        msg = Pose()
+        msg.position.x, msg.position.y = float(x), float(y)
+        msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = quaternion_from_yaw(yaw) \
+            if math.isfinite(yaw) else (0.0, 0.0, math.nan, math.nan)
+        self.pose_pub.publish(msg)
+
+    def spin_until(self, condition, timeout_s: float, every=None, period_s: float = 0.3) -> bool:
+        deadline = time.monotonic() + timeout_s
+        next_call = 0.0
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            if every is not None and time.monotonic() >= next_call:
+                every()
+                next_call = time.monotonic() + period_s
+            self.executor.spin_once(timeout_sec=0.05)
+        return condition()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def start(install: Path, name: str, params: dict, domain: int, log_dir: Path) -> NodeProcess:
+    return NodeProcess(install, name, params, ros_environment(domain), log_dir)
+
+
+def test_obstacle_detector_black_box(install, tmp_path) -> None:
+    domain = next_domain()
+    boulders = np.array([[5.0, 5.0], [15.0, 12.0], [20.0, 3.0]])
+    node = start(install, "obstacle_detector", {"obstacles": boulders.reshape(-1).tolist()}, domain, tmp_path)
+    probe = Probe(domain)
+    try:
+        for x, y in [(8.0, 9.0), (17.0, 4.5)]:
+            probe.distances.clear()
+            probe.directions.clear()
+            assert probe.spin_until(lambda: probe.distances and probe.directions, 30.0,
+                                    every=lambda x=x, y=y: probe.publish_pose(x, y, 0.3)), node.output()
+            d, u = nearest_obstacle(np.array([x, y]), boulders)
+            assert probe.distances[-1] == pytest.approx(float(d), abs=1e-5)  # Float32 on the wire
+            direction = probe.directions[-1]
+            assert (direction.position.x, direction.position.y, direction.position.z) == pytest.approx(
+                (u[0], u[1], 0.0), abs=1e-12)
+            q = direction.orientation
+            yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y ** 2 + q.z ** 2))
+            assert yaw == pytest.approx(math.atan2(u[1], u[0]), abs=1e-9)
+    finally:
+        probe.close()
+        assert node.stop() == 0
+
+
+def motion_params(tmp_path: Path, **changes) -> dict:
+    params = {"policy": "straight_line", "target": [20.0, 20.0], "log_path": str(tmp_path / "log.txt"),
+              "use_sim_time": False}
+    params.update(changes)
+    return params
+
+
+def test_nan_pose_gives_zero_twist_and_an_error(install, tmp_path) -> None:
+    domain = next_domain()
+    detector = start(install, "obstacle_detector", {"obstacles": [3.0, 20.0]}, domain, tmp_path)
+    motion = start(install, "motion_command", motion_params(tmp_path), domain, tmp_path)
+    probe = Probe(domain)
+    try:
+        # A valid pose first: the rover is commanded to turn towards the target (not zero).
+        assert probe.spin_until(lambda: probe.twists, 30.0, every=lambda: probe.publish_pose(5.0, 5.0, 0.0))
+        # At (5, 5) facing +x with the target at (20, 20): turn left at the 10 deg/s limit.
+        assert probe.twists[0] == (0.0, pytest.approx(math.radians(10.0)))
+        probe.twists.clear()
+        probe.publish_pose(math.nan, 5.0, 0.0)
+        assert probe.spin_until(lambda: probe.twists, 5.0)
+        assert probe.twists[0] == (0.0, 0.0)
+        assert all(math.isfinite(v) for t in probe.twists for v in t)
+        assert probe.spin_until(lambda: "non-finite pose" in motion.output(), 5.0), motion.output()
+        assert "[ERROR]" in motion.output()
+    finally:
+        probe.close()
+        motion.stop()
+        detector.stop()
+    assert len(read_log(tmp_path / "log.txt")) == 1  # the NaN cycle is never logged as data
+
+
+def test_missing_model_file_and_bad_parameters_fail_clearly(install, tmp_path) -> None:
+    domain = next_domain()
+    missing = tmp_path / "models" / "missing_policy.npz"
+    cases = {
+        "missing": (motion_params(tmp_path, policy=str(missing)), [f"policy model file not found: {missing}"]),
+        "speed": (motion_params(tmp_path, speed_m_s=-0.5), ["speed_m_s must be >= 0"]),
+        "gamma": (motion_params(tmp_path, gamma=1.5), ["gamma must be in (0, 1]"]),
+    }
+    procs = {k: start(install, "motion_command", p, domain, tmp_path / k) for k, (p, _) in cases.items()}
+    for key, (_, messages) in cases.items():
+        assert procs[key].wait(60) == 2
+        for message in messages:
+            assert message in procs[key].output()
+    with pytest.raises(FileNotFoundError, match=str(missing)):
+        run_episode(tmp_path / "out", world=DEFAULT_WORLD, policy=missing, workspace=install.parent)
+
+
+def scenario_file(tmp_path: Path, seed: int) -> Path:
+    path = tmp_path / f"scenario_{seed}.json"
+    path.write_text(json.dumps(sample_scenario(np.random.default_rng(seed)).to_dict()))
+    return path
+
+
+def test_full_episode_reaches_target_without_contact(install, tmp_path) -> None:
+    result = run_episode(tmp_path, world=DEFAULT_WORLD, policy=deployment_policy(), backend="physics",
+                         workspace=install.parent, domain_id=next_domain())
+    assert result["event"] == "reached_target", result["event"]
+    assert result["contacts"] == [] and result["min_clearance_m"] >= 1.0
+    assert result["missing_commands"] == 0
+    assert set(result["node_exit_codes"].values()) == {0}
+    rows = read_log(result["log_path"])
+    assert len(rows) == result["cycles"] + 1  # every cycle, and the arrival
+    assert all(abs(r.linear_m_s) <= 0.5 and abs(r.angular_rad_s) <= math.radians(10) + 1e-12 for r in rows)
+    assert (rows[-1].linear_m_s, rows[-1].angular_rad_s) == (0.0, 0.0)
+    assert result["commands"][-1][1:3] == [0.0, 0.0]  # the zero Twist of the arrival reached the sim
+    assert result["speedup_vs_real_time"] > 1.0
+
+
+def test_twenty_percent_of_poses_dropped_still_no_contact(install, tmp_path) -> None:
+    result = run_episode(tmp_path, world=DEFAULT_WORLD, policy=deployment_policy(), backend="physics",
+                         workspace=install.parent, domain_id=next_domain(), drop_fraction=0.2,
+                         fault_seed=7)
+    assert result["poses_dropped"] >= 5
+    assert result["contacts"] == [] and result["min_clearance_m"] >= 1.0
+    assert result["event"] == "reached_target"
+
+
+def run_graph_until(install: Path, tmp_path: Path, domain: int, condition, **sim) -> tuple[Graph, dict]:
+    """Start the graph in real-time mode (slow enough to act on mid-episode) on a long drive."""
+    scenario = scenario_file(tmp_path, 0)
+    params = graph_parameters("", "straight_line", str(tmp_path / "rover_log.txt"),
+                              result_path=str(tmp_path / "result.json"), backend="kinematic",
+                              scenario_json=str(scenario), lockstep=False, real_time_factor=8.0,
+                              max_cycles=80, max_missing_commands=4, **sim)
+    return Graph(install, params, tmp_path / "ros_logs", domain_id=domain), params
+
+
+def wait_for_log(path: Path, condition, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists():
+            try:
+                if condition(read_log(path)):
+                    return
+            except ValueError:
+                pass  # a line being written
+        time.sleep(0.05)
+    raise AssertionError(f"log condition not met within {timeout_s} s")
+
+
+def test_obstacle_data_stopped_means_stop_within_two_cycles(install, tmp_path) -> None:
+    graph, _ = run_graph_until(install, tmp_path, next_domain(), None)
+    log = tmp_path / "rover_log.txt"
+    with graph:
+        wait_for_log(log, lambda rows: len(rows) >= 22 and rows[-1].linear_m_s > 0, 90)
+        graph.nodes["obstacle_detector"].signal(signal.SIGTERM)
+        assert graph.nodes["obstacle_detector"].wait(30) == 0
+        graph.wait_sim(120)
+        motion_output = graph.nodes["motion_command"].output()
+    result = json.loads((tmp_path / "result.json").read_text())
+    last = read_log(log)[-1].time_s  # the last cycle with obstacle data
+    assert "stale input: no fresh obstacle distance, obstacle direction" in motion_output
+    after = [c for c in result["commands"] if c[0] >= last + 2]
+    assert after and all(c[1:3] == [0.0, 0.0] for c in after)
+    poses = [tuple(p[1:]) for p in result["trajectory"] if p[0] >= last + 2]
+    assert len(poses) >= 3 and len(set(poses)) == 1, "the rover kept moving"
+    moved = [p for p in result["trajectory"] if last - 3 <= p[0] <= last]
+    assert len({tuple(p[1:3]) for p in moved}) > 1, "the rover was not driving when the data stopped"
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_shutdown_sends_a_zero_twist_that_reaches_the_sim(install, tmp_path, signum) -> None:
+    graph, _ = run_graph_until(install, tmp_path, next_domain(), None)
+    log = tmp_path / "rover_log.txt"
+    with graph:
+        wait_for_log(log, lambda rows: len(rows) >= 22 and rows[-1].linear_m_s > 0, 90)
+        motion = graph.nodes["motion_command"]
+        motion.signal(signum)
+        assert motion.wait(30) == 0, motion.output()
+        graph.wait_sim(120)
+        output = motion.output()
+    result = json.loads((tmp_path / "result.json").read_text())
+    received = result["received"]
+    assert received[-1][1:] == [0.0, 0.0], received[-3:]
+    assert any(r[1] > 0 for r in received[-5:-1]), "the rover was not driving at the signal"
+    assert f"shutting down (signal {int(signum)}): zero Twist sent" in output
+    assert result["event"] == "stalled"  # the controller is gone; the sim ends the episode
+
+
+def test_f3_lockstep_equals_f1_kinematics(install, tmp_path) -> None:
+    """The ROS graph with the F1 backend reproduces rollout_f1 (same filter, same policy)."""
+    from marsnav.controllers import StraightLinePolicy, rollout_f1
+    from marsnav.deploy.core import build_filter
+    from marsnav.env import Scenario, ScenarioBatch
+
+    for seed in (1, 2):
+        path = scenario_file(tmp_path, seed)
+        result = run_episode(tmp_path / str(seed), scenario_json=path, policy="straight_line",
+                             backend="kinematic", workspace=install.parent, domain_id=next_domain())
+        scenario = Scenario.from_dict(json.loads(path.read_text()))
+        f1 = rollout_f1(StraightLinePolicy(), ScenarioBatch.stack([scenario]),
+                        safety_filter=build_filter("deployment", {}), record_trajectories=True)
+        assert result["event"] == ["none", "collision", "out_of_bounds", "reached_target", "timeout"][int(f1.event[0])]
+        assert result["cycles"] == int(f1.steps[0])
+        np.testing.assert_allclose(result["final_pose"][:2], f1.trajectories[0][-1], atol=1e-4)
+        assert result["speedup_vs_real_time"] >= 30.0 or os.environ.get("CI_SLOW_MACHINE")
+        if seed == 1:  # lockstep is deterministic: the same run again, bit for bit
+            again = run_episode(tmp_path / "again", scenario_json=path, policy="straight_line",
+                                backend="kinematic", workspace=install.parent, domain_id=next_domain())
+            assert again["trajectory"] == result["trajectory"] and again["commands"] == result["commands"]
