@@ -215,3 +215,22 @@ def test_judge_applies_the_env_rules_with_the_f1_time_limit() -> None:
     assert judge.judge(*scenario.rover) == Event.TIMEOUT
     assert judge.judge(-1.0, 5.0) == Event.OUT_OF_BOUNDS
     assert judge.min_clearance_m == pytest.approx(0.5)
+
+
+def test_filter_guards_every_known_boulder_not_only_the_nearest():
+    """Between two boulders the filter must see both: the nearest one alone is not the
+    constraint set the campaigns verified."""
+    from marsnav.safety import deployment_filter
+
+    boulders = np.array([[10.0, 10.0], [10.0, 16.0]])  # closer than the placement rule allows
+    position = np.array([10.0, 13.0 - 0.01])           # nearest: the lower one
+    distance, direction = nearest_obstacle(position, boulders)
+    towards_upper = np.array([0.0, 1.0])
+    full = deployment_filter().filter(position, boulders, 0.5 * towards_upper)
+    core = MotionCore(StraightLinePolicy(), (10.0, 24.0), HeadingController(),
+                      deployment_filter(), boulders=boulders)
+    command = core.step(1.0, *position, np.pi / 2, float(distance), tuple(direction))
+    np.testing.assert_allclose([command.record.filtered_vx_m_s, command.record.filtered_vy_m_s], full)
+    blind = MotionCore(StraightLinePolicy(), (10.0, 24.0), HeadingController(), deployment_filter())
+    seen = blind.step(1.0, *position, np.pi / 2, float(distance), tuple(direction))
+    assert seen.record.filtered_vy_m_s > command.record.filtered_vy_m_s  # blind to the upper one

@@ -338,3 +338,34 @@ def test_ship_copies_a_run_into_models_with_its_evaluation(trained: dict[str, Pa
     assert entry["episodes"] == 20 and entry["command"].startswith("marsnav evaluate --policy")
     assert load_policy(tmp_path / "tiny.npz").metadata["weights_sha256"] == \
         load_policy(trained["npz"]).metadata["weights_sha256"]
+
+
+MODELS = Path(__file__).resolve().parents[1] / "models"
+
+
+@pytest.mark.parametrize("name, filtered", [("ppo_cbf", True), ("ppo_nofilter", False)])
+def test_shipped_models_are_consistent(name: str, filtered: bool) -> None:
+    """The committed policies: the .npz is the .zip, trained as documented, evaluated held out."""
+    from stable_baselines3 import PPO
+
+    policy = load_policy(MODELS / f"{name}.npz")
+    obs = random_obs(10_000, seed=11)
+    expected = PPO.load(MODELS / f"{name}.zip", device="cpu").predict(obs, deterministic=True)[0]
+    np.testing.assert_allclose(policy.act(obs), expected, atol=1e-5, rtol=0)
+    train_json = json.loads((MODELS / f"{name}.train.json").read_text())
+    assert policy.metadata["filter"] == train_json["filter"]
+    if filtered:
+        from marsnav.safety import deployment_filter
+
+        assert policy.metadata["filter"] == deployment_filter().to_dict()
+        # `marsnav train` with its defaults retrains this very policy.
+        from marsnav.policy.train import TrainSettings
+
+        assert train_json["settings"] == TrainSettings().to_dict()
+    else:
+        assert policy.metadata["filter"] is None and train_json["settings"]["filter"] == "none"
+    evaluations = json.loads((MODELS / f"{name}.eval.json").read_text())["evaluations"]
+    for entry in evaluations.values():
+        assert entry["episodes"] == 10_000 and entry["seed"] != policy.metadata["training"]["seed"]
+    for png in ("curve.png",):
+        assert (MODELS / f"{name}.{png}").stat().st_size > 10_000

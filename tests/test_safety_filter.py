@@ -72,7 +72,7 @@ def safe_states(draw, flt: CBFFilter = EXACT):
     """(position, boulders): anywhere in the safe set, often right at a guarded circle or a wall."""
     boulders = draw(layouts())
     kind = draw(st.sampled_from(["anywhere", "near boulder", "on boundary", "near wall"]))
-    radius = flt.guarded_radius_m
+    radius = flt.barrier_radius_m  # the stated radius plus the filter's 10 nm numerical margin
     if kind == "anywhere":
         position = np.array([draw(st.floats(0.0, 25.0)), draw(st.floats(0.0, 25.0))])
     elif kind in ("near boulder", "on boundary"):
@@ -89,7 +89,7 @@ def safe_states(draw, flt: CBFFilter = EXACT):
                 position = c + (position - c) * (1 + 1e-15)
     else:
         along = draw(st.floats(0.0, 25.0))
-        depth = draw(st.sampled_from([0.0, 1e-9, draw(st.floats(0.0, 1.5))]))
+        depth = flt.barrier_wall_margin_m + draw(st.sampled_from([0.0, 1e-9, draw(st.floats(0.0, 1.5))]))
         side = draw(st.integers(0, 3))
         position = np.array([[depth, along], [25.0 - depth, along], [along, depth], [along, 25.0 - depth]][side])
     assume(np.all(flt.barriers(position, boulders) >= 0))
@@ -205,10 +205,10 @@ def test_head_on_approach_is_braked_exactly_to_the_cbf_rate():
     position = np.array([7.5, 10.0])  # 2.5 m from the centre, h = 2.25
     w = EXACT.filter(position, boulders, np.array([0.5, 0.0]))
     # 2Δt·pᵀw = −γh ⇒ w_x = γh / (2Δt·2.5) = 0.225
-    assert w == pytest.approx([0.225, 0.0], abs=1e-15)
+    assert w == pytest.approx([0.225, 0.0], abs=1e-8)  # 1e-8: the 10 nm numerical margin
     result = EXACT.solve(position, boulders, np.array([0.5, 0.0]))
     assert result.status == "corrected" and result.active.tolist() == [True, False, False, False, False]
-    assert result.correction_norm == pytest.approx(0.275)
+    assert result.correction_norm == pytest.approx(0.275, abs=1e-8)
     assert result.intervened
 
 
@@ -219,13 +219,28 @@ def test_corner_uses_two_walls():
     assert result.active.tolist() == [False, True, False, True, False]
 
 
+def test_the_numerical_margin_stops_creeping_at_the_boundary():
+    """Held against a constraint, ``h`` halves every step; without a margin it reaches the
+    rounding error of the position after ~50 steps and one rounding reads as a collision (found
+    by a 100,000-episode campaign). The filter's barriers sit 10 nm further out."""
+    boulders = np.array([[10.0, 10.0]])
+    position = np.array([7.0, 10.0])
+    for _ in range(200):
+        position = position + EXACT.filter(position, boulders, np.array([0.5, 0.0]))
+        assert not rules.hits_boulder(position, boulders, CONFIG)
+    assert 10.0 - position[0] - 2.0 == pytest.approx(1e-8, rel=1e-3)
+    for _ in range(200):
+        position = position + EXACT.filter(position, boulders, np.array([0.0, -0.5]))
+    assert position[1] >= 1e-8 * (1 - 1e-3) and not rules.out_of_bounds(position, CONFIG)
+
+
 def test_walls_only_and_custom_parameters():
     flt = CBFFilter(boulder_radius_m=0.5, clearance_m=0.25, gamma=1.0, wall_margin_m=2.0,
                     map_size_m=10.0, dt_s=0.5, speed_m_s=1.0)
     assert flt.guarded_radius_m == 0.75
     w = flt.filter(np.array([3.0, 5.0]), np.zeros((0, 2)), np.array([-4.0, 0.0]))
     assert w == pytest.approx([-2.0, 0.0])  # γ = 1: reach the margin exactly in Δt = 0.5 s
-    assert flt.barriers(np.array([3.0, 5.0]), np.zeros((0, 2))).tolist() == [1.0, 5.0, 3.0, 3.0]
+    assert flt.barriers(np.array([3.0, 5.0]), np.zeros((0, 2))) == pytest.approx([1.0, 5.0, 3.0, 3.0], abs=1e-7)
 
 
 # -- outside the safe set -----------------------------------------------------------------------

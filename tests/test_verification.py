@@ -142,6 +142,9 @@ def test_resume_after_interruption_gives_identical_results(serial_run, tmp_path)
     resumed = run_campaign(small_spec(), tmp_path, resume=True, workers=1, progress=False, plots=False)
     assert resumed["run"]["shards_run"] == resumed["run"]["shards_total"] - 4 == len(campaign_shards(small_spec())) - 4
     assert results(resumed) == results(serial)
+    history = resumed["run"]["invocations"]
+    assert [h["interrupted"] for h in history] == [True, False]
+    assert [h["shards_run"] for h in history] == [4, resumed["run"]["shards_total"] - 4]
 
 
 def test_resume_refuses_another_campaign(tmp_path):

@@ -1,4 +1,4 @@
-"""``marsnav bench NAME``: run one benchmark (module ``marsnav.benchmarks.NAME``)."""
+"""``marsnav bench NAME``: run one benchmark (each module has ``add_arguments`` and ``run``)."""
 
 from __future__ import annotations
 
@@ -6,21 +6,24 @@ import argparse
 import importlib
 import sys
 
+# name -> (module, what it measures)
 BENCHMARKS = {
-    "env": "single env vs DummyVecEnv vs the batched env (steps/s)",
-    "filter": "exact vs OSQP vs CVXPY safety filter (latency, batched throughput)",
-    "train": "PPO on the batched env vs on DummyVecEnv of single envs (steps/s)",
+    "env": ("marsnav.benchmarks.env", "single env vs DummyVecEnv vs the batched env (steps/s)"),
+    "filter": ("marsnav.benchmarks.filter", "exact vs OSQP vs CVXPY safety filter (latency, batched throughput)"),
+    "train": ("marsnav.benchmarks.train", "PPO on the batched env vs on DummyVecEnv of single envs (steps/s)"),
+    "sim": ("marsnav.sim.bench", "F2 MuJoCo physics vs the bare MuJoCo step loop (x real time)"),
 }
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("name", choices=sorted(BENCHMARKS), help="; ".join(f"{k}: {v}" for k, v in BENCHMARKS.items()))
+    parser.add_argument("name", choices=sorted(BENCHMARKS), help="; ".join(f"{k}: {v[1]}" for k, v in BENCHMARKS.items()))
     parser.add_argument("rest", nargs=argparse.REMAINDER, help="arguments of that benchmark")
 
 
 def run(args: argparse.Namespace) -> int:
-    module = importlib.import_module(f"marsnav.benchmarks.{args.name}")
-    bench = argparse.ArgumentParser(prog=f"marsnav bench {args.name}", description=BENCHMARKS[args.name])
+    module_name, description = BENCHMARKS[args.name]
+    module = importlib.import_module(module_name)
+    bench = argparse.ArgumentParser(prog=f"marsnav bench {args.name}", description=description)
     module.add_arguments(bench)
     return int(module.run(bench.parse_args(args.rest)) or 0)
 

@@ -92,15 +92,20 @@ STOP = (0.0, 0.0)
 class MotionCore:
     """One control cycle of ``motion_command`` (DESIGN.md §4).
 
-    The safety filter sees the nearest boulder reconstructed from the obstacle topics
-    (``centre = x + (d + r)·u``): the node knows the world only through its inputs, as the
-    assignment's graph says. Boulders are more than 6.8 m apart and guarded radii are below
-    3.4 m, so no other boulder's constraint can be active while this one is the nearest.
+    The policy sees the obstacle topics, as the assignment's graph says. The safety filter
+    guards every known boulder (``boulders``: from the world file or the ``obstacles``
+    parameter — the assignment fixes them in advance), because its proof of forward invariance
+    holds for the full constraint set. Without known boulders it falls back to the nearest one
+    reconstructed from the topics (``centre = x + (d + r)·u``); that is still safe while
+    boulders lie more than ``2·(R + v·Δt)`` apart (the rover cannot reach a second guarded disk
+    of radius ``R`` in one step while it is nearer the first), which the 6.8 m placement rule
+    gives for ``R`` up to 2.9 m, but it is not the filter the campaigns verified.
     """
 
     def __init__(self, policy: Policy, target: ArrayLike, controller: HeadingController,
                  safety_filter: VelocityFilter | None = None, speed_m_s: float = 0.5,
-                 boulder_radius_m: float = 1.0, target_half_size_m: float = 1.0) -> None:
+                 boulder_radius_m: float = 1.0, target_half_size_m: float = 1.0,
+                 boulders: ArrayLike | None = None) -> None:
         self.policy = policy
         self.target = np.asarray(target, dtype=np.float64)
         if self.target.shape != (2,) or not np.all(np.isfinite(self.target)):
@@ -110,6 +115,9 @@ class MotionCore:
         self.speed_m_s = float(speed_m_s)
         self.boulder_radius_m = float(boulder_radius_m)
         self.target_half_size_m = float(target_half_size_m)
+        self.boulders = None if boulders is None else np.asarray(boulders, dtype=np.float64).reshape(-1, 2)
+        if self.boulders is not None and not np.all(np.isfinite(self.boulders)):
+            raise ValueError(f"obstacle positions must be finite, got {self.boulders.tolist()}")
         self.arrived = False
 
     def step(self, time_s: float, x: float, y: float, yaw: float, distance_m: float,
@@ -130,8 +138,11 @@ class MotionCore:
         nominal = self.speed_m_s * u
         velocity = nominal
         if self.safety_filter is not None:
-            centre = position + (distance_m + self.boulder_radius_m) * np.asarray(direction, dtype=np.float64)
-            velocity = np.asarray(self.safety_filter.filter(position, centre[None, :], nominal),
+            boulders = self.boulders
+            if boulders is None:
+                boulders = (position + (distance_m + self.boulder_radius_m)
+                            * np.asarray(direction, dtype=np.float64))[None, :]
+            velocity = np.asarray(self.safety_filter.filter(position, boulders, nominal),
                                   dtype=np.float64).reshape(2)
             if not np.all(np.isfinite(velocity)):
                 return Command(*STOP, None, self.arrived,

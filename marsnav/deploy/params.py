@@ -29,8 +29,9 @@ OBSTACLE_DETECTOR_DEFAULTS: dict[str, Any] = {
 }
 
 MOTION_COMMAND_DEFAULTS: dict[str, Any] = {
-    "world_file": "",            # read the target from this SDF world when set
+    "world_file": "",            # read the target and the boulders from this SDF world when set
     "target": [0.0],             # [x, y] when no world file (placeholder: unset)
+    "obstacles": [0.0],          # flat [x1, y1, ...] for the safety filter when no world file (placeholder: unset)
     "policy": "",                # exported policy .npz, or "straight_line"
     "filter": "deployment",      # "deployment" (footprint-aware), "policy" (its training filter), "none"
     "gamma": 0.0,                # 0: keep the chosen filter's gamma; else in (0, 1]
@@ -113,6 +114,10 @@ def validate_motion_command(params: Mapping[str, Any]) -> None:
         raise ValueError(f"parameter target must be [x, y] (or set world_file), got {list(params['target'])!r}")
     if not params["log_path"]:
         raise ValueError("parameter log_path must name the TXT log file")
+    flat = list(params["obstacles"])
+    if not params["world_file"] and len(flat) > 1 and len(flat) % 2:
+        raise ValueError("parameter obstacles must be a flat list [x1, y1, x2, y2, ...] (or set "
+                         f"world_file), got {flat!r}")
 
 
 def validate_obstacle_detector(params: Mapping[str, Any]) -> None:
@@ -162,7 +167,7 @@ def graph_parameters(world_file: str, policy: str, log_path: str, *, result_path
         from marsnav.env.scenario import Scenario
 
         scenario = Scenario.from_dict(json.loads(Path(scenario_json).read_text()))
-        detector["obstacles"] = [float(v) for v in scenario.boulders.reshape(-1)]
+        detector["obstacles"] = motion["obstacles"] = [float(v) for v in scenario.boulders.reshape(-1)]
         motion["target"] = [float(v) for v in scenario.target]
     # The sim is the clock: it never follows /clock itself.
     sim = {"world_file": world_file, "backend": backend, "lockstep": lockstep, "use_sim_time": False,

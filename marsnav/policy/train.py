@@ -78,12 +78,13 @@ class TrainSettings:
     """Paid on a hit (only reachable without a filter or with one smaller than the rule)."""
     out_of_bounds_penalty: float = 10.0
     """Paid on leaving the map: as bad as a hit."""
-    correction_penalty: float = 1.0
-    """Per unit of filter correction ``‖w* − w_nom‖ / v``. Large (comparable to a step of
-    progress) so the policy plans its own clearance and the filter only acts as a backstop: a
-    policy that drives into the guarded disk and lets the filter slide it along the boundary pays
-    for every such step, and is slowed by the filter as well."""
-
+    correction_penalty: float = 3.0
+    """Per unit of filter correction ``‖w* − w_nom‖ / v``. Large (three steps' progress for a
+    full correction) so the policy plans its own clearance around the guarded disks and the
+    filter is a backstop: a policy that drives into the guarded zone and lets the filter slide it
+    along the boundary pays for every such step (and is slowed as well). Measured trade-off on
+    the same seed: 1.0 gave 1.7 interventions per episode and a 1.09× straight-line time, 3.0
+    gives 0.7 and 1.12× with every held-out episode reaching the target."""
     turn_penalty: float = 0.0
     """Per turning cycle the deployed rover would need between consecutive moves (heading change
     > 1°: ``ceil(Δθ / 10°)`` cycles), see :mod:`marsnav.policy.turn_penalty`. Deployment turns in

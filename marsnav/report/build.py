@@ -118,7 +118,8 @@ def campaign_section(results: Path, doc_dir: Path, parity: Path | None = None) -
             continue
         from marsnav.verification import markdown_table
 
-        parts.append(f"### `{_rel(path.parent, doc_dir)}`\n\n{markdown_table(data)}\n")
+        name = path.parent.relative_to(results.parent).as_posix()
+        parts.append(f"### Campaign `{name}` (source: `{_rel(path, doc_dir)}`)\n\n{markdown_table(data)}\n")
         for png in sorted(path.parent.glob("*.png")):
             parts.append(f"![{png.stem}]({_rel(png, doc_dir)})")
         parts.append("")

@@ -46,6 +46,14 @@ DEFAULT_GAMMA = 0.5
   baseline for no safety gain (invariance holds for every ``γ`` in ``(0, 1]``).
 """
 
+NUMERICAL_MARGIN_M = 1e-8
+"""The barriers sit 10 nm outside the stated radius and wall margin. Why: a rover held against
+a constraint (a straight-line policy stalled between a boulder and a wall, a random policy
+pushing into a wall) creeps towards it with ``h' ≥ (1 − γ)·h``: ``h`` halves each step and after
+~50 steps reaches the rounding error of ``x + wΔt`` (~1e-15 m), where one rounding can read as
+a hit. 10 nm is fifty times the worst drift the solver's feasibility tolerance allows at the
+fixed point of that decay and physically nothing."""
+
 _ACTIVE_TOL = 1e-7  # m/s on normalised rows: "tight" for reporting, well above solver accuracy
 
 
@@ -64,6 +72,10 @@ class CBFFilter:
         solver: ``"exact"`` (batched active-set enumeration in numpy, the default for training and
             campaigns), ``"osqp"`` (general QP, workspace reused and warm started) or ``"cvxpy"``
             (readable reference).
+
+    The barriers use ``barrier_radius_m`` and ``barrier_wall_margin_m``: the stated radius and
+    margin plus :data:`NUMERICAL_MARGIN_M` (10 nm), so that rounding can never turn a rover held
+    at a constraint into a hit.
     """
 
     def __init__(self, boulder_radius_m: float = 1.0, clearance_m: float = 1.0,
@@ -107,6 +119,16 @@ class CBFFilter:
         """``R = boulder_radius_m + clearance_m``: the disk the reference point stays out of (m)."""
         return self.boulder_radius_m + self.clearance_m
 
+    @property
+    def barrier_radius_m(self) -> float:
+        """The radius the barriers actually use: ``guarded_radius_m`` + :data:`NUMERICAL_MARGIN_M`."""
+        return self.guarded_radius_m + NUMERICAL_MARGIN_M
+
+    @property
+    def barrier_wall_margin_m(self) -> float:
+        """The wall margin the barriers actually use: ``wall_margin_m`` + :data:`NUMERICAL_MARGIN_M`."""
+        return self.wall_margin_m + NUMERICAL_MARGIN_M
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-able constructor arguments: ``CBFFilter(**f.to_dict())`` rebuilds ``f``."""
         return {"boulder_radius_m": self.boulder_radius_m, "clearance_m": self.clearance_m,
@@ -134,13 +156,13 @@ class CBFFilter:
     # -- the math, exposed -------------------------------------------------------------------
     def barriers(self, position: ArrayLike, boulders: ArrayLike) -> FloatArray:
         """``h`` of every boulder then wall, shape ``(..., k + 4)``."""
-        return barriers.barrier_values(position, boulders, self.guarded_radius_m, self.map_size_m,
-                                       self.wall_margin_m)
+        return barriers.barrier_values(position, boulders, self.barrier_radius_m, self.map_size_m,
+                                       self.barrier_wall_margin_m)
 
     def constraints(self, position: ArrayLike, boulders: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """The rows ``aⱼᵀw ≥ bⱼ``: ``a`` ``(..., k + 4, 2)``, ``b`` ``(..., k + 4)``."""
-        return barriers.constraint_rows(position, boulders, self.guarded_radius_m, self.gamma,
-                                        self.dt_s, self.map_size_m, self.wall_margin_m)
+        return barriers.constraint_rows(position, boulders, self.barrier_radius_m, self.gamma,
+                                        self.dt_s, self.map_size_m, self.barrier_wall_margin_m)
 
     # -- filtering ---------------------------------------------------------------------------
     def filter(self, position: ArrayLike, boulders: ArrayLike, w_nom: ArrayLike) -> FloatArray:
@@ -207,8 +229,8 @@ class CBFFilter:
             total += c[0] + c[1]
         if not math.isfinite(total):
             return None  # let the validating path name the bad value
-        out = exact.solve_single(px, py, rows, wx, wy, self.guarded_radius_m, self.gamma, self.dt_s,
-                                 self.map_size_m, self.wall_margin_m)
+        out = exact.solve_single(px, py, rows, wx, wy, self.barrier_radius_m, self.gamma, self.dt_s,
+                                 self.map_size_m, self.barrier_wall_margin_m)
         if out is None:
             return None
         if out[2] == 0:
@@ -221,7 +243,7 @@ class CBFFilter:
         ``code`` per problem: 0 nominal, 1 corrected, 2 recovery, 3 back-end failure; ``todo``
         are the problems sent to the QP, with their normalised rows (for the report)."""
         n, k = boulders.shape[:2]
-        radius, gamma, dt_s = self.guarded_radius_m, self.gamma, self.dt_s
+        radius, gamma, dt_s = self.barrier_radius_m, self.gamma, self.dt_s
         # Fused rows: the same floating-point expressions as barriers.constraint_rows followed
         # by barriers.satisfies (a test checks it), without materialising the (N, k+4, 2) rows.
         x, y = position[:, 0:1], position[:, 1:2]
@@ -231,10 +253,10 @@ class CBFFilter:
         h_b = h[:, :k]
         np.add(p0 * p0, p1 * p1, out=h_b)
         h_b -= radius * radius
-        far = self.map_size_m - self.wall_margin_m
-        h[:, k] = position[:, 0] - self.wall_margin_m
+        far = self.map_size_m - self.barrier_wall_margin_m
+        h[:, k] = position[:, 0] - self.barrier_wall_margin_m
         h[:, k + 1] = far - position[:, 0]
-        h[:, k + 2] = position[:, 1] - self.wall_margin_m
+        h[:, k + 2] = position[:, 1] - self.barrier_wall_margin_m
         h[:, k + 3] = far - position[:, 1]
         two_dt = 2.0 * dt_s
         w0, w1 = w_nom[:, 0:1], w_nom[:, 1:2]
@@ -255,7 +277,7 @@ class CBFFilter:
         statuses: list[str] = []
         if todo.size:
             a_hat, b_hat = barriers.normalized_rows(position[todo], boulders[todo], radius, gamma,
-                                                    dt_s, self.map_size_m, self.wall_margin_m)
+                                                    dt_s, self.map_size_m, self.barrier_wall_margin_m)
             target = w_nom[todo].copy()
             rec = outside[todo]
             if np.any(rec):

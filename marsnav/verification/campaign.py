@@ -20,6 +20,7 @@ from marsnav.verification.summary import oracle_row, row_summary
 
 SUMMARY = "summary.json"
 TABLE = "table.md"
+RUNS = "runs.jsonl"
 
 
 def _cpu_seconds() -> float:
@@ -116,7 +117,8 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
 
     Returns:
         the summary dictionary (also in ``summary.json``); ``summary["run"]`` holds the only
-        figures that vary between identical runs (wall time, backend).
+        figures that vary between identical runs: this invocation's wall and CPU time (shard
+        execution, not plotting), backend, and every earlier invocation on ``out_dir``.
     """
     if not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
@@ -137,23 +139,40 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
         bar = tqdm(total=sum(s.size for s in todo), unit="ep", desc=f"campaign {out.name}",
                    smoothing=0.05, dynamic_ncols=True)
     runner = run_ray(jobs, ray_address, workers) if use_ray else run_local(jobs, workers)
+    done = 0
+    backend = ("ray " + (ray_address or "local")) if use_ray else f"local x{workers}"
+
+    def record(interrupted: bool) -> dict[str, Any]:
+        """Append this invocation to ``runs.jsonl`` (a resumed campaign has several)."""
+        entry = {"wall_time_s": time.perf_counter() - started, "cpu_time_s": _cpu_seconds() - cpu_started,
+                 "shards_run": done, "shards_total": len(all_shards), "resumed": resume,
+                 "interrupted": interrupted, "backend": backend}
+        with open(out / RUNS, "a", encoding="utf-8") as handle:
+            handle.write(json.dumps(entry) + "\n")
+        return entry
+
     try:
         for shard, arrays in runner:
             store.write_shard(out, shard, arrays)
+            done += 1
             if bar is not None:
                 bar.update(shard.size)
             if on_shard is not None:
                 on_shard(shard)
+    except BaseException:
+        runner.close()
+        record(interrupted=True)
+        raise
     finally:
         runner.close()
         if bar is not None:
             bar.close()
-    elapsed = time.perf_counter() - started
-    cpu = _cpu_seconds() - cpu_started
+    this_run = record(interrupted=False)
     summary = summarise(spec, out)
-    summary["run"] = {"wall_time_s": elapsed, "cpu_time_s": cpu, "shards_run": len(todo),
-                      "shards_total": len(all_shards), "resumed": resume,
-                      "backend": ("ray " + (ray_address or "local")) if use_ray else f"local x{workers}"}
+    history = [json.loads(line) for line in (out / RUNS).read_text(encoding="utf-8").splitlines() if line]
+    summary["run"] = {**this_run, "invocations": history,
+                      "total_wall_time_s": sum(h["wall_time_s"] for h in history),
+                      "total_cpu_time_s": sum(h["cpu_time_s"] for h in history)}
     (out / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     from marsnav.verification.report import markdown_table
 

@@ -47,9 +47,12 @@ class MotionCommandNode(Node):
         if params["world_file"]:
             from marsnav.sdf import read_scenario
 
-            target = read_scenario(params["world_file"]).target
+            scenario = read_scenario(params["world_file"])
+            target, boulders = scenario.target, scenario.boulders
         else:
             target = list(params["target"])
+            flat = list(params["obstacles"])
+            boulders = [flat[i:i + 2] for i in range(0, len(flat), 2)] if len(flat) >= 2 else None
         policy, metadata = policy_from_spec(params["policy"])
         self.period_s = float(params["period_s"])
         safety_filter = build_filter(params["filter"], metadata, params["gamma"],
@@ -60,7 +63,7 @@ class MotionCommandNode(Node):
                                        # controller's limit must be positive
                                        max_speed_m_s=max(params["speed_m_s"], 1e-9), dt_s=self.period_s)
         self.core = MotionCore(policy, target, controller, safety_filter, speed_m_s=params["speed_m_s"],
-                               boulder_radius_m=params["boulder_radius_m"],
+                               boulder_radius_m=params["boulder_radius_m"], boulders=boulders,
                                target_half_size_m=params["target_half_size_m"])
         self.watchdog = Watchdog(self.period_s, params["stale_cycles"])
         self.log = RoverLogWriter(params["log_path"])
