@@ -1,53 +1,137 @@
-"""``marsnav demo`` (what ``make demo`` runs): the pipeline on the embedded defaults.
+"""``marsnav demo`` (what ``make demo`` runs): the whole pipeline on the embedded defaults.
 
-Stages run in order and each writes into ``--out`` (default ``demo_output/``).
+Stages, each writing into ``--out`` (default ``demo_output/``):
+
+1. ``episodes.png`` — the shipped policy ``ppo_cbf`` with its safety filter beside the
+   straight-line baseline on the same seeded scenarios (F0).
+2. ``campaign/`` — a Monte Carlo campaign: straight line, ``ppo_nofilter`` and ``ppo_cbf``, filter
+   off and on, at F0 and F1, with confidence bounds (``marsnav verify``).
+3. ``physics/`` — one closed-loop episode in the MuJoCo physics built from the shipped SDF world
+   (F2, no ROS): per-step log, plots, video.
+4. ``deploy/`` — the same world through the real ROS 2 graph (three processes over DDS, lockstep):
+   the assignment's deliverables (``rover_log.txt``, the three plots, ``rover.mp4``).
+5. ``REPORT.md`` — the report, generated from the models, the campaign and the deployment.
+
+The shipped models, world and full-scale results are in ``models/``, ``sdf/`` and ``results/``;
+the demo recomputes everything but the training (``marsnav train`` takes ~10 minutes).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from marsnav.controllers import StraightLinePolicy
-from marsnav.env import DEFAULT_CONFIG, Event, sample_scenarios
-from marsnav.env.render import MapRenderer
-from marsnav.env.rollout import rollout_f0
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("demo_output"), help="output folder")
-    parser.add_argument("--seed", type=int, default=2026, help="scenario seed")
-    parser.add_argument("--episodes", type=int, default=1000, help="episodes per evaluation")
+    parser.add_argument("--seed", type=int, default=2026, help="scenario seed of the campaign and pictures")
+    parser.add_argument("--episodes", type=int, default=2000, help="campaign episodes per row")
+    parser.add_argument("--policy", type=Path, default=ROOT / "models" / "ppo_cbf.npz",
+                        help="the exported policy to deploy")
+    parser.add_argument("--world", type=Path, default=ROOT / "sdf" / "mars_world.sdf",
+                        help="the SDF world of the physics episode and the ROS deployment")
 
 
-def baseline_stage(out: Path, seed: int, episodes: int) -> dict:
-    """The straight-line-to-target controller over seeded scenarios: a picture and a summary."""
-    scenarios = sample_scenarios(np.random.default_rng(seed), episodes)
-    batch = rollout_f0(StraightLinePolicy(), scenarios, record_trajectories=True)
-    renderer = MapRenderer(DEFAULT_CONFIG, size_px=480)
-    try:
-        frames = [renderer.draw(scenarios[i], batch.trajectories[i], steps=int(batch.steps[i]),
-                                title=f"straight line, scenario {i}: {Event(int(batch.event[i])).label}")
-                  for i in range(4)]
-    finally:
-        renderer.close()
+def episodes_stage(out: Path, policy_path: Path, seed: int) -> dict[str, Any]:
+    """Four scenarios side by side: the straight line (no filter) against ppo_cbf + its filter."""
     import imageio.v3 as iio
 
-    top, bottom = np.concatenate(frames[:2], axis=1), np.concatenate(frames[2:], axis=1)
-    iio.imwrite(out / "straight_line_episodes.png", np.concatenate([top, bottom], axis=0))
-    counts = batch.counts()
-    return {"policy": "straight_line", "filter": None, "fidelity": "F0", "episodes": episodes,
-            "seed": seed, "counts": counts, "success_rate": counts["reached_target"] / episodes}
+    from marsnav.controllers import StraightLinePolicy
+    from marsnav.env import DEFAULT_CONFIG, Event, sample_scenarios
+    from marsnav.env.render import MapRenderer
+    from marsnav.env.rollout import rollout_f0
+    from marsnav.policy import load_policy
+    from marsnav.safety import CBFFilter
+
+    policy = load_policy(policy_path)
+    safety = CBFFilter(**policy.metadata["filter"])
+    scenarios = sample_scenarios(np.random.default_rng(seed), 4)
+    rows = []
+    for name, pol, filt, radius in (("straight line, no filter", StraightLinePolicy(), None,
+                                     DEFAULT_CONFIG.guarded_radius_m),
+                                    ("ppo_cbf + filter", policy, safety, safety.guarded_radius_m)):
+        batch = rollout_f0(pol, scenarios, filt, record_trajectories=True)
+        renderer = MapRenderer(DEFAULT_CONFIG, size_px=400, guarded_radius_m=radius)
+        try:
+            rows.append(np.concatenate([
+                renderer.draw(scenarios[i], batch.trajectories[i], steps=int(batch.steps[i]),
+                              title=f"{name}: {Event(int(batch.event[i])).label} ({int(batch.steps[i])} s)")
+                for i in range(len(scenarios))], axis=1))
+        finally:
+            renderer.close()
+    path = out / "episodes.png"
+    iio.imwrite(path, np.concatenate(rows, axis=0))
+    return {"picture": str(path)}
+
+
+def campaign_stage(out: Path, seed: int, episodes: int) -> dict[str, Any]:
+    from marsnav.cli import main as marsnav
+
+    campaign = out / "campaign"
+    code = marsnav(["verify", "--policies", "straight_line", "ppo_nofilter", "ppo_cbf",
+                    "--fidelity", "F0", "F1", "--filter", "off", "on", "--episodes", str(episodes),
+                    "--seed", str(seed), "--out", str(campaign), "--resume"])
+    if code:
+        raise RuntimeError(f"marsnav verify exited with {code}")
+    summary = json.loads((campaign / "summary.json").read_text())
+    print((campaign / "table.md").read_text())
+    return {"summary": str(campaign / "summary.json"), "rows": len(summary.get("rows", []))}
+
+
+def physics_stage(out: Path, world: Path, policy_path: Path) -> dict[str, Any]:
+    from marsnav.policy import load_policy
+    from marsnav.safety import CBFFilter
+    from marsnav.sim import run_episode
+
+    policy = load_policy(policy_path)
+    return run_episode(world, policy, out / "physics", safety_filter=CBFFilter(**policy.metadata["filter"]),
+                       video=True)
+
+
+def deploy_stage(out: Path, world: Path, policy_path: Path) -> dict[str, Any]:
+    from marsnav.deploy import run_deployment
+
+    return run_deployment(world, policy_path, out / "deploy")
+
+
+def report_stage(out: Path) -> dict[str, Any]:
+    from marsnav.cli import main as marsnav
+
+    report = out / "REPORT.md"
+    code = marsnav(["report", "--out", str(report), "--results", str(out / "campaign"),
+                    "--deploy", str(out / "deploy")])
+    if code:
+        raise RuntimeError(f"marsnav report exited with {code}")
+    return {"report": str(report)}
 
 
 def run(args: argparse.Namespace) -> int:
-    out: Path = args.out
+    out: Path = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
-    summary = {"baseline": baseline_stage(out, args.seed, args.episodes)}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(json.dumps(summary, indent=2))
-    print(f"demo outputs in {out.resolve()}")
+    for required in (args.policy, args.world):
+        if not required.is_file():
+            raise FileNotFoundError(f"{required} is missing; it ships with the repository")
+    stages = [
+        ("episodes", lambda: episodes_stage(out, args.policy, args.seed)),
+        ("campaign", lambda: campaign_stage(out, args.seed, args.episodes)),
+        ("physics", lambda: physics_stage(out, args.world, args.policy)),
+        ("deploy", lambda: deploy_stage(out, args.world, args.policy)),
+        ("report", lambda: report_stage(out)),
+    ]
+    summary: dict[str, Any] = {}
+    for name, stage in stages:
+        print(f"== demo: {name} ==", flush=True)
+        start = time.perf_counter()
+        summary[name] = stage()
+        summary[name + "_wall_time_s"] = round(time.perf_counter() - start, 1)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    print(json.dumps(summary, indent=2, default=str))
+    print(f"demo outputs in {out}")
     return 0

@@ -369,3 +369,14 @@ def test_shipped_models_are_consistent(name: str, filtered: bool) -> None:
         assert entry["episodes"] == 10_000 and entry["seed"] != policy.metadata["training"]["seed"]
     for png in ("curve.png",):
         assert (MODELS / f"{name}.{png}").stat().st_size > 10_000
+
+
+def test_runs_started_in_the_same_second_get_their_own_directories(tmp_path: Path, monkeypatch) -> None:
+    import marsnav.policy.train as train_module
+    from marsnav.policy.train import TrainSettings, new_run_dir
+
+    monkeypatch.setattr(train_module.time, "time", lambda: 1_800_000_000.5)
+    settings = TrainSettings(runs_dir=str(tmp_path), exp_name="sweep", seed=2)
+    first, second = new_run_dir(settings), new_run_dir(settings)
+    assert first.name == "sweep__2__1800000000" and second.name == "sweep__2__1800000001"
+    assert first.is_dir() and second.is_dir()

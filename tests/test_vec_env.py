@@ -99,3 +99,11 @@ def test_rollout_f0_matches_the_vec_env():
             done_at[i], events[i] = step, infos[i]["event"]
     assert np.array_equal(batch.steps, done_at)
     assert [Event(e).label for e in batch.event] == events
+
+
+def test_a_filter_for_another_time_step_is_refused():
+    from marsnav.safety import CBFFilter
+
+    with pytest.raises(ValueError, match="dt_s"):
+        MarsRoverVecEnv(2, safety_filter=CBFFilter(dt_s=0.5))
+    MarsRoverVecEnv(2, safety_filter=CBFFilter(dt_s=0.5), dt_s=0.5)  # consistent: accepted

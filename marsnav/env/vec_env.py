@@ -49,6 +49,12 @@ class MarsRoverVecEnv(VecEnv):
         if self.config.num_boulders < 1:
             raise ValueError("MarsRoverVecEnv needs num_boulders >= 1 (the observation includes the nearest one)")
         self.reward_config = reward or RewardConfig()
+        # A filter built for another step, speed or map proves nothing about this env.
+        for name in ("dt_s", "speed_m_s", "map_size_m"):
+            mine = getattr(self.config, name)
+            if safety_filter is not None and getattr(safety_filter, name, mine) != mine:
+                raise ValueError(f"safety_filter.{name}={getattr(safety_filter, name)} differs from the "
+                                 f"env's {name}={mine}; build it with CBFFilter.from_env_config(config)")
         self.safety_filter = safety_filter
         self.render_mode = render_mode
         super().__init__(num_envs, observation_space(self.config), action_space())

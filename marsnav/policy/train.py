@@ -330,6 +330,21 @@ def build_model(settings: TrainSettings, env, env_config: EnvConfig, verbose: in
     )
 
 
+def new_run_dir(settings: TrainSettings) -> Path:
+    """Create ``runs_dir/{exp_name}__{seed}__{unix_time}``; two runs started in the same second
+    (parallel sweeps) get consecutive times instead of sharing or clobbering a directory."""
+    root = Path(settings.runs_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    stamp = int(time.time())
+    while True:
+        run_dir = root / f"{settings.exp_name}__{settings.seed}__{stamp}"
+        try:
+            run_dir.mkdir()  # atomic: exactly one process wins each name
+            return run_dir
+        except FileExistsError:
+            stamp += 1
+
+
 def train(settings: TrainSettings, env_config: EnvConfig | None = None) -> Path:
     """Run one training; returns the run directory (see the module docstring for its files)."""
     import torch
@@ -340,8 +355,7 @@ def train(settings: TrainSettings, env_config: EnvConfig | None = None) -> Path:
 
     env_config = env_config or EnvConfig()
     torch.set_num_threads(settings.torch_threads)
-    run_dir = Path(settings.runs_dir) / f"{settings.exp_name}__{settings.seed}__{int(time.time())}"
-    run_dir.mkdir(parents=True, exist_ok=False)
+    run_dir = new_run_dir(settings)
 
     safety_filter = make_filter(settings.filter)
     filter_kwargs = safety_filter.to_dict() if safety_filter is not None else None

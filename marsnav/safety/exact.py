@@ -64,6 +64,18 @@ def solve_qp(a_hat: FloatArray, b_hat: FloatArray, target: FloatArray) -> tuple[
     k = int(counts.max()) if m else 0
     if k == 0:
         return target.copy(), np.ones(n, dtype=bool)
+    single = counts == 1
+    if k > 1 and np.any(single):
+        # Most corrections involve one row only (one boulder, or one wall): the candidates are
+        # the target and its projection, solved in closed form; the rest take the general path.
+        w = np.empty((n, 2))
+        ok = np.ones(n, dtype=bool)
+        w[single] = _one_row(a_hat[single], b_hat[single], relevant[single], target[single])
+        rest = ~single
+        w[rest], ok[rest] = solve_qp(a_hat[rest], b_hat[rest], target[rest])
+        return w, ok
+    if k == 1:
+        return _one_row(a_hat, b_hat, relevant, target), np.ones(n, dtype=bool)
     # Compact each problem's relevant rows, in their original order, to the front of k slots;
     # spare slots hold a disabled row (zero normal, always satisfied) that yields no candidate.
     # Always compacting keeps the candidate list of a problem independent of the rest of the
@@ -103,6 +115,20 @@ def solve_qp(a_hat: FloatArray, b_hat: FloatArray, target: FloatArray) -> tuple[
     rows = np.arange(n)
     w = np.stack([c0[rows, best], c1[rows, best]], axis=1)
     return w, best != c0.shape[1] - 1
+
+
+def _one_row(a_hat: FloatArray, b_hat: FloatArray, relevant: NDArray[np.bool_], target: FloatArray
+             ) -> FloatArray:
+    """:func:`solve_qp` for problems with exactly one relevant row: the target if it satisfies
+    the row within tolerance, else its projection (``w = 0`` is never strictly nearer, since
+    ``0`` satisfies the row). Same arithmetic as the general path."""
+    col = np.argmax(relevant, axis=1)
+    rows = np.arange(len(col))
+    a0, a1, b = a_hat[rows, col, 0], a_hat[rows, col, 1], b_hat[rows, col]
+    t0, t1 = target[:, 0], target[:, 1]
+    shift = b - (a0 * t0 + a1 * t1)
+    keep = a0 * t0 + a1 * t1 - b >= -FEASIBILITY_TOL * (1.0 + np.abs(b))
+    return np.stack([np.where(keep, t0, t0 + shift * a0), np.where(keep, t1, t1 + shift * a1)], axis=1)
 
 
 def solve_single(px: float, py: float, boulders: Sequence[Sequence[float]], wx: float, wy: float,
