@@ -132,6 +132,13 @@ def run(args: argparse.Namespace) -> int:
         summary[name] = stage()
         summary[name + "_wall_time_s"] = round(time.perf_counter() - start, 1)
         (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
-    print(json.dumps(summary, indent=2, default=str))
-    print(f"demo outputs in {out}")
+    print("== demo: done ==")
+    for name in ("physics", "deploy"):
+        episode = summary[name]
+        print(f"{name:8s} {episode['event']} in {episode['cycles']} cycles, "
+              f"{episode['contacts']} rover-boulder contacts, "
+              f"closest boulder edge {episode['min_clearance_m']:.2f} m")
+    print(f"campaign {summary['campaign']['summary']}")
+    print(f"report   {summary['report']['report']}")
+    print(f"all outputs in {out} (summary.json lists them)")
     return 0

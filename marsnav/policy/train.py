@@ -88,7 +88,10 @@ class TrainSettings:
     turn_penalty: float = 0.0
     """Per turning cycle the deployed rover would need between consecutive moves (heading change
     > 1°: ``ceil(Δθ / 10°)`` cycles), see :mod:`marsnav.policy.turn_penalty`. Deployment turns in
-    place, so a wobbling direction costs real time there though none in the assignment's env."""
+    place, so a wobbling direction costs real time there though none in the assignment's env.
+    Off (0) in the shipped policy: measured weights 0.05–0.3 shortened deployment episodes only a
+    little, and made the policy lean on the filter 3–6× more often with more timeouts (sliding
+    along the filter's boundary is the smoothest way around a boulder)."""
     reward_scale: float = 0.1
     """Multiplies every weight above before the env sees them (the ratios are the design; this is
     the units). It keeps returns of order 1–5 instead of 10–60: actor and critic share one
