@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from marsnav.env import sample_scenarios
-from marsnav.env.rules import Event
 from marsnav.verification import markdown_table
 from marsnav.verification.campaign import campaign_shards, run_campaign
 from marsnav.verification.shard import campaign_scenarios
@@ -195,20 +194,18 @@ def test_cli_rejects_a_missing_model(tmp_path, capsys):
 def test_f0_straight_line_with_filter_at_scale(tmp_path):
     """10⁵ episodes of the go-to-goal CBF baseline at F0 with the assignment's filter.
 
-    Known finding (reported to the safety filter's owner): the straight line pushes the rover
-    onto the guarded circle and rounding can leave it 2e-16..4e-16 m inside it, which the env's
-    strict rule counts as a collision (7 of 10⁵ with seed 1). The campaign must report them as
-    collisions, and their depth must show they are rounding, not hits.
+    Regression guard: an earlier filter build let the straight line end 2e-16..4e-16 m inside
+    the guarded circle from rounding, which the env's strict rule counts as a collision (7 of
+    10⁵ with this seed). The campaign reports such touches as collisions, with their depth.
     """
     spec = CampaignSpec(rows=(Row(STRAIGHT, "F0", "assignment"),), episodes=100_000, seed=1)
     summary = run_campaign(spec, tmp_path, workers=2, progress=False, plots=False)
     row = summary["rows"][0]
     assert row["faster_than_oracle"] == 0
     assert row["counts"]["reached_target"] > 0.99 * 100_000
-    assert row["counts"]["collision"] == row["collision_depth_m"]["below_1e-9_m"]
-    if row["counts"]["collision"]:
-        assert row["collision_depth_m"]["max"] < 1e-12
-    assert row["min_clearance_m"]["min"] > 1.0 - 1e-12
+    assert row["counts"]["collision"] == 0, row["collision_depth_m"]
+    assert row["collision_cp95_upper"] == pytest.approx(1 - 0.05 ** 1e-5)
+    assert row["min_clearance_m"]["min"] >= 1.0 - 1e-12
 
 
 def test_f2_rows_run_and_report_contacts(tmp_path):

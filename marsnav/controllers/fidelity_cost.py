@@ -9,10 +9,10 @@ import numpy as np
 
 from marsnav.controllers.kinematics import DEFAULT_F1_MAX_CYCLES, rollout_f1
 from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
+from marsnav.env.interfaces import VelocityFilter
 from marsnav.env.rollout import EpisodeBatch, Policy, rollout_f0
 from marsnav.env.rules import Event
 from marsnav.env.scenario import ScenarioBatch, sample_scenarios
-from marsnav.env.interfaces import VelocityFilter
 
 
 def summarize(batch: EpisodeBatch) -> dict[str, Any]:

@@ -17,10 +17,10 @@ from numpy.typing import ArrayLike, NDArray
 from marsnav.controllers.heading import HeadingController, stop_in_target
 from marsnav.env import rules
 from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
+from marsnav.env.interfaces import VelocityFilter
 from marsnav.env.rollout import EpisodeBatch, Policy
 from marsnav.env.rules import Event
 from marsnav.env.scenario import ScenarioBatch
-from marsnav.env.interfaces import VelocityFilter
 
 _F0_STEPS = DEFAULT_CONFIG.max_steps
 _WORST_TURN_CYCLES_PER_DRIVE = 2

@@ -11,10 +11,9 @@ from numpy.typing import NDArray
 
 from marsnav.env import rules
 from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
+from marsnav.env.interfaces import Policy, VelocityFilter
 from marsnav.env.rules import Event
 from marsnav.env.scenario import ScenarioBatch
-from marsnav.env.interfaces import Policy, VelocityFilter
-
 
 
 @dataclass

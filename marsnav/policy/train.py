@@ -50,8 +50,10 @@ class TrainSettings:
     seed: int = 1
     """Seeds torch, PPO's sampling and the env's stream of training scenarios
     (``default_rng(seed)``). Held-out evaluation uses other seeds (see ``eval_seed``)."""
-    total_timesteps: int = 3_000_000
-    """Env steps (rover moves) of training, summed over all envs."""
+    total_timesteps: int = 6_000_000
+    """Env steps (rover moves) of training, summed over all envs. 6M rather than 3M: on the same
+    seed the held-out time ratio went from 1.12× to 1.06× the straight-line bound and filter
+    interventions from 0.74 to 0.28 per episode (about 6 minutes on 2 cores)."""
     n_envs: int = 64
     """Rovers stepped at once by the batched env. Many short rollouts decorrelate the batch and
     make a PPO update see hundreds of episodes."""
@@ -78,13 +80,14 @@ class TrainSettings:
     """Paid on a hit (only reachable without a filter or with one smaller than the rule)."""
     out_of_bounds_penalty: float = 10.0
     """Paid on leaving the map: as bad as a hit."""
-    correction_penalty: float = 3.0
-    """Per unit of filter correction ``‖w* − w_nom‖ / v``. Large (three steps' progress for a
+    correction_penalty: float = 2.0
+    """Per unit of filter correction ``‖w* − w_nom‖ / v``. Large (two steps' progress for a
     full correction) so the policy plans its own clearance around the guarded disks and the
     filter is a backstop: a policy that drives into the guarded zone and lets the filter slide it
-    along the boundary pays for every such step (and is slowed as well). Measured trade-off on
-    the same seed: 1.0 gave 1.7 interventions per episode and a 1.09× straight-line time, 3.0
-    gives 0.7 and 1.12× with every held-out episode reaching the target."""
+    along the boundary pays for every such step (and is slowed as well). Measured at 6M steps on
+    the same seed (10,000 held-out scenarios): 1.0 gave 0.97 interventions per episode, a 1.073×
+    straight-line time and one deadlock; 2.0 gives 0.28, 1.064× and every episode reaching the
+    target. (At 3M steps, 3.0 gave 0.74 and 1.124×.)"""
     turn_penalty: float = 0.0
     """Per turning cycle the deployed rover would need between consecutive moves (heading change
     > 1°: ``ceil(Δθ / 10°)`` cycles), see :mod:`marsnav.policy.turn_penalty`. Deployment turns in

@@ -99,34 +99,38 @@ def plot_clearance(rows: list[tuple[str, str, np.ndarray]], clearance_rule_m: fl
 
 
 def worst_trajectories(spec: CampaignSpec, out_dir: Path, count: int) -> list[dict[str, Any]]:
-    """Re-run each row's worst episode with trajectories recorded.
+    """Re-run the worst episodes with trajectories recorded: ``count`` in all, shared evenly
+    between the rows (at least one each; a one-row campaign shows its ``count`` worst).
 
     The scenario is re-run alone; batched arithmetic can differ in the last bit with the batch
     size, so if the lone run does not reproduce the recorded outcome the whole shard is re-run.
     """
     found = []
     shards = spec.shards()
+    per_row = max(1, count // max(1, len(spec.rows)))
     for row in spec.rows[:count]:
         row_shards = [s for s in shards if s.row == row]
         arrays = load_row(out_dir, row_shards)
-        index = worst_episodes(arrays, 1)[0]
-        shard = next(s for s in row_shards if s.lo <= index < s.hi)
-        policy = make_policy(row.policy, spec.seed, shard.lo)
         safety_filter = make_filter(row.filter_kind, row.policy)
-        alone = campaign_scenarios(spec.seed, index, index + 1, spec.block_size, spec.config)
-        batch = rollout(row.fidelity, policy, alone, safety_filter, spec.config, record_trajectories=True)
-        position = 0
-        if (int(batch.event[0]) != int(arrays["event"][index]) or int(batch.steps[0]) != int(arrays["steps"][index])
-                or row.policy.name == "random"):
-            scenarios = campaign_scenarios(spec.seed, shard.lo, shard.hi, spec.block_size, spec.config)
+        for index in worst_episodes(arrays, per_row):
+            shard = next(s for s in row_shards if s.lo <= index < s.hi)
             policy = make_policy(row.policy, spec.seed, shard.lo)
-            batch = rollout(row.fidelity, policy, scenarios, safety_filter, spec.config, record_trajectories=True)
-            position = index - shard.lo
-            alone = scenarios
-        found.append({"row": row, "index": index, "scenario": alone[position],
-                      "trajectory": batch.trajectories[position], "event": Event(int(batch.event[position])).label,
-                      "steps": int(batch.steps[position]),
-                      "clearance": float(batch.min_segment_clearance_m[position])})
+            alone = campaign_scenarios(spec.seed, index, index + 1, spec.block_size, spec.config)
+            batch = rollout(row.fidelity, policy, alone, safety_filter, spec.config, record_trajectories=True)
+            position = 0
+            if (int(batch.event[0]) != int(arrays["event"][index])
+                    or int(batch.steps[0]) != int(arrays["steps"][index]) or row.policy.name == "random"):
+                scenarios = campaign_scenarios(spec.seed, shard.lo, shard.hi, spec.block_size, spec.config)
+                policy = make_policy(row.policy, spec.seed, shard.lo)
+                batch = rollout(row.fidelity, policy, scenarios, safety_filter, spec.config,
+                                record_trajectories=True)
+                position = index - shard.lo
+                alone = scenarios
+            found.append({"row": row, "index": index, "scenario": alone[position],
+                          "trajectory": batch.trajectories[position],
+                          "event": Event(int(batch.event[position])).label,
+                          "steps": int(batch.steps[position]),
+                          "clearance": float(batch.min_segment_clearance_m[position])})
     return found
 
 
@@ -163,7 +167,7 @@ def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path,
         row = item["row"]
         ax.set_title(f"{row.key} #{item['index']}\n{item['event']}, {item['steps']} steps, "
                      f"clearance {item['clearance']:.2f} m", fontsize=7)
-    fig.suptitle("Worst episode of each row")
+    fig.suptitle("Worst episodes (collisions, then leaving the map, timeouts, smallest clearance)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
