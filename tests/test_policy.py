@@ -361,7 +361,10 @@ def test_shipped_models_are_consistent(name: str, filtered: bool) -> None:
         # `marsnav train` with its defaults retrains this very policy.
         from marsnav.policy.train import TrainSettings
 
-        assert train_json["settings"] == TrainSettings().to_dict()
+        # (progress_bar only changes what the terminal shows, not what is learned)
+        shipped = {k: v for k, v in train_json["settings"].items() if k != "progress_bar"}
+        defaults = {k: v for k, v in TrainSettings().to_dict().items() if k != "progress_bar"}
+        assert shipped == defaults
     else:
         assert policy.metadata["filter"] is None and train_json["settings"]["filter"] == "none"
     evaluations = json.loads((MODELS / f"{name}.eval.json").read_text())["evaluations"]
