@@ -135,8 +135,10 @@ def run(args: argparse.Namespace) -> int:
     print("== demo: done ==")
     for name in ("physics", "deploy"):
         episode = summary[name]
+        contacts = episode["contacts"]  # a count (physics) or the list of contact events (deploy)
+        contacts = len(contacts) if isinstance(contacts, list) else contacts
         print(f"{name:8s} {episode['event']} in {episode['cycles']} cycles, "
-              f"{episode['contacts']} rover-boulder contacts, "
+              f"{contacts} rover-boulder contacts, "
               f"closest boulder edge {episode['min_clearance_m']:.2f} m")
     print(f"campaign {summary['campaign']['summary']}")
     print(f"report   {summary['report']['report']}")
