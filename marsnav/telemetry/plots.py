@@ -58,6 +58,13 @@ def plot_all(log_path: str | os.PathLike[str], scenario: Scenario | None, out_di
     return paths
 
 
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _trajectory(plt, data, scenario, path: Path, boulder_r: float, clearance: float,
                 guarded: float | None, target_half: float, map_size: float) -> Path:
     from matplotlib.patches import Circle, Rectangle
@@ -86,10 +93,7 @@ def _trajectory(plt, data, scenario, path: Path, boulder_r: float, clearance: fl
     ax.set_ylabel("y [m]")
     ax.set_title("Rover trajectory")
     ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def _orientation(plt, data, path: Path) -> Path:
@@ -114,10 +118,7 @@ def _orientation(plt, data, path: Path) -> Path:
     ax.set_title("Rover orientation vs policy output direction")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def _obstacle_distance(plt, data, path: Path, clearance: float, guarded: float | None,
@@ -135,7 +136,4 @@ def _obstacle_distance(plt, data, path: Path, clearance: float, guarded: float |
     ax.set_title("Distance to the closest obstacle")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
