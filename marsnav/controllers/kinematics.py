@@ -18,8 +18,7 @@ from marsnav.controllers.heading import HeadingController, stop_in_target
 from marsnav.env import rules
 from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
 from marsnav.env.interfaces import VelocityFilter
-from marsnav.env.rollout import EpisodeBatch, Policy
-from marsnav.env.rules import Event
+from marsnav.env.rollout import EpisodeBatch, EpisodeTracker, Policy
 from marsnav.env.scenario import ScenarioBatch
 
 _F0_STEPS = DEFAULT_CONFIG.max_steps
@@ -99,7 +98,6 @@ def rollout_f1(
     # The timeout is classify's own rule, so F1 cannot drift from F0's notion of it.
     config = config.replace(max_steps=int(max_cycles))
     n = len(scenarios)
-    position = scenarios.rover.copy()
     try:
         yaw = np.broadcast_to(np.asarray(initial_yaw_rad, dtype=np.float64), (n,)).copy()
     except ValueError:
@@ -107,55 +105,32 @@ def rollout_f1(
                          f"{np.shape(initial_yaw_rad)}") from None
     if not np.all(np.isfinite(yaw)):
         raise ValueError(f"initial_yaw_rad must be finite (rad), got {initial_yaw_rad!r}")
-    event = np.zeros(n, dtype=np.int64)
-    steps = np.zeros(n, dtype=np.int64)
+    tracker = EpisodeTracker(scenarios, config, record_trajectories)
     turn_cycles = np.zeros(n, dtype=np.int64)
     drive_cycles = np.zeros(n, dtype=np.int64)
-    interventions = np.zeros(n, dtype=np.int64)
-    path = np.zeros(n)
-    min_clear = rules.nearest_obstacle(position, scenarios.boulders, config.boulder_radius_m)[0]
-    min_seg = min_clear.copy()
-    traj = [[p.copy()] for p in position] if record_trajectories else None
     yaw_traj = [[y] for y in yaw.tolist()] if record_trajectories else None
-    live = np.arange(n)
-    while live.size:
-        pos, target, boulders = position[live], scenarios.target[live], scenarios.boulders[live]
+    while tracker.live.size:
+        live = tracker.live
+        pos, target, boulders, obs = tracker.observe()
         heading = yaw[live]
-        obs = rules.observe(pos, target, boulders, config)
         nominal = config.speed_m_s * rules.unit_direction(policy.act(obs), name="policy output")
         velocity = nominal if safety_filter is None else np.asarray(
             safety_filter.filter(pos, boulders, nominal), dtype=np.float64)
         linear, angular = controller.command_batch(heading, velocity)
         linear, angular = stop_in_target(linear, angular, pos, target, config.target_half_size_m)
         step = (linear * config.dt_s)[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
-        new = pos + step
         yaw[live] = _wrap(heading + angular * config.dt_s)
-        steps[live] += 1
         turn_cycles[live] += angular != 0.0
         drive_cycles[live] += linear != 0.0
-        interventions[live] += np.any(velocity != nominal, axis=-1)
-        path[live] += linear * config.dt_s
-        clear = rules.nearest_obstacle(new, boulders, config.boulder_radius_m)[0]
-        min_clear[live] = np.minimum(min_clear[live], clear)
-        seg = rules.segment_clearance(pos, new, boulders, config.boulder_radius_m)
-        min_seg[live] = np.minimum(min_seg[live], seg)
-        position[live] = new
-        if traj is not None and yaw_traj is not None:
-            for i, p, y in zip(live.tolist(), new, yaw[live].tolist()):
-                traj[i].append(p.copy())
+        if yaw_traj is not None:
+            for i, y in zip(live.tolist(), yaw[live].tolist()):
                 yaw_traj[i].append(y)
-        outcome = rules.classify(new, target, boulders, steps[live], config)
-        event[live] = outcome
-        live = live[outcome == Event.NONE]
+        tracker.step(pos + step, np.any(velocity != nominal, axis=-1))
     extra = {"turn_cycles": turn_cycles, "drive_cycles": drive_cycles, "final_yaw_rad": yaw,
-             "final_position_m": position}
+             "final_position_m": tracker.position}
     if yaw_traj is not None:
         extra["yaw_trajectories"] = [np.asarray(y) for y in yaw_traj]
-    return EpisodeBatch(
-        event=event, steps=steps, time_s=steps * config.dt_s, min_clearance_m=min_clear,
-        min_segment_clearance_m=min_seg, interventions=interventions, path_length_m=path,
-        trajectories=[np.asarray(t) for t in traj] if traj is not None else None, extra=extra,
-    )
+    return tracker.result(extra)
 
 
 def _wrap(angle_rad: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -141,8 +141,17 @@ def classify(
 def observe(position: ArrayLike, target: ArrayLike, boulders: ArrayLike, config: EnvConfig) -> NDArray[np.float32]:
     """The observation ``[x, y, xT, yT, d, dx, dy]`` as float32, shape ``(7,)`` or ``(N, 7)``."""
     position = np.asarray(position, dtype=np.float64)
-    target = np.broadcast_to(np.asarray(target, dtype=np.float64), position.shape)
     distance, direction = nearest_obstacle(position, boulders, config.boulder_radius_m)
+    return observation(position, target, distance, direction)
+
+
+def observation(position: ArrayLike, target: ArrayLike, distance: ArrayLike, direction: ArrayLike
+                ) -> NDArray[np.float32]:
+    """Assemble ``[x, y, xT, yT, d, dx, dy]`` from a :func:`nearest_obstacle` result already at
+    hand (the batched rollouts compute it once per step for both clearance and observation)."""
+    position = np.asarray(position, dtype=np.float64)
+    target = np.broadcast_to(np.asarray(target, dtype=np.float64), position.shape)
+    distance = np.asarray(distance, dtype=np.float64)
     return np.concatenate([position, target, distance[..., None], direction], axis=-1).astype(np.float32)
 
 
