@@ -9,11 +9,23 @@ export MPLBACKEND := Agg
 export MUJOCO_GL  := osmesa
 export PYOPENGL_PLATFORM := osmesa
 
-.PHONY: venv test test-slow demo lint bench clean
+DART_DIR := native/dart_plant
+DART_LIB := $(DART_DIR)/build/libmarsnav_dart.so
 
-venv: $(STAMP) $(DEBIAN_STAMP)
+.PHONY: venv dart test test-slow demo lint bench clean
 
-# Debian packages: the SDF validator (ign sdf -k) and OSMesa for offscreen MuJoCo rendering.
+venv: $(STAMP) $(DEBIAN_STAMP) $(DART_LIB)
+
+dart: $(DART_LIB)
+
+# The DART back end (marsnav.sim.dart): Gazebo Fortress's physics, ign-physics5 + dartsim, from
+# the Debian packages; a small C++ library loaded through ctypes.
+$(DART_LIB): $(DART_DIR)/CMakeLists.txt $(DART_DIR)/src/marsnav_dart.cpp $(DART_DIR)/include/marsnav_dart.h | $(DEBIAN_STAMP)
+	cmake -S $(DART_DIR) -B $(DART_DIR)/build -DCMAKE_BUILD_TYPE=Release
+	cmake --build $(DART_DIR)/build -j
+
+# Debian packages: the SDF validator (ign sdf -k), OSMesa for offscreen MuJoCo rendering, and
+# Gazebo Fortress's physics (ign-physics5 + dartsim) with the tools to build against it.
 $(DEBIAN_STAMP): scripts/debian-packages.txt scripts/ensure-debian-packages.sh | $(STAMP)
 	bash scripts/ensure-debian-packages.sh scripts/debian-packages.txt
 	touch $@
@@ -42,4 +54,4 @@ bench: venv
 	$(BIN)/marsnav bench filter
 
 clean:
-	rm -rf $(VENV) build install log *.egg-info .pytest_cache runs
+	rm -rf $(VENV) build install log *.egg-info .pytest_cache runs $(DART_DIR)/build

@@ -3,6 +3,7 @@
 Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
 ``run(args) -> int``; modules are imported only when their subcommand runs, so ``marsnav --help``
 is instant and a subcommand's heavy dependencies (torch, MuJoCo, rclpy, Ray) load only when used.
+Every subcommand takes ``--config FILE``: the system configuration (YAML or JSON) it runs with.
 """
 
 from __future__ import annotations
@@ -10,6 +11,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from pathlib import Path
+
+from marsnav.env.config import ConfigError
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -18,12 +22,13 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("marsnav.policy.evaluate_cli", "evaluate a policy on seeded scenarios (JSON summary)"),
     "verify": ("marsnav.verification.cli", "Monte Carlo verification campaign with confidence bounds"),
     "world": ("marsnav.sdf.cli", "write the Gazebo SDF world for a scenario"),
-    "sim": ("marsnav.sim.cli", "run one closed-loop episode in the MuJoCo physics (F2)"),
+    "sim": ("marsnav.sim.cli", "run one closed-loop episode in physics (F2)"),
     "deploy": ("marsnav.deploy.cli", "run one episode through the real ROS 2 graph"),
     "plot": ("marsnav.deploy.plot_cli", "redraw the deployment plots from a rover log"),
     "analyze": ("marsnav.controllers.analysis_cli", "heading-loop analysis (python-control) and the F0-vs-F1 turning cost"),
-    "bench": ("marsnav.benchmarks.cli", "benchmarks: env, filter, train (one JSON line each)"),
+    "bench": ("marsnav.benchmarks.cli", "benchmarks, one JSON line each"),
     "report": ("marsnav.report.cli", "write docs/REPORT.md from results/ and models/"),
+    "config": ("marsnav.system.cli", "show the effective system configuration (and what it implies)"),
     "demo": ("marsnav.demo", "the main job on the embedded defaults (what `make demo` runs)"),
 }
 
@@ -32,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="marsnav",
         description="Safe rover navigation on a 25 x 25 m Mars map: PPO policy, CBF-QP safety "
-        "filter, heading controller, Monte Carlo verification, MuJoCo physics and ROS 2 nodes.",
+        "filter, heading controller, Monte Carlo verification, physics and ROS 2 nodes.",
     )
     from marsnav import __version__
 
@@ -51,18 +56,19 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     name, rest = argv[0], argv[1:]
     module_name, help_text = COMMANDS[name]
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as error:
-        if error.name and module_name.startswith(error.name):
-            print(f"marsnav {name}: not available in this build ({module_name} is missing)", file=sys.stderr)
-            return 2
-        raise
+    module = importlib.import_module(module_name)
     command = argparse.ArgumentParser(prog=f"marsnav {name}", description=help_text)
+    command.add_argument("--config", type=Path, default=None, metavar="FILE",
+                         help="system configuration (YAML or JSON: sections env, rover, filter); "
+                              "default: the policy's own where there is one, else the defaults "
+                              "(`marsnav config show` prints them)")
     module.add_arguments(command)
     args = command.parse_args(rest)
     try:
         return int(module.run(args) or 0)
+    except ConfigError as error:
+        print(f"marsnav {name}: configuration error: {error}", file=sys.stderr)
+        return 2
     except (ValueError, FileNotFoundError) as error:
         print(f"marsnav {name}: error: {error}", file=sys.stderr)
         return 1

@@ -44,21 +44,21 @@ def episodes_stage(out: Path, policy_path: Path, seed: int) -> dict[str, Any]:
     import imageio.v3 as iio
 
     from marsnav.controllers import StraightLinePolicy
-    from marsnav.env import DEFAULT_CONFIG, Event, sample_scenarios
+    from marsnav.env import Event, sample_scenarios
     from marsnav.env.render import MapRenderer
-    from marsnav.env.rollout import rollout_f0
     from marsnav.policy import load_policy
-    from marsnav.safety import CBFFilter
+    from marsnav.system import rollout
 
     policy = load_policy(policy_path)
-    safety = CBFFilter(**policy.metadata["filter"])
-    scenarios = sample_scenarios(np.random.default_rng(seed), 4)
+    config = policy.config
+    scenarios = sample_scenarios(np.random.default_rng(seed), 4, config.env)
     rows = []
-    for name, pol, filt, radius in (("straight line, no filter", StraightLinePolicy(), None,
-                                     DEFAULT_CONFIG.guarded_radius_m),
-                                    ("ppo_cbf + filter", policy, safety, safety.guarded_radius_m)):
-        batch = rollout_f0(pol, scenarios, filt, record_trajectories=True)
-        renderer = MapRenderer(DEFAULT_CONFIG, size_px=400, guarded_radius_m=radius)
+    unfiltered = config.replace(**{"filter.mode": "none"})
+    for name, pol, run_config, radius in (
+            ("straight line, no filter", StraightLinePolicy(), unfiltered, config.env.guarded_radius_m),
+            ("ppo_cbf + filter", policy, config, config.derived.guarded_radius_m)):
+        batch = rollout("F0", pol, scenarios, run_config, record_trajectories=True)
+        renderer = MapRenderer(config.env, size_px=400, guarded_radius_m=radius)
         try:
             rows.append(np.concatenate([
                 renderer.draw(scenarios[i], batch.trajectories[i], steps=int(batch.steps[i]),
@@ -87,12 +87,10 @@ def campaign_stage(out: Path, seed: int, episodes: int) -> dict[str, Any]:
 
 def physics_stage(out: Path, world: Path, policy_path: Path) -> dict[str, Any]:
     from marsnav.policy import load_policy
-    from marsnav.safety import CBFFilter
     from marsnav.sim import run_episode
 
     policy = load_policy(policy_path)
-    return run_episode(world, policy, out / "physics", safety_filter=CBFFilter(**policy.metadata["filter"]),
-                       video=True)
+    return run_episode(world, policy, out / "physics", policy.config, video=True)
 
 
 def deploy_stage(out: Path, world: Path, policy_path: Path) -> dict[str, Any]:

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from support import controller as default_controller
 
 from marsnav.cli import main
-from marsnav.controllers import HeadingController, cycles_to_align
+from marsnav.controllers import cycles_to_align
 from marsnav.controllers.heading_analysis import (
     analyze_heading,
     closed_loop,
@@ -40,17 +41,18 @@ def test_the_default_gain_is_deadbeat():
 
 @pytest.mark.parametrize("turn_deg", [3.0, 9.5, 25.0, 90.0, -135.0, 179.0])
 def test_saturated_step_is_a_ten_degree_ramp_then_the_remainder(turn_deg):
-    controller = HeadingController()
+    controller = default_controller()
     response = step_response(controller, math.radians(turn_deg), cycles=22)
     steps = np.diff(np.degrees(response.heading_rad))
     assert np.all(np.abs(steps) <= 10.0 + 1e-9)
     assert np.all(np.abs(np.degrees(response.rate_rad_s)) <= 10.0 + 1e-9)
-    assert response.cycles_to_align == int(cycles_to_align(math.radians(turn_deg)))
+    assert response.cycles_to_align == int(cycles_to_align(
+        math.radians(turn_deg), controller.max_turn_rate_rad_s, controller.align_tolerance_rad, controller.dt_s))
     assert abs(response.heading_rad[-1] - math.radians(turn_deg)) < controller.align_tolerance_rad
 
 
 def test_analysis_numbers_come_from_the_model():
-    result = analyze_heading(angle_step_deg=2.0)
+    result = analyze_heading(default_controller(), angle_step_deg=2.0)
     assert result["closed_loop_poles"] == [[0.0, 0.0]]
     assert result["closed_loop_dc_gain"] == pytest.approx(1.0)
     table = result["cycles_to_align"]

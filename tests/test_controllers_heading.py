@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
+from support import controller as default_controller
 
 from marsnav.controllers import (
     HeadingController,
@@ -19,6 +21,8 @@ from marsnav.controllers import (
 
 TOL = math.radians(1.0)
 RATE = math.radians(10.0)
+ASSIGNMENT_CONTROLLER = default_controller()
+"""The controller of ``SystemConfig()``: the assignment's rule and limits (1°, 10°/s, 0.5 m/s, 1 s)."""
 
 yaws = st.floats(-50.0, 50.0, allow_nan=False)
 components = st.floats(-1e3, 1e3, allow_nan=False, allow_subnormal=False)
@@ -44,7 +48,7 @@ def test_commands_never_exceed_the_limits(controller, yaw, velocity):
 
 @given(yaws, velocities)
 def test_default_limits_are_the_assignments(yaw, velocity):
-    linear, angular = HeadingController().command(yaw, velocity)
+    linear, angular = ASSIGNMENT_CONTROLLER.command(yaw, velocity)
     assert linear <= 0.5 and abs(angular) <= math.radians(10.0)
 
 
@@ -55,7 +59,7 @@ def test_drives_only_when_aligned_and_turns_otherwise(yaw, velocity):
     e = reference_error(yaw, velocity)
     # The two error formulas agree to rounding; exactly at the tolerance either side is right.
     assume(abs(abs(e) - TOL) > 1e-9 and abs(abs(e) - math.pi) > 1e-9)
-    linear, angular = HeadingController().command(yaw, velocity)
+    linear, angular = ASSIGNMENT_CONTROLLER.command(yaw, velocity)
     if abs(e) < TOL:
         assert (linear, angular) == (min(speed, 0.5), 0.0)
     else:
@@ -68,7 +72,7 @@ def test_a_turn_removes_ten_degrees_or_the_whole_error_without_overshoot(yaw, ve
     assume(math.hypot(*velocity) > 0)
     e = float(heading_error_rad(yaw, velocity))
     assume(abs(e) >= TOL and abs(abs(e) - math.pi) > 1e-9)
-    _, angular = HeadingController().command(yaw, velocity)
+    _, angular = ASSIGNMENT_CONTROLLER.command(yaw, velocity)
     after = float(heading_error_rad(yaw + angular * 1.0, velocity))
     assert abs(after) == pytest.approx(max(abs(e) - RATE, 0.0), abs=1e-9)
     assert after * e >= -1e-12, "the proportional step is deadbeat: it never turns past the direction"
@@ -76,12 +80,12 @@ def test_a_turn_removes_ten_degrees_or_the_whole_error_without_overshoot(yaw, ve
 
 @given(yaws)
 def test_zero_velocity_gives_a_zero_command(yaw):
-    assert HeadingController().command(yaw, (0.0, 0.0)) == (0.0, 0.0)
+    assert ASSIGNMENT_CONTROLLER.command(yaw, (0.0, 0.0)) == (0.0, 0.0)
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_non_finite_input_raises_and_names_it(bad):
-    controller = HeadingController()
+    controller = ASSIGNMENT_CONTROLLER
     with pytest.raises(ValueError, match="yaw_rad"):
         controller.command(bad, (0.3, 0.1))
     with pytest.raises(ValueError, match="velocity_m_s"):
@@ -94,16 +98,16 @@ def test_non_finite_input_raises_and_names_it(bad):
 @pytest.mark.parametrize("value", [0.0, -1.0, math.nan, math.inf, True, "1"])
 def test_invalid_limits_are_rejected_by_name(field, value):
     with pytest.raises(ValueError, match=field):
-        HeadingController(**{field: value})
+        dataclasses.replace(ASSIGNMENT_CONTROLLER, **{field: value})
 
 
 def test_tolerance_in_degrees_by_mistake_is_rejected():
     with pytest.raises(ValueError, match="radians"):
-        HeadingController(align_tolerance_rad=5.0)
+        dataclasses.replace(ASSIGNMENT_CONTROLLER, align_tolerance_rad=5.0)
 
 
 def test_shapes_are_checked():
-    controller = HeadingController()
+    controller = ASSIGNMENT_CONTROLLER
     with pytest.raises(ValueError, match="command_batch"):
         controller.command(np.zeros(2), np.zeros((2, 2)))
     with pytest.raises(ValueError, match="shape|got"):

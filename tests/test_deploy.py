@@ -10,8 +10,11 @@ import pytest
 pytest.importorskip("rclpy")
 
 from marsnav.cli import main  # noqa: E402
+from marsnav.deploy import run_deployment  # noqa: E402
 from marsnav.deploy.graph import build_workspace  # noqa: E402
-from marsnav.deploy.orchestrator import DEFAULT_POLICY, DEFAULT_WORLD  # noqa: E402
+from marsnav.deploy.orchestrator import DEFAULT_POLICY, DEFAULT_WORLD, deployment_config  # noqa: E402
+from marsnav.deploy.parity import f3_vs_f2  # noqa: E402
+from marsnav.system import SystemConfig  # noqa: E402
 from marsnav.telemetry import read_log  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -47,6 +50,10 @@ def test_deploy_command_writes_log_plots_and_summary(workspace, tmp_path) -> Non
         assert (out / name).stat().st_size > 0
     assert summary["log_rows"] == len(read_log(out / "rover_log.txt")) == summary["cycles"] + 1
     assert summary["filter"]["guarded_radius_m"] > 2.0 and summary["min_clearance_m"] >= 1.0
+    # The policy's own configuration (the shipped ppo_cbf: SystemConfig()) ran the graph.
+    assert summary["config"] == SystemConfig().to_dict()
+    assert summary["filter"] == {"mode": "deployment", "guarded_radius_m": SystemConfig().derived.guarded_radius_m,
+                                 "wall_margin_m": SystemConfig().derived.wall_margin_m}
     assert set(summary["node_exit_codes"].values()) == {0}
     # `marsnav plot` redraws from the log alone (boulders from the world file).
     again = tmp_path / "again"
@@ -60,13 +67,23 @@ def test_deploy_missing_inputs_name_the_path(tmp_path, capsys) -> None:
     assert f"world file not found: {missing}" in capsys.readouterr().err
     policy = tmp_path / "no_policy.npz"
     assert main(["deploy", "--policy", str(policy), "--out", str(tmp_path / "o")]) == 1
-    assert f"policy model file not found: {policy}" in capsys.readouterr().err
+    assert f"policy weights {policy} do not exist" in capsys.readouterr().err
+
+
+def test_deployment_config_is_the_policys_own_unless_overridden(tmp_path) -> None:
+    if DEFAULT_POLICY.is_file():
+        assert deployment_config(DEFAULT_POLICY) == SystemConfig()  # ppo_cbf's metadata
+    assert deployment_config("straight_line") == SystemConfig()
+    assert deployment_config("straight_line", filter_mode="assignment").filter.mode == "assignment"
+    file = tmp_path / "c.yaml"
+    file.write_text("filter: {mode: none}\nrover: {align_tolerance_deg: 5}\n")
+    chosen = deployment_config("straight_line", file)
+    assert chosen == SystemConfig().replace(**{"filter.mode": "none", "rover.align_tolerance_deg": 5.0})
+    assert deployment_config("straight_line", file, "deployment").filter.mode == "deployment"
 
 
 @pytest.mark.slow
 def test_run_deployment_writes_every_deliverable(workspace, tmp_path) -> None:
-    from marsnav.deploy import run_deployment
-
     summary = run_deployment(DEFAULT_WORLD, deployment_policy(), tmp_path, workspace=workspace)
     assert summary["event"] == "reached_target" and summary["contacts"] == []
     for name in ("rover_log.txt", "trajectory.png", "orientation.png", "obstacle_distance.png",
@@ -77,9 +94,8 @@ def test_run_deployment_writes_every_deliverable(workspace, tmp_path) -> None:
 
 @pytest.mark.slow
 def test_f3_gives_the_events_of_f2_on_20_scenarios(workspace, tmp_path) -> None:
-    from marsnav.deploy.parity import f3_vs_f2
-
-    summary = f3_vs_f2(tmp_path, n=20, seed=0, policy=deployment_policy(), workspace=workspace)
+    policy = deployment_policy()
+    summary = f3_vs_f2(tmp_path, deployment_config(policy), n=20, seed=0, policy=policy, workspace=workspace)
     assert summary["same_events"], summary["event_mismatches"]
     assert summary["f3_contacts"] == 0
     assert summary["f3_speedup_vs_real_time"]["median"] >= 30.0

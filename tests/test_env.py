@@ -128,7 +128,7 @@ def test_exactly_two_metres_from_a_boulder_centre_is_not_a_hit():
 def test_closer_than_two_metres_is_a_collision():
     env, _, _ = env_at((12.5, 7.5 - 1e-9))
     _, reward, terminated, _, info = env.step(np.array([0.0, -1.0]))
-    assert terminated and info["event"] == "collision" and reward < -5
+    assert terminated and info["event"] == "collision" and reward < -RewardConfig().collision_penalty / 2
 
 
 @pytest.mark.parametrize("start,action,expected", [
@@ -274,7 +274,8 @@ def test_import_marsnav_loads_no_torch():
     import subprocess
     import sys
 
-    code = ("import sys, marsnav, marsnav.env.rollout, marsnav.controllers; "
+    code = ("import sys, marsnav, marsnav.system, marsnav.loop.closed_loop, marsnav.loop.plants, "
+            "marsnav.controllers; "
             "print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

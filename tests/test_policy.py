@@ -15,13 +15,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import DEFAULT, config, deployment_filter
 
 from marsnav.cli import main
-from marsnav.env import EnvConfig, Scenario, ScenarioBatch
-from marsnav.env.rollout import rollout_f0
+from marsnav.env import RewardConfig, Scenario, ScenarioBatch
+from marsnav.env.observation import ASSIGNMENT_OBSERVATION
 from marsnav.policy.evaluation import straight_line_lower_bound_steps, summarize
 from marsnav.policy.loading import PolicyFileError, load_policy, weights_sha256
-from marsnav.policy.preprocessing import FEATURE_DIM, affine_scaling, features
+from marsnav.policy.preprocessing import affine_scaling, features
+from marsnav.system import ConfigError, SystemConfig, build_filter, rollout
+
+NO_FILTER = config(**{"filter.mode": "none"})
+"""What ``marsnav train --no-filter`` trains under: the defaults with ``filter.mode: none``."""
 
 TINY = ["--total-timesteps", "4096", "--n-envs", "8", "--n-steps", "128", "--batch-size", "256",
         "--n-epochs", "2", "--eval-freq", "2048", "--eval-episodes", "40", "--no-progress-bar"]
@@ -47,7 +52,7 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 def random_obs(n: int, seed: int = 0) -> np.ndarray:
     from marsnav.policy.export import random_observations
 
-    return random_observations(np.random.default_rng(seed), n)
+    return random_observations(np.random.default_rng(seed), n, DEFAULT.env.map_size_m)
 
 
 # -- the end-to-end run ------------------------------------------------------------------------
@@ -57,10 +62,9 @@ def test_train_writes_a_complete_run(trained: dict[str, Path]) -> None:
     for name in ("settings.json", "model.zip", "progress.csv", "eval.csv", "curve.png"):
         assert (run / name).is_file(), name
     saved = json.loads((run / "settings.json").read_text())
-    assert saved["settings"]["seed"] == 3 and saved["settings"]["filter"] == "none"
-    assert saved["filter"] is None
-    assert saved["reward"]["correction_penalty"] == pytest.approx(
-        saved["settings"]["correction_penalty"] * saved["settings"]["reward_scale"])
+    assert saved["settings"]["seed"] == 3 and saved["config"]["filter"]["mode"] == "none"
+    assert SystemConfig.from_dict(saved["config"]) == NO_FILTER
+    assert saved["settings"]["reward"] == RewardConfig().to_dict()  # the weights it trained with
     # Periodic held-out evaluation: at the start, at 2048 steps and at the end, with rates.
     rows = (run / "eval.csv").read_text().strip().splitlines()
     header = rows[0].split(",")
@@ -87,31 +91,34 @@ def test_exported_policy_matches_sb3_on_10000_random_observations(trained: dict[
         single = numpy_policy.act(row)
         assert single.shape == (2,)
         np.testing.assert_allclose(single, model.predict(row, deterministic=True)[0], atol=1e-5, rtol=0)
-    # The .zip loads behind the same interface; both are real functions of the observation.
-    np.testing.assert_allclose(load_policy(trained["zip"]).act(obs), expected, atol=0, rtol=0)
+    # The .zip loads (without unpickling) as the very same numpy network; both are real
+    # functions of the observation.
+    np.testing.assert_array_equal(load_policy(trained["zip"]).act(obs), numpy_policy.act(obs))
     assert np.std(expected, axis=0).min() > 1e-3
 
 
 def test_metadata_records_what_deployment_needs(trained: dict[str, Path]) -> None:
     policy = load_policy(trained["npz"])
     meta = policy.metadata
-    assert meta["filter"] is None  # trained with --no-filter
+    assert meta["config"]["filter"]["mode"] == "none"  # trained with --no-filter
+    assert policy.config == NO_FILTER and build_filter(policy.config) is None
     assert meta["architecture"]["hidden"] == [64, 64] and meta["architecture"]["activation"] == "tanh"
     assert meta["observation_scaling"]["features"] and len(meta["observation_scaling"]["matrix"]) == 7
     assert meta["action_postprocessing"]["clip"] == [-1.0, 1.0]
     assert meta["training"]["seed"] == 3 and meta["training"]["eval_seed"] != 3
-    assert meta["reward"]["success_bonus"] > 0
+    assert meta["training"]["settings"]["reward"]["success_bonus"] > 0
     with np.load(trained["npz"], allow_pickle=False) as archive:
-        assert weights_sha256({k: archive[k] for k in archive.files}) == meta["weights_sha256"]
-    assert load_policy(trained["zip"]).metadata["filter"] is None
+        assert weights_sha256({k: archive[k] for k in archive.files}) == meta["integrity"]["weights_sha256"]
+    assert load_policy(trained["zip"]).config == NO_FILTER
     assert load_policy(trained["json"]).metadata == meta
 
 
 def test_trained_policy_runs_in_the_batched_rollout(trained: dict[str, Path]) -> None:
     from marsnav.policy.evaluation import eval_scenarios
 
-    scenarios = eval_scenarios(64, seed=99)
-    batch = rollout_f0(load_policy(trained["npz"]), scenarios)
+    policy = load_policy(trained["npz"])
+    scenarios = eval_scenarios(64, 99, policy.config.env)
+    batch = rollout("F0", policy, scenarios, policy.config)
     assert len(batch) == 64 and np.all(batch.steps >= 1)
 
 
@@ -166,7 +173,7 @@ def test_wrong_hash_is_rejected(trained: dict[str, Path], tmp_path: Path) -> Non
         arrays = {k: archive[k].copy() for k in archive.files}
     arrays["out_bias"][0] += 1e-3  # a tiny, plausible-looking tampering
     np.savez(npz, **arrays)
-    with pytest.raises(PolicyFileError, match=r"p\.npz have SHA-256 .* but .*p\.json expects"):
+    with pytest.raises(PolicyFileError, match=r"p\.npz: the weights do not match the SHA-256 recorded in .*p\.json"):
         load_policy(npz)
 
 
@@ -225,14 +232,14 @@ def test_numpy_features_match_the_torch_extractor() -> None:
 
     from marsnav.policy.features import FixedAffineScaling
 
-    matrix, offset = affine_scaling()
+    matrix, offset = affine_scaling(DEFAULT.env.map_size_m)
     space = gym.spaces.Box(-np.inf, np.inf, (7,), np.float32)
     extractor = FixedAffineScaling(space, matrix.tolist(), offset.tolist())
     obs = random_obs(2000, seed=3)
     obs[0, 2:4] = obs[0, 0:2]  # rover exactly on the target: the direction must stay finite (0)
     ours = features(obs, matrix, offset)
     theirs = extractor(torch.as_tensor(obs)).numpy()
-    assert ours.shape == (2000, FEATURE_DIM) and np.all(np.isfinite(ours))
+    assert ours.shape == (2000, len(ASSIGNMENT_OBSERVATION) + 2) and np.all(np.isfinite(ours))
     np.testing.assert_allclose(ours, theirs, atol=1e-5, rtol=0)
     np.testing.assert_array_equal(ours[0, 7:], [0.0, 0.0])
     np.testing.assert_allclose(np.hypot(ours[1:, 7], ours[1:, 8]), 1.0, atol=1e-9)
@@ -242,11 +249,12 @@ def test_lower_bound_and_summary_on_a_hand_made_scenario() -> None:
     # Rover at x=2, target square spanning x in [19, 21]: 17 m to go = 34 steps, nothing in the way.
     scenario = Scenario([2.0, 12.5], [20.0, 12.5], [[10.0, 2.0], [10.0, 23.0]])
     batch_s = ScenarioBatch.stack([scenario])
-    assert straight_line_lower_bound_steps(batch_s).tolist() == [34]
+    two_boulders = NO_FILTER.replace(**{"env.num_boulders": 2})
+    assert straight_line_lower_bound_steps(batch_s, two_boulders.env).tolist() == [34]
     from marsnav.controllers import StraightLinePolicy
 
-    config = EnvConfig(num_boulders=2)
-    summary = summarize(rollout_f0(StraightLinePolicy(), batch_s, config=config), batch_s, config)
+    batch = rollout("F0", StraightLinePolicy(), batch_s, two_boulders)
+    summary = summarize(batch, batch_s, two_boulders.env)
     assert summary["counts"]["reached_target"] == 1
     assert summary["mean_time_s"] == 34.0 and summary["time_ratio_mean"] == 1.0
 
@@ -257,15 +265,21 @@ def test_every_setting_is_documented_and_validated() -> None:
     from marsnav.policy.train import TrainSettings
     from marsnav.policy.train_cli import field_docs
 
-    docs = field_docs(TrainSettings)
-    assert {f.name for f in dataclasses.fields(TrainSettings)} == set(docs)
-    assert all(len(text) > 10 for text in docs.values())
+    for cls in (TrainSettings, RewardConfig):  # RewardConfig: the --reward-<weight> options
+        docs = field_docs(cls)
+        assert {f.name for f in dataclasses.fields(cls)} == set(docs), cls
+        assert all(len(text) > 10 for text in docs.values())
     settings = TrainSettings()
     assert TrainSettings.from_dict(json.loads(json.dumps(settings.to_dict()))) == settings
     with pytest.raises(ValueError, match="eval_seed must differ"):
         TrainSettings(seed=5, eval_seed=5)
-    with pytest.raises(ValueError, match="filter must be one of"):
-        TrainSettings(filter="maybe")
+    with pytest.raises(ValueError, match="fidelity must be one of"):
+        TrainSettings(fidelity="F2")
+    with pytest.raises(ValueError, match="observation must be one of"):
+        TrainSettings(observation="maybe")
+    # The filter is the system configuration's now, validated by it.
+    with pytest.raises(ConfigError, match="filter.mode must be one of"):
+        config(**{"filter.mode": "maybe"})
     with pytest.raises(ValueError, match="unknown training setting"):
         TrainSettings.from_dict({"learning_rat": 1e-3})
 
@@ -273,8 +287,11 @@ def test_every_setting_is_documented_and_validated() -> None:
 def test_deployment_path_imports_no_torch_in_the_policy_modules() -> None:
     """The .npz loader and its features are numpy + stdlib only."""
     root = Path(__file__).resolve().parents[1] / "marsnav" / "policy"
+    # numpy-only marsnav modules (test_npz_loads_with_torch_unavailable imports them all with
+    # torch and SB3 blocked): the observation layouts and the system configuration.
     allowed = {"__future__", "hashlib", "json", "zipfile", "pathlib", "typing", "numpy",
-               "numpy.typing", "marsnav.policy.preprocessing"}
+               "numpy.typing", "marsnav.policy.preprocessing", "marsnav.env.observation",
+               "marsnav.system.config"}
     for name in ("loading.py", "preprocessing.py"):
         tree = ast.parse((root / name).read_text())
         top_level = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
@@ -290,7 +307,7 @@ def test_npz_loads_with_torch_unavailable(trained: dict[str, Path]) -> None:
         "from marsnav.policy import load_policy\n"
         f"p = load_policy({str(trained['npz'])!r})\n"
         "print(p.act([3.0, 4.0, 20.0, 20.0, 5.0, 1.0, 0.0]).tolist())\n"
-        "assert p.metadata['filter'] is None\n"
+        "assert p.config.filter.mode == 'none'\n"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
@@ -298,12 +315,13 @@ def test_npz_loads_with_torch_unavailable(trained: dict[str, Path]) -> None:
 
 
 def test_filter_in_the_loop_run_records_the_filter(tmp_path: Path) -> None:
-    safety = pytest.importorskip("marsnav.safety")
     run = _train(tmp_path, "--exp-name", "tinycbf", "--total-timesteps", "2048", "--eval-episodes", "20")
-    meta = load_policy(run / "model.zip").metadata
-    assert meta["filter"] == safety.deployment_filter().to_dict()
-    rebuilt = safety.CBFFilter(**meta["filter"])
-    assert rebuilt.to_dict() == meta["filter"]
+    policy = load_policy(run / "model.zip")
+    meta = policy.metadata
+    assert meta["config"] == DEFAULT.to_dict()  # the defaults: the deployment filter
+    assert policy.config == DEFAULT and build_filter(policy.config) == deployment_filter()
+    rebuilt = SystemConfig.from_dict(json.loads(json.dumps(meta["config"])))
+    assert rebuilt.to_dict() == meta["config"]
     header, *rows = (run / "eval.csv").read_text().strip().splitlines()
     last = dict(zip(header.split(","), rows[-1].split(",")))
     assert float(last["collision_rate"]) == 0.0  # the filter guards more than the 2 m rule
@@ -313,12 +331,11 @@ def test_filter_in_the_loop_run_records_the_filter(tmp_path: Path) -> None:
         assert main(["evaluate", "--policy", str(run / "model.zip"), "--episodes", "16", "--seed", "8",
                      "--filter", "on", "--fidelity", fidelity, "--out", str(out)]) == 0
         summary = json.loads(out.read_text())
-        assert summary["filter"] == meta["filter"] and summary["fidelity"] == fidelity
+        assert summary["config"] == meta["config"] and summary["fidelity"] == fidelity
         assert summary["counts"]["collision"] == 0 and summary["episodes"] == 16
 
 
 def test_bench_train_prints_one_json_line(capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("marsnav.safety")
     assert main(["bench", "train", "--n-envs", "4", "--rollouts", "1", "--repeats", "1"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     result = json.loads(lines[-1])
@@ -336,8 +353,8 @@ def test_ship_copies_a_run_into_models_with_its_evaluation(trained: dict[str, Pa
     assert list(summary["evaluations"]) == ["F0_filter_off"]  # trained without a filter
     entry = json.loads((tmp_path / "tiny.eval.json").read_text())["evaluations"]["F0_filter_off"]
     assert entry["episodes"] == 20 and entry["command"].startswith("marsnav evaluate --policy")
-    assert load_policy(tmp_path / "tiny.npz").metadata["weights_sha256"] == \
-        load_policy(trained["npz"]).metadata["weights_sha256"]
+    assert load_policy(tmp_path / "tiny.npz").metadata["integrity"]["weights_sha256"] == \
+        load_policy(trained["npz"]).metadata["integrity"]["weights_sha256"]
 
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -353,20 +370,34 @@ def test_shipped_models_are_consistent(name: str, filtered: bool) -> None:
     expected = PPO.load(MODELS / f"{name}.zip", device="cpu").predict(obs, deterministic=True)[0]
     np.testing.assert_allclose(policy.act(obs), expected, atol=1e-5, rtol=0)
     train_json = json.loads((MODELS / f"{name}.train.json").read_text())
-    assert policy.metadata["filter"] == train_json["filter"]
+    # The training run recorded the filter as CBFFilter arguments; the policy's configuration
+    # builds that very filter.
+    shipped_filter = build_filter(policy.config)
+    assert (None if shipped_filter is None else shipped_filter.to_dict()) == train_json["filter"]
+    assert policy.config.env.to_dict() == train_json["env"]
     if filtered:
-        from marsnav.safety import deployment_filter
-
-        assert policy.metadata["filter"] == deployment_filter().to_dict()
-        # `marsnav train` with its defaults retrains this very policy.
+        assert policy.config == DEFAULT and shipped_filter == deployment_filter()
+        # `marsnav train` with its defaults retrains this very policy. The run predates the
+        # settings' new form: its reward weights times reward_scale are RewardConfig's (the
+        # shipped design, already scaled), its filter is the configuration's filter.mode, the
+        # removed turn penalty was off and every other setting is today's default.
         from marsnav.policy.train import TrainSettings
 
+        old = dict(train_json["settings"])
+        scale = old.pop("reward_scale")
+        assert old.pop("turn_penalty") == 0.0
+        assert old.pop("filter") == policy.config.filter.mode == "deployment"
+        reward = {k: old.pop(k) * scale for k in RewardConfig().to_dict()}
+        assert reward == pytest.approx(RewardConfig().to_dict(), rel=1e-12)
+        assert train_json["reward"] == pytest.approx(RewardConfig().to_dict(), rel=1e-12)
         # (progress_bar only changes what the terminal shows, not what is learned)
-        shipped = {k: v for k, v in train_json["settings"].items() if k != "progress_bar"}
-        defaults = {k: v for k, v in TrainSettings().to_dict().items() if k != "progress_bar"}
-        assert shipped == defaults
+        defaults = {k: v for k, v in TrainSettings().to_dict().items() if k not in ("progress_bar", "reward")}
+        assert defaults.pop("fidelity") == "F0" and defaults.pop("observation") == "assignment"
+        assert defaults.pop("init_from") == ""  # trained from scratch
+        assert {k: v for k, v in old.items() if k != "progress_bar"} == defaults
+        assert policy.observation_names == ASSIGNMENT_OBSERVATION
     else:
-        assert policy.metadata["filter"] is None and train_json["settings"]["filter"] == "none"
+        assert policy.config == NO_FILTER and train_json["settings"]["filter"] == "none"
     evaluations = json.loads((MODELS / f"{name}.eval.json").read_text())["evaluations"]
     for entry in evaluations.values():
         assert entry["episodes"] == 10_000 and entry["seed"] != policy.metadata["training"]["seed"]

@@ -6,8 +6,12 @@ import json
 
 import numpy as np
 
+from marsnav.cli import main
 from marsnav.deploy.params import TOPICS
 from marsnav.report import build_report, ros_graph_mermaid
+from marsnav.system import SystemConfig
+
+DEPLOYMENT = SystemConfig()
 
 
 def test_mermaid_graph_has_every_node_and_topic() -> None:
@@ -19,7 +23,10 @@ def test_mermaid_graph_has_every_node_and_topic() -> None:
         assert node in text
 
 
-def write_inputs(tmp_path, success_rate: float, speedup: float):
+def write_inputs(tmp_path, success_rate: float, speedup: float, deployed: SystemConfig = DEPLOYMENT):
+    """A policy trained without a filter, its evaluation, an F3-F2 parity run and a deployment
+    with the configuration ``deployed``, as the commands write them."""
+    trained = SystemConfig().replace(**{"filter.mode": "none"})
     models, results, deploy = tmp_path / "models", tmp_path / "results", tmp_path / "deploy_run"
     models.mkdir(parents=True)
     (models / "ppo_x.npz").write_bytes(b"")
@@ -28,14 +35,14 @@ def write_inputs(tmp_path, success_rate: float, speedup: float):
         "architecture": {"input_dim": 7, "hidden": [64, 64], "activation": "tanh", "output_dim": 2},
         "observation": {"names": ["x", "y", "xT", "yT", "d", "dx", "dy"]},
         "reward": {"progress": 1.0, "collision_penalty": 50.0},
-        "filter": None,
+        "config": trained.to_dict(),
         "training": {"total_timesteps": 123456, "seed": 7, "settings": {"learning_rate": 0.0003}},
     }))
     (models / "ppo_x.eval.json").write_text(json.dumps({"evaluations": {
         "F0_filter_off": {"episodes": 1000, "success_rate": success_rate, "command": "marsnav evaluate"}}}))
     (results / "f3").mkdir(parents=True)
     (results / "f3" / "parity.json").write_text(json.dumps({
-        "episodes": 20, "seed": 0, "policy": "models/ppo_x.npz", "filter": "deployment",
+        "episodes": 20, "seed": 0, "policy": "models/ppo_x.npz", "config": deployed.to_dict(),
         "same_events": True, "event_mismatches": [], "f3_events": {"reached_target": 20},
         "f2_events": {"reached_target": 20}, "f3_contacts": 0, "f2_contacts": 0,
         "max_cycle_difference": 0, "f3_speedup_vs_real_time": {"median": speedup, "min": 1.0, "max": 99.0}}))
@@ -45,8 +52,9 @@ def write_inputs(tmp_path, success_rate: float, speedup: float):
     (deploy / "summary.json").write_text(json.dumps({
         "event": "reached_target", "cycles": 61, "sim_time_s": 61.0, "episode_wall_time_s": 1.5,
         "speedup_vs_real_time": 40.7, "contacts": [], "min_clearance_m": 1.72, "filter_active_cycles": 20,
-        "filter": {"guarded_radius_m": 2.652}, "fidelity": "F3", "world": "sdf/w.sdf",
-        "policy": "models/ppo_x.npz", "video_rendered_during_episode": True}))
+        "filter": {"mode": deployed.filter.mode, "guarded_radius_m": deployed.derived.guarded_radius_m,
+                   "wall_margin_m": deployed.derived.wall_margin_m},
+        "config": deployed.to_dict(), "fidelity": "F3", "world": "sdf/w.sdf", "policy": "models/ppo_x.npz"}))
     return models, results, deploy
 
 
@@ -56,12 +64,16 @@ def test_report_numbers_come_from_the_files(tmp_path) -> None:
     text = build_report(out, models, results, deploy).read_text()
     assert "0.9731" in text and "47.2×" in text and "123456" in text and "MLP 7 → [64, 64] → 2" in text
     assert "61" in text and "2.652" in text and "```mermaid" in text
+    assert "| safety filter in training | none |" in text
+    assert "filter `deployment (R = 2.652 m)`" in text  # the parity run's configuration
     assert "![trajectory](deploy/trajectory.png)" in text
     assert (tmp_path / "docs" / "deploy" / "rover.mp4").exists()
     # Change the files, and the report changes with them.
-    models, results, deploy = write_inputs(tmp_path / "again", success_rate=0.5, speedup=12.0)
+    models, results, deploy = write_inputs(tmp_path / "again", success_rate=0.5, speedup=12.0,
+                                           deployed=SystemConfig().replace(**{"filter.mode": "assignment"}))
     text = build_report(out, models, results, deploy).read_text()
     assert "0.9731" not in text and "0.5" in text and "12.0×" in text
+    assert "2.652" not in text and "filter `assignment (R = 2.000 m)`" in text
 
 
 def test_report_says_what_is_missing(tmp_path) -> None:
@@ -70,8 +82,6 @@ def test_report_says_what_is_missing(tmp_path) -> None:
 
 
 def test_report_command(tmp_path) -> None:
-    from marsnav.cli import main
-
     models, results, deploy = write_inputs(tmp_path, success_rate=0.8, speedup=33.0)
     out = tmp_path / "docs" / "REPORT.md"
     assert main(["report", "--out", str(out), "--models", str(models), "--results", str(results),

@@ -23,11 +23,19 @@ rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Pose, Twist  # noqa: E402
 from std_msgs.msg import Float32  # noqa: E402
 
-from marsnav.deploy.core import quaternion_from_yaw  # noqa: E402
+from marsnav.controllers import StraightLinePolicy  # noqa: E402
+from marsnav.deploy.core import MotionCore, ObstacleDetector, quaternion_from_yaw  # noqa: E402
 from marsnav.deploy.graph import Graph, NodeProcess, build_workspace, domain_id_for, ros_environment  # noqa: E402
-from marsnav.deploy.orchestrator import DEFAULT_POLICY, DEFAULT_WORLD, run_episode  # noqa: E402
-from marsnav.deploy.params import graph_parameters  # noqa: E402
-from marsnav.env import nearest_obstacle, sample_scenario  # noqa: E402
+from marsnav.deploy.orchestrator import (  # noqa: E402
+    DEFAULT_POLICY,
+    DEFAULT_WORLD,
+    deployment_config,
+    run_episode,
+)
+from marsnav.deploy.params import config_of, graph_parameters, ros_parameters_yaml  # noqa: E402
+from marsnav.env import Scenario, ScenarioBatch, nearest_obstacle, sample_scenario  # noqa: E402
+from marsnav.env.rules import Event  # noqa: E402
+from marsnav.system import SystemConfig, rollout  # noqa: E402
 from marsnav.telemetry import read_log  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -94,8 +102,8 @@ class Probe:
         rclpy.shutdown(context=self.context)
 
 
-def start(install: Path, name: str, params: dict, domain: int, log_dir: Path) -> NodeProcess:
-    return NodeProcess(install, name, params, ros_environment(domain), log_dir)
+def start(install: Path, name: str, params: dict, domain: int, log_dir: Path, extra_args=()) -> NodeProcess:
+    return NodeProcess(install, name, params, ros_environment(domain), log_dir, extra_args)
 
 
 def test_obstacle_detector_black_box(install, tmp_path) -> None:
@@ -123,8 +131,8 @@ def test_obstacle_detector_black_box(install, tmp_path) -> None:
 
 
 def motion_params(tmp_path: Path, **changes) -> dict:
-    params = {"policy": "straight_line", "target": [20.0, 20.0], "log_path": str(tmp_path / "log.txt"),
-              "use_sim_time": False}
+    params = {"policy": "straight_line", "target": [20.0, 20.0], "obstacles": [3.0, 20.0],
+              "log_path": str(tmp_path / "log.txt"), "use_sim_time": False}
     params.update(changes)
     return params
 
@@ -157,9 +165,11 @@ def test_missing_model_file_and_bad_parameters_fail_clearly(install, tmp_path) -
     domain = next_domain()
     missing = tmp_path / "models" / "missing_policy.npz"
     cases = {
-        "missing": (motion_params(tmp_path, policy=str(missing)), [f"policy model file not found: {missing}"]),
-        "speed": (motion_params(tmp_path, speed_m_s=-0.5), ["speed_m_s must be >= 0"]),
-        "gamma": (motion_params(tmp_path, gamma=1.5), ["gamma must be in (0, 1]"]),
+        "missing": (motion_params(tmp_path, policy=str(missing)), [f"policy weights {missing} do not exist"]),
+        "speed": (motion_params(tmp_path, **{"env.speed_m_s": -0.5}), ["env.speed_m_s must be a finite number > 0"]),
+        "gamma": (motion_params(tmp_path, **{"filter.gamma": 1.5}), ["filter.gamma must lie in (0, 1]"]),
+        # Settings take any ROS type; the configuration names the key of a wrong one.
+        "type": (motion_params(tmp_path, **{"env.max_steps": 1.5}), ["env.max_steps must be an integer"]),
     }
     procs = {k: start(install, "motion_command", p, domain, tmp_path / k) for k, (p, _) in cases.items()}
     for key, (_, messages) in cases.items():
@@ -167,7 +177,73 @@ def test_missing_model_file_and_bad_parameters_fail_clearly(install, tmp_path) -
         for message in messages:
             assert message in procs[key].output()
     with pytest.raises(FileNotFoundError, match=str(missing)):
-        run_episode(tmp_path / "out", world=DEFAULT_WORLD, policy=missing, workspace=install.parent)
+        run_episode(tmp_path / "out", SystemConfig(), world=DEFAULT_WORLD, policy=missing, workspace=install.parent)
+
+
+def first_twists(install: Path, tmp_path: Path, params: dict, poses, extra_args=()) -> tuple[list, str]:
+    """Start obstacle_detector and motion_command, send each pose until a twist answers it;
+    returns the first twist per pose and motion_command's output."""
+    domain = next_domain()
+    detector = start(install, "obstacle_detector", {"obstacles": params["obstacles"]}, domain, tmp_path / "d")
+    motion = start(install, "motion_command", params, domain, tmp_path / "m", extra_args)
+    probe = Probe(domain)
+    twists = []
+    try:
+        for pose in poses:
+            probe.twists.clear()
+            assert probe.spin_until(lambda: probe.twists, 30.0, every=lambda p=pose: probe.publish_pose(*p)), \
+                motion.output()
+            twists.append(probe.twists[0])
+        output = motion.output()
+    finally:
+        probe.close()
+        assert motion.stop() == 0
+        detector.stop()
+    return twists, output
+
+
+def expected_twist(params: dict, config: SystemConfig, pose) -> tuple[float, float]:
+    """What the configuration's closed-loop decision commands at ``pose`` (in-process)."""
+    boulders = np.reshape(params["obstacles"], (-1, 2))
+    reading = ObstacleDetector(boulders, config.env.boulder_radius_m).detect(*pose[:2])
+    cycle = MotionCore(StraightLinePolicy(), params["target"], boulders, config).step(
+        *pose, float(np.float32(reading.distance_m)), reading.direction)
+    return cycle.linear_m_s, cycle.angular_rad_s
+
+
+# A boulder centre 3 m straight ahead of the rover: the deployment filter brakes it to 0.164 m/s,
+# the assignment's 2 m rule to 0.417 m/s.
+AHEAD = {"target": [20.0, 5.0], "obstacles": [8.0, 5.0]}
+FACING_IT = (5.0, 5.0, 0.0)
+
+
+def test_a_ros_parameter_sets_the_system_configuration(install, tmp_path) -> None:
+    """``-p filter.mode:=assignment``: the node builds that configuration's filter."""
+    params = motion_params(tmp_path, **AHEAD, **{"filter.mode": "assignment"})
+    assignment = config_of(params)
+    assert assignment == SystemConfig().replace(**{"filter.mode": "assignment"})
+    expected = expected_twist(params, assignment, FACING_IT)
+    assert expected[0] == pytest.approx(0.41667, abs=1e-4)
+    assert expected[0] != pytest.approx(expected_twist(params, SystemConfig(), FACING_IT)[0], abs=0.1)
+    (twist,), output = first_twists(install, tmp_path, params, [FACING_IT])
+    assert twist == pytest.approx(expected, abs=1e-12)
+    assert "filter assignment, execution assignment" in output
+
+
+def test_a_params_file_sets_the_system_configuration(install, tmp_path) -> None:
+    """``--params-file`` with the YAML of a configuration (nested sections under ``/**``, as
+    the shipped config/marsnav.yaml): the node builds exactly that configuration."""
+    config = SystemConfig().replace(**{"filter.mode": "assignment", "rover.max_turn_rate_deg_s": 5.0})
+    path = tmp_path / "config.yaml"
+    path.write_text(ros_parameters_yaml(config))
+    params = motion_params(tmp_path, **AHEAD)
+    turning = (5.0, 5.0, math.pi / 2)  # facing +y with the target along +x: turn right at 5 deg/s
+    twists, output = first_twists(install, tmp_path, params, [FACING_IT, turning],
+                                  extra_args=["--params-file", str(path)])
+    assert twists == [pytest.approx(expected_twist(params, config, p), abs=1e-12) for p in (FACING_IT, turning)]
+    assert twists[0][0] == pytest.approx(0.41667, abs=1e-4)  # the assignment filter's braking
+    assert twists[1] == (0.0, pytest.approx(-math.radians(5.0)))
+    assert "filter assignment, execution assignment" in output
 
 
 def scenario_file(tmp_path: Path, seed: int) -> Path:
@@ -177,7 +253,7 @@ def scenario_file(tmp_path: Path, seed: int) -> Path:
 
 
 def test_full_episode_reaches_target_without_contact(install, tmp_path) -> None:
-    result = run_episode(tmp_path, world=DEFAULT_WORLD, policy=deployment_policy(), backend="physics",
+    result = run_episode(tmp_path, deployment_config(deployment_policy()), world=DEFAULT_WORLD, policy=deployment_policy(), backend="physics",
                          workspace=install.parent, domain_id=next_domain())
     assert result["event"] == "reached_target", result["event"]
     assert result["contacts"] == [] and result["min_clearance_m"] >= 1.0
@@ -192,7 +268,7 @@ def test_full_episode_reaches_target_without_contact(install, tmp_path) -> None:
 
 
 def test_twenty_percent_of_poses_dropped_still_no_contact(install, tmp_path) -> None:
-    result = run_episode(tmp_path, world=DEFAULT_WORLD, policy=deployment_policy(), backend="physics",
+    result = run_episode(tmp_path, deployment_config(deployment_policy()), world=DEFAULT_WORLD, policy=deployment_policy(), backend="physics",
                          workspace=install.parent, domain_id=next_domain(), drop_fraction=0.2,
                          fault_seed=7)
     assert result["poses_dropped"] >= 5
@@ -200,13 +276,17 @@ def test_twenty_percent_of_poses_dropped_still_no_contact(install, tmp_path) -> 
     assert result["event"] == "reached_target"
 
 
+SHORT_EPISODES = SystemConfig().replace(**{"env.max_steps": 21})
+"""F1's time limit 21·3 + 18 = 81 cycles: a bounded real-time episode."""
+
+
 def run_graph_until(install: Path, tmp_path: Path, domain: int, condition, **sim) -> tuple[Graph, dict]:
     """Start the graph in real-time mode (slow enough to act on mid-episode) on a long drive."""
     scenario = scenario_file(tmp_path, 0)
-    params = graph_parameters("", "straight_line", str(tmp_path / "rover_log.txt"),
+    params = graph_parameters("", "straight_line", str(tmp_path / "rover_log.txt"), SHORT_EPISODES,
                               result_path=str(tmp_path / "result.json"), backend="kinematic",
                               scenario_json=str(scenario), lockstep=False, real_time_factor=8.0,
-                              max_cycles=80, max_missing_commands=4, **sim)
+                              max_missing_commands=4, **sim)
     return Graph(install, params, tmp_path / "ros_logs", domain_id=domain), params
 
 
@@ -263,23 +343,19 @@ def test_shutdown_sends_a_zero_twist_that_reaches_the_sim(install, tmp_path, sig
 
 
 def test_f3_lockstep_equals_f1_kinematics(install, tmp_path) -> None:
-    """The ROS graph with the F1 backend reproduces rollout_f1 (same filter, same policy)."""
-    from marsnav.controllers import StraightLinePolicy, rollout_f1
-    from marsnav.deploy.core import build_filter
-    from marsnav.env import Scenario, ScenarioBatch
-
+    """The ROS graph with the F1 backend reproduces F1 (same configuration, same policy)."""
+    config = SystemConfig()
     for seed in (1, 2):
         path = scenario_file(tmp_path, seed)
-        result = run_episode(tmp_path / str(seed), scenario_json=path, policy="straight_line",
+        result = run_episode(tmp_path / str(seed), config, scenario_json=path, policy="straight_line",
                              backend="kinematic", workspace=install.parent, domain_id=next_domain())
         scenario = Scenario.from_dict(json.loads(path.read_text()))
-        f1 = rollout_f1(StraightLinePolicy(), ScenarioBatch.stack([scenario]),
-                        safety_filter=build_filter("deployment", {}), record_trajectories=True)
-        assert result["event"] == ["none", "collision", "out_of_bounds", "reached_target", "timeout"][int(f1.event[0])]
+        f1 = rollout("F1", StraightLinePolicy(), ScenarioBatch.stack([scenario]), config, record_trajectories=True)
+        assert result["event"] == Event(int(f1.event[0])).label
         assert result["cycles"] == int(f1.steps[0])
         np.testing.assert_allclose(result["final_pose"][:2], f1.trajectories[0][-1], atol=1e-4)
         assert result["speedup_vs_real_time"] >= 30.0 or os.environ.get("CI_SLOW_MACHINE")
         if seed == 1:  # lockstep is deterministic: the same run again, bit for bit
-            again = run_episode(tmp_path / "again", scenario_json=path, policy="straight_line",
+            again = run_episode(tmp_path / "again", config, scenario_json=path, policy="straight_line",
                                 backend="kinematic", workspace=install.parent, domain_id=next_domain())
             assert again["trajectory"] == result["trajectory"] and again["commands"] == result["commands"]

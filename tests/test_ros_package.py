@@ -14,13 +14,17 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+import yaml
 
 from marsnav.deploy.params import (
+    CONFIG_DEFAULTS,
     MOTION_COMMAND_DEFAULTS,
     NODE_EXECUTABLES,
-    OBSTACLE_DETECTOR_DEFAULTS,
     SIM_DEFAULTS,
+    config_of,
+    ros_parameters_yaml,
 )
+from marsnav.system import SystemConfig
 
 PKG = Path(__file__).resolve().parents[1] / "ros_nodes"
 
@@ -102,11 +106,44 @@ def test_gazebo_launch_bridges_pose_cmd_vel_and_clock_with_sim_time() -> None:
     assert ours == {"obstacle_detector", "motion_command"}  # Gazebo replaces the sim node
 
 
+def ros_flattened(tree: dict, prefix: str = "") -> dict:
+    """Nested ``ros__parameters`` as ROS names them: ``{"env": {"speed_m_s": 0.5}}`` → ``env.speed_m_s``."""
+    flat = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        flat.update(ros_flattened(value, f"{name}.") if isinstance(value, dict) else {name: value})
+    return flat
+
+
 def test_config_yaml_matches_the_declared_defaults() -> None:
-    yaml = pytest.importorskip("yaml")
-    config = yaml.safe_load((PKG / "config" / "marsnav.yaml").read_text())
-    for node, defaults in (("obstacle_detector", OBSTACLE_DETECTOR_DEFAULTS),
-                           ("motion_command", MOTION_COMMAND_DEFAULTS), ("sim", SIM_DEFAULTS)):
-        for name, value in config[node]["ros__parameters"].items():
+    document = yaml.safe_load((PKG / "config" / "marsnav.yaml").read_text())
+    assert set(document) == {"/**", "motion_command", "sim"}
+    # Every node: the whole system configuration with SystemConfig()'s values and types.
+    shared = ros_flattened(document["/**"]["ros__parameters"])
+    assert set(shared) == set(CONFIG_DEFAULTS)
+    for name, value in shared.items():
+        assert value == CONFIG_DEFAULTS[name] and type(value) is type(CONFIG_DEFAULTS[name]), name
+    for node, defaults in (("motion_command", MOTION_COMMAND_DEFAULTS), ("sim", SIM_DEFAULTS)):
+        for name, value in document[node]["ros__parameters"].items():
             assert name in defaults, f"{node}.{name} is not a declared parameter"
             assert value == defaults[name] and type(value) is type(defaults[name]), (node, name)
+
+
+def test_config_yaml_is_the_generated_one() -> None:
+    assert (PKG / "config" / "marsnav.yaml").read_text(encoding="utf-8") == ros_parameters_yaml(SystemConfig()), (
+        "ros_nodes/config/marsnav.yaml is stale: regenerate it with "
+        "marsnav.deploy.params.ros_parameters_yaml(SystemConfig())")
+
+
+@pytest.mark.parametrize("settings", [
+    {},
+    {"filter.mode": "assignment"},
+    {"filter.mode": "none", "rover.execution": "certified", "rover.align_tolerance_deg": 5.0},
+    {"env.speed_m_s": 0.3, "env.num_boulders": 4, "filter.pose_error_m": 0.1, "filter.solver": "osqp"},
+])
+def test_parameters_yaml_gives_the_nodes_its_configuration(settings) -> None:
+    """The YAML of a configuration, as the nodes read it (ROS flattens the nested sections to
+    the dotted names they declare), is that configuration again."""
+    config = SystemConfig().replace(**settings)
+    document = yaml.safe_load(ros_parameters_yaml(config))
+    assert config_of(ros_flattened(document["/**"]["ros__parameters"])) == config

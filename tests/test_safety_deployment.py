@@ -7,14 +7,21 @@ import math
 
 import numpy as np
 import pytest
+from support import DEFAULT, config, deployment_filter
 
 from marsnav.env import sample_scenarios
-from marsnav.safety import CBFFilter, deployment_filter, deployment_margin
-from marsnav.sdf.rover_spec import footprint
+from marsnav.rover_spec import footprint
+from marsnav.safety import CBFFilter, DeploymentMargin
+from marsnav.system import ConfigError
+
+MARGIN = DEFAULT.derived.margin
+"""The deployment margin of ``SystemConfig()``: the assignment's execution rule (ε = 1°)."""
 
 
 def test_margin_terms_follow_the_stated_bounds():
-    m = deployment_margin()
+    m = MARGIN
+    assert m.heading_error_rad == pytest.approx(math.radians(1.0))
+    assert m.pose_error_m == 0.05 and m.step_m == 0.5
     assert m.physical_radius_m == pytest.approx(1.0 + footprint().circumradius_m)
     assert footprint().circumradius_m == pytest.approx(math.hypot(1.5, 0.5))  # chassis nose corner
     assert m.heading_drift_m == pytest.approx(0.5 * 1.0 * math.radians(1.0))  # 8.7 mm
@@ -34,7 +41,7 @@ def test_heading_bound_is_the_true_chord_error_bound():
 
 def test_deployment_filter_guards_the_footprint_plus_margin():
     flt = deployment_filter()
-    m = deployment_margin()
+    m = MARGIN
     assert flt.guarded_radius_m == pytest.approx(1.0 + 1.5811388 + m.boulder_margin_m, abs=1e-6)
     assert 2.6 < flt.guarded_radius_m < 2.7
     assert flt.wall_margin_m == pytest.approx(m.wall_margin_m)
@@ -62,16 +69,23 @@ def test_starts_on_the_map_stay_in_the_safe_set_of_the_walls():
 
 
 def test_a_margin_that_closes_the_gaps_is_refused():
+    with pytest.raises(ConfigError, match="pose_error_m"):
+        config(**{"filter.pose_error_m": 1.0})
+    with pytest.raises(ConfigError, match="pose_error_m"):
+        config(**{"filter.pose_error_m": -0.1})
     with pytest.raises(ValueError, match="pose_error_m"):
-        deployment_filter(pose_error_m=1.0)
-    with pytest.raises(ValueError, match="pose_error_m"):
-        deployment_margin(pose_error_m=-0.1)
+        DeploymentMargin(physical_radius_m=2.58, heading_error_rad=0.0, pose_error_m=-0.1, step_m=0.5)
     with pytest.raises(ValueError, match="heading_error_rad"):
-        deployment_margin(heading_error_rad=2.0)
+        DeploymentMargin(physical_radius_m=2.58, heading_error_rad=2.0, pose_error_m=0.05, step_m=0.5)
+    # The heading error is the alignment tolerance, which the configuration keeps below 90°.
+    with pytest.raises(ConfigError, match="rover.align_tolerance_deg"):
+        config(**{"rover.align_tolerance_deg": 100.0})
 
 
 def test_custom_footprint_and_errors():
-    flt = deployment_filter(footprint_m=1.0, pose_error_m=0.0, heading_error_rad=0.0)
+    # No heading error: the certified execution rule drives only motions every CBF row certifies.
+    flt = deployment_filter(**{"filter.footprint_m": 1.0, "filter.pose_error_m": 0.0,
+                               "rover.execution": "certified"})
     sag = 2.0 - math.sqrt(4.0 - 0.0625)
     assert flt.guarded_radius_m == pytest.approx(2.0 + sag)
     assert flt.wall_margin_m == 0.0

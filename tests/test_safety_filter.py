@@ -10,6 +10,7 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 from scipy.optimize import nnls
+from support import ASSIGNMENT, assignment_filter
 
 from marsnav.env import EnvConfig, rules, sample_scenario, sample_scenarios
 from marsnav.safety import (
@@ -22,12 +23,19 @@ from marsnav.safety import (
     residuals,
     satisfies,
 )
+from marsnav.system import SystemConfig, build_filter
 
 SOLVERS = ("exact", "osqp", "cvxpy")
-FILTERS = {s: CBFFilter(solver=s) for s in SOLVERS}
+FILTERS = {s: assignment_filter(**{"filter.solver": s}) for s in SOLVERS}
+"""The filter of the env's 2 m rule (``filter.mode: assignment``), with each back end."""
 EXACT = FILTERS["exact"]
 CONFIG = EnvConfig()
 V = CONFIG.speed_m_s
+
+
+def cbf_filter(**changes) -> CBFFilter:
+    """A filter with the assignment filter's arguments, some changed."""
+    return CBFFilter(**{**EXACT.to_dict(), **changes})
 
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 unit = st.floats(min_value=0.0, max_value=1.0)
@@ -284,7 +292,7 @@ def test_recovery_from_the_exact_centre_is_finite():
 
 
 def test_recovery_outside_a_wall_margin():
-    flt = CBFFilter(wall_margin_m=1.5)
+    flt = cbf_filter(wall_margin_m=1.5)
     result = flt.solve(np.array([1.0, 12.0]), np.array([[20.0, 20.0]]), np.array([-0.5, 0.0]))
     assert result.outside_safe_set and result.velocity == pytest.approx([0.5, 0.0])
     assert result.barrier[1] == pytest.approx(-0.5)
@@ -293,18 +301,22 @@ def test_recovery_outside_a_wall_margin():
 # -- configuration ------------------------------------------------------------------------------
 
 def test_to_dict_round_trips_through_json():
-    flt = CBFFilter(boulder_radius_m=1.5, clearance_m=0.5, gamma=0.3, wall_margin_m=0.2, solver="osqp")
+    flt = cbf_filter(boulder_radius_m=1.5, clearance_m=0.5, gamma=0.3, wall_margin_m=0.2, solver="osqp")
     data = json.loads(json.dumps(flt.to_dict()))
     rebuilt = CBFFilter(**data)
     assert rebuilt == flt and rebuilt.to_dict() == flt.to_dict() and rebuilt.solver == "osqp"
     assert "gamma=0.3" in repr(flt)
 
 
-def test_from_env_config():
-    config = EnvConfig(boulder_radius_m=1.5, clearance_m=0.5, speed_m_s=0.3, dt_s=0.5, map_size_m=30.0)
-    flt = CBFFilter.from_env_config(config, gamma=0.25)
+def test_the_assignment_filter_is_built_from_the_env_config():
+    env = EnvConfig(boulder_radius_m=1.5, clearance_m=0.5, speed_m_s=0.3, dt_s=0.5, map_size_m=30.0)
+    flt = build_filter(SystemConfig(env=env).replace(**{"filter.mode": "assignment", "filter.gamma": 0.25}))
     assert (flt.guarded_radius_m, flt.speed_m_s, flt.dt_s, flt.map_size_m, flt.gamma) == (2.0, 0.3, 0.5, 30.0, 0.25)
-    assert CBFFilter.from_env_config(EnvConfig()) == CBFFilter()
+    assert (flt.boulder_radius_m, flt.wall_margin_m) == (1.5, 0.0)
+    # The defaults: the assignment's rule exactly (what CBFFilter() used to be).
+    assert build_filter(ASSIGNMENT) == CBFFilter(boulder_radius_m=1.0, clearance_m=1.0, gamma=0.5,
+                                                 wall_margin_m=0.0, map_size_m=25.0, dt_s=1.0,
+                                                 speed_m_s=0.5)
 
 
 @pytest.mark.parametrize("kwargs, words", [
@@ -317,7 +329,7 @@ def test_from_env_config():
 ])
 def test_bad_parameters_are_refused_with_a_reason(kwargs, words):
     with pytest.raises(ValueError, match=None) as error:
-        CBFFilter(**kwargs)
+        cbf_filter(**kwargs)
     assert words in str(error.value)
 
 
@@ -365,7 +377,7 @@ def test_barrier_and_row_functions_broadcast():
 
 
 def test_a_back_end_failure_is_reported_never_used(monkeypatch):
-    flt = CBFFilter(solver="osqp")
+    flt = cbf_filter(solver="osqp")
 
     def failing(a_hat, b_hat, target):
         n = len(target)

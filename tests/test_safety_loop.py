@@ -5,13 +5,16 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from support import ASSIGNMENT, DEFAULT, assignment_filter, config, deployment_filter
 
 import marsnav  # noqa: F401  (registers the env)
 from marsnav.controllers.nominal import RandomDirectionPolicy, StraightLinePolicy
 from marsnav.env import EnvConfig, MarsRoverEnv, MarsRoverVecEnv, sample_scenarios
-from marsnav.env.rollout import rollout_f0
 from marsnav.env.rules import Event
-from marsnav.safety import CBFFilter, SafetyFilterWrapper, deployment_filter
+from marsnav.safety import SafetyFilterWrapper
+from marsnav.system import rollout
+
+NO_FILTER = config(**{"filter.mode": "none"})
 
 
 def _episode_single(scenario, actions, flt):
@@ -33,7 +36,7 @@ def test_wrapper_and_vec_env_give_identical_trajectories():
     # aim at the nearest boulder half of the time so the filter really acts
     actions = rng.normal(size=(steps, n, 2))
     actions[:, : n // 2] = scenarios.boulders[None, : n // 2, 0] - scenarios.rover[None, : n // 2]
-    flt = CBFFilter()
+    flt = assignment_filter()
     venv = MarsRoverVecEnv(n, safety_filter=flt)
     obs = venv.reset_to(scenarios)
     vec = {i: [(obs[i], 0.0, False, None, None)] for i in range(n)}
@@ -61,7 +64,7 @@ def test_wrapper_and_vec_env_give_identical_trajectories():
 
 
 def test_wrapper_reports_interventions_and_moves_by_the_safe_velocity():
-    env = SafetyFilterWrapper(gym.make("marsnav/MarsRover-v0"), CBFFilter())
+    env = SafetyFilterWrapper(gym.make("marsnav/MarsRover-v0"), assignment_filter())
     env.reset(seed=0)
     base = env.unwrapped
     boulder = base.scenario.boulders[0]
@@ -84,19 +87,19 @@ def test_wrapper_reports_interventions_and_moves_by_the_safe_velocity():
 
 def test_wrapper_refuses_a_filter_for_another_env():
     with pytest.raises(ValueError, match="dt_s"):
-        SafetyFilterWrapper(MarsRoverEnv(), CBFFilter(dt_s=0.5))
+        SafetyFilterWrapper(MarsRoverEnv(), assignment_filter(**{"env.dt_s": 0.5}))
     with pytest.raises(ValueError, match="speed_m_s"):
-        SafetyFilterWrapper(MarsRoverEnv(speed_m_s=0.3), CBFFilter())
-    SafetyFilterWrapper(MarsRoverEnv(speed_m_s=0.3), CBFFilter.from_env_config(EnvConfig(speed_m_s=0.3)))
+        SafetyFilterWrapper(MarsRoverEnv(speed_m_s=0.3), assignment_filter())
+    SafetyFilterWrapper(MarsRoverEnv(speed_m_s=0.3), assignment_filter(**{"env.speed_m_s": 0.3}))
     with pytest.raises(ValueError, match="MarsRoverEnv"):
-        SafetyFilterWrapper(gym.make("CartPole-v1"), CBFFilter())
+        SafetyFilterWrapper(gym.make("CartPole-v1"), assignment_filter())
 
 
 def test_without_a_filter_the_env_is_unchanged():
     rng = np.random.default_rng(5)
     scenarios = sample_scenarios(rng, 4)
     actions = rng.normal(size=(30, 4, 2))
-    plain, filtered = MarsRoverVecEnv(4), MarsRoverVecEnv(4, safety_filter=CBFFilter())
+    plain, filtered = MarsRoverVecEnv(4), MarsRoverVecEnv(4, safety_filter=assignment_filter())
     plain.reset_to(scenarios)
     filtered.reset_to(scenarios)
     # far from everything the filter passes the nominal through: both envs agree until it acts
@@ -113,7 +116,7 @@ CAMPAIGN_N = 10_000
                          ids=["random", "straight_line"])
 def test_campaign_smoke_no_collision_no_out_of_bounds(policy):
     scenarios = sample_scenarios(np.random.default_rng(2026), CAMPAIGN_N)
-    episodes = rollout_f0(policy, scenarios, safety_filter=CBFFilter())
+    episodes = rollout("F0", policy, scenarios, ASSIGNMENT)
     counts = episodes.counts()
     assert counts["collision"] == 0 and counts["out_of_bounds"] == 0, counts
     assert np.min(episodes.min_clearance_m) >= 1.0  # the clearance held at every 1 Hz sample
@@ -132,30 +135,29 @@ def test_straight_line_deadlocks_when_boulder_and_target_are_collinear():
 
     scenario = Scenario(rover=[5.0, 12.5], target=[20.0, 12.5], boulders=[[12.5, 12.5]])
     assert scenario.violations(EnvConfig(num_boulders=1)) == []
-    episodes = rollout_f0(StraightLinePolicy(), ScenarioBatch.stack([scenario]),
-                          safety_filter=CBFFilter(), config=EnvConfig(num_boulders=1),
-                          record_trajectories=True)
+    one_boulder = ASSIGNMENT.replace(**{"env.num_boulders": 1})
+    episodes = rollout("F0", StraightLinePolicy(), ScenarioBatch.stack([scenario]), one_boulder,
+                       record_trajectories=True)
     assert episodes.event[0] == Event.TIMEOUT
     end = episodes.trajectories[0][-1]
     assert end[1] == 12.5 and 12.5 - 2.0 - 1e-6 <= end[0] <= 12.5 - 2.0
     # a hair off the line, the same policy slides round the boulder and arrives
     tilted = Scenario(rover=[5.0, 12.4], target=[20.0, 12.5], boulders=[[12.5, 12.5]])
-    episodes = rollout_f0(StraightLinePolicy(), ScenarioBatch.stack([tilted]), safety_filter=CBFFilter(),
-                          config=EnvConfig(num_boulders=1))
+    episodes = rollout("F0", StraightLinePolicy(), ScenarioBatch.stack([tilted]), one_boulder)
     assert episodes.event[0] == Event.REACHED_TARGET
 
 
 def test_without_the_filter_the_same_campaign_does_collide():
     """The smoke test above is not vacuous: the same policies unfiltered do hit boulders."""
     scenarios = sample_scenarios(np.random.default_rng(2026), 2000)
-    counts = rollout_f0(StraightLinePolicy(), scenarios).counts()
+    counts = rollout("F0", StraightLinePolicy(), scenarios, NO_FILTER).counts()
     assert counts["collision"] > 0
 
 
 def test_deployment_filter_campaign_keeps_the_physical_radius():
     scenarios = sample_scenarios(np.random.default_rng(9), 2000)
     flt = deployment_filter()
-    episodes = rollout_f0(StraightLinePolicy(), scenarios, safety_filter=flt)
+    episodes = rollout("F0", StraightLinePolicy(), scenarios, DEFAULT)
     counts = episodes.counts()
     assert counts["collision"] == 0 and counts["out_of_bounds"] == 0
     # samples keep the guarded radius, segments the physical one (the sag term of the margin)
@@ -165,9 +167,9 @@ def test_deployment_filter_campaign_keeps_the_physical_radius():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("make_filter", [CBFFilter, deployment_filter], ids=["assignment", "deployment"])
-def test_large_campaign_no_collision_no_out_of_bounds(make_filter):
+@pytest.mark.parametrize("system", [ASSIGNMENT, DEFAULT], ids=["assignment", "deployment"])
+def test_large_campaign_no_collision_no_out_of_bounds(system):
     scenarios = sample_scenarios(np.random.default_rng(77), 100_000)
     for policy in (RandomDirectionPolicy(seed=5), StraightLinePolicy()):
-        counts = rollout_f0(policy, scenarios, safety_filter=make_filter()).counts()
+        counts = rollout("F0", policy, scenarios, system).counts()
         assert counts["collision"] == 0 and counts["out_of_bounds"] == 0, counts

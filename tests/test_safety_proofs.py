@@ -14,7 +14,18 @@ import pytest
 
 z3 = pytest.importorskip("z3")
 
-from marsnav.safety.deployment import deployment_margin  # noqa: E402
+from support import DEFAULT  # noqa: E402
+
+from marsnav.safety.deployment import DeploymentMargin  # noqa: E402
+from marsnav.system import build_filter  # noqa: E402
+
+EXECUTION_CONFIGS = {
+    "assignment": DEFAULT,
+    "certified": DEFAULT.replace(**{"rover.execution": "certified"}),
+}
+"""The deployment filter under both execution rules: the assignment's drives along a heading up
+to the alignment tolerance off ``w*`` (ε = tolerance); the certified rule drives only motions
+every CBF row certifies (ε = 0)."""
 
 
 def _check(hypotheses, claim, timeout_ms: int = 30_000):
@@ -165,12 +176,35 @@ def test_chord_between_points_outside_a_disk_dips_at_most_the_sagitta():
     assert _check(hyp, point2 >= r * r - ell * ell / 4) == z3.unsat
 
 
-def test_the_shipped_margin_satisfies_the_proved_inequality():
-    margin = deployment_margin()
-    assert margin.guarded_radius_m >= (margin.physical_radius_m + margin.pose_error_m
-                                       + margin.speed_m_s * margin.dt_s * margin.heading_error_rad
+@pytest.mark.parametrize("execution", sorted(EXECUTION_CONFIGS))
+def test_the_shipped_margin_satisfies_the_proved_inequality(execution):
+    config = EXECUTION_CONFIGS[execution]
+    env, rover, filt = config.env, config.rover, config.filter
+    margin = config.derived.margin
+    assert isinstance(margin, DeploymentMargin)
+    # The lemma's symbols are the configuration's numbers.
+    assert margin.heading_error_rad == (rover.align_tolerance_rad if execution == "assignment" else 0.0)
+    assert margin.physical_radius_m == env.boulder_radius_m + filt.footprint_m
+    assert margin.pose_error_m == filt.pose_error_m
+    assert margin.step_m == env.speed_m_s * env.dt_s
+    e = margin.step_m * margin.heading_error_rad
+    assert margin.heading_drift_m == e
+    assert margin.guarded_radius_m >= (margin.physical_radius_m + margin.pose_error_m + e
                                        + margin.chord_sag_m) - 1e-12
-    half = margin.speed_m_s * margin.dt_s / 2
+    half = margin.step_m / 2
     # the sag term is exactly R − √(R² − (ℓ/2)²) for the physical radius (conservative for R_g > R)
     r = margin.physical_radius_m
     assert margin.chord_sag_m == pytest.approx(r - math.sqrt(r * r - half * half), abs=1e-15)
+    # The filter built from the configuration guards exactly this radius and wall margin.
+    flt = build_filter(config)
+    assert flt.guarded_radius_m == pytest.approx(margin.guarded_radius_m, abs=1e-15)
+    assert flt.wall_margin_m == margin.wall_margin_m == margin.pose_error_m + e
+    # The deployment-margin lemma above, instantiated with these numbers (as the rationals of
+    # their shortest decimal forms): a planned end point outside the filter's radius keeps the
+    # true one outside R.
+    dist_q, dist_qp, dist_true, norm_p, norm_f = _reals("dist_q dist_qp dist_true norm_p norm_f")
+    big_r, delta, drift, guarded = (z3.RealVal(v) for v in (
+        margin.physical_radius_m, margin.pose_error_m, e, flt.guarded_radius_m))
+    triangle = [dist_qp >= dist_q - norm_p, dist_true >= dist_qp - norm_f]
+    bounds = [0 <= norm_p, norm_p <= delta, 0 <= norm_f, norm_f <= drift]
+    assert _check(triangle + bounds + [dist_q >= guarded], dist_true >= big_r) == z3.unsat

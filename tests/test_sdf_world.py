@@ -11,12 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from marsnav.cli import main
 from marsnav.env.scenario import Scenario, sample_scenario
 from marsnav.sdf import parse_world, read_scenario, read_world, world_sdf, write_world
-from marsnav.sdf import rover_spec as spec
-from marsnav.sdf.world import SHIPPED_WORLD, SHIPPED_WORLD_SEED
+from marsnav.sdf.world import SHIPPED_WORLD, SHIPPED_WORLD_SEED, scenario_from_world
+from marsnav.system import SystemConfig
 
 SDF_CHECKER = shutil.which("ign") or shutil.which("gz")
 needs_sdformat = pytest.mark.skipif(SDF_CHECKER is None, reason="needs `ign sdf` (Debian ignition-tools + libsdformat-dev)")
@@ -146,14 +148,38 @@ def test_rover_plugins_and_topics():
     assert drive.number("max_linear_velocity") == 0.5 == -drive.number("min_linear_velocity")
     assert drive.number("max_angular_velocity") == pytest.approx(math.radians(10), rel=1e-15)
     assert drive.number("min_angular_velocity") == -drive.number("max_angular_velocity")
-    assert drive.number("max_linear_acceleration") == spec.MAX_LINEAR_ACCELERATION_M_S2
-    assert drive.number("max_angular_acceleration") == spec.MAX_ANGULAR_ACCELERATION_RAD_S2
+    limits = SystemConfig().derived.diff_drive
+    assert drive.number("max_linear_acceleration") == limits.linear_acceleration_m_s2 == 1.0
+    assert drive.number("max_angular_acceleration") == limits.angular_acceleration_rad_s2 == math.radians(100)
+    assert drive.number("min_linear_acceleration") == -limits.linear_acceleration_m_s2
+    assert drive.number("min_angular_acceleration") == -limits.angular_acceleration_rad_s2
     pose = rover.plugin("PosePublisher")
     assert pose.filename == "gz-sim-pose-publisher-system"
     assert pose.flag("publish_model_pose", False) and pose.flag("publish_nested_model_pose", False)
     assert not pose.flag("publish_link_pose", True)
     assert not pose.flag("use_pose_vector_msg", True)
     assert pose.number("update_frequency") == 1.0
+
+
+def test_world_carries_the_configurations_limits_and_rules():
+    """The map, boulders, target and DiffDrive limits come from the system configuration."""
+    config = SystemConfig().replace(**{
+        "env.speed_m_s": 0.3, "env.dt_s": 0.5, "env.boulder_radius_m": 1.2,
+        "env.target_half_size_m": 0.75, "rover.max_turn_rate_deg_s": 15.0,
+        "rover.max_linear_acceleration_m_s2": 0.6, "rover.max_angular_acceleration_deg_s2": 50.0})
+    world = parse_world(world_sdf(scenario(), config=config))
+    drive = world.models["rover_blue"].plugin("DiffDrive")
+    assert drive.number("max_linear_velocity") == 0.3 == -drive.number("min_linear_velocity")
+    assert drive.number("max_angular_velocity") == math.radians(15.0)
+    assert drive.number("max_linear_acceleration") == 0.6
+    assert drive.number("max_angular_acceleration") == math.radians(50.0)
+    assert drive.number("odom_publish_frequency") == 2.0  # one pose per 0.5 s control period
+    pose = world.models["rover_blue"].plugin("PosePublisher")
+    assert pose.number("update_frequency") == 2.0
+    (cyl,) = world.models["boulder_0"].links["link"].collisions
+    assert cyl.geometry.size == (1.2, 2.0)
+    (marker,) = world.models["target"].links["link"].visuals
+    assert marker.geometry.size == (1.5, 1.5)
 
 
 @pytest.mark.parametrize("gazebo, prefix, namespace", [
@@ -233,16 +259,11 @@ def test_read_world_missing_file_names_it(tmp_path):
         read_world(tmp_path / "nothere.sdf")
 
 
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
 position = st.tuples(st.floats(0, 25, allow_nan=False), st.floats(0, 25, allow_nan=False))
 
 
 @settings(max_examples=30)
 @given(rover=position, target=position, boulders=st.lists(position, min_size=0, max_size=8))
 def test_any_scenario_round_trips_exactly(rover, target, boulders):
-    from marsnav.sdf.world import scenario_from_world
-
     sc = Scenario(rover, target, np.array(boulders).reshape(-1, 2))
     assert scenario_from_world(parse_world(world_sdf(sc))) == sc

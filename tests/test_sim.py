@@ -9,11 +9,12 @@ import mujoco
 import numpy as np
 import pytest
 
+from marsnav import rover_spec as spec
 from marsnav.env.scenario import Scenario
 from marsnav.sdf import SdfError, world_sdf
-from marsnav.sdf import rover_spec as spec
 from marsnav.sim import load_world, load_world_text
 from marsnav.sim.diff_drive import DiffDrive, DiffDriveParams, SpeedLimits
+from marsnav.system import SystemConfig
 
 START = (5.0, 12.5)
 FAR_BOULDERS = [[22.0, 22.0], [22.0, 3.0]]
@@ -50,7 +51,7 @@ def test_diff_drive_limits_are_read_from_the_plugin():
     assert (p.left_joints, p.right_joints) == (("left_wheel_joint",), ("right_wheel_joint",))
     assert (p.linear.min_velocity, p.linear.max_velocity) == (-0.5, 0.5)
     assert p.angular.max_velocity == pytest.approx(math.radians(10))
-    assert p.linear.max_acceleration == spec.MAX_LINEAR_ACCELERATION_M_S2
+    assert p.linear.max_acceleration == SystemConfig().derived.diff_drive.linear_acceleration_m_s2 == 1.0
     assert p.topic == "/rover_blue_cmd_vel"
 
 

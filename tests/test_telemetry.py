@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import subprocess
 import sys
@@ -12,8 +13,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from marsnav.env import Scenario
-from marsnav.telemetry import COLUMNS, RoverLogWriter, StepRecord, read_log
+from marsnav.cli import main
+from marsnav.deploy.plot_cli import scenario_for
+from marsnav.env import EnvConfig, Scenario
+from marsnav.system import SystemConfig
+from marsnav.telemetry import COLUMNS, RoverLogWriter, StepRecord, plot_all, read_log
 
 EXPECTED_COLUMNS = (
     "time_s", "x_m", "y_m", "yaw_rad", "policy_dx", "policy_dy", "filtered_vx_m_s",
@@ -32,6 +36,17 @@ def record(i: float, **changes: float) -> StepRecord:
 def test_columns_are_the_contract() -> None:
     assert COLUMNS == EXPECTED_COLUMNS
     assert all(f.type in (float, "float") for f in dataclasses.fields(StepRecord))
+
+
+def test_record_of_a_cycle_is_what_the_cycle_saw_and_decided() -> None:
+    r = StepRecord.of_cycle(3.0, np.array([5.0, 6.0]), 0.25, np.array([0.6, 0.8]), np.array([0.3, 0.2]),
+                            np.array([1.0, 0.0]), 2.5, np.array([8.0, 10.0]), 0.4, -0.1, True)
+    assert (r.time_s, r.x_m, r.y_m, r.yaw_rad) == (3.0, 5.0, 6.0, 0.25)
+    assert (r.policy_dx, r.policy_dy, r.filtered_vx_m_s, r.filtered_vy_m_s) == (0.6, 0.8, 0.3, 0.2)
+    assert (r.obstacle_dx, r.obstacle_dy, r.obstacle_distance_m) == (1.0, 0.0, 2.5)
+    assert r.target_distance_m == 5.0  # from (5, 6) to (8, 10)
+    assert (r.linear_m_s, r.angular_rad_s, r.filter_active) == (0.4, -0.1, 1.0)
+    assert all(type(getattr(r, name)) is float for name in COLUMNS)
 
 
 def test_header_names_columns_with_units(tmp_path) -> None:
@@ -123,12 +138,10 @@ def _episode_log(path) -> None:
 
 
 def test_plot_all_writes_the_three_pngs(tmp_path) -> None:
-    from marsnav.telemetry import plot_all
-
     log = tmp_path / "log.txt"
     _episode_log(log)
     scenario = Scenario([2, 3], [20, 20], [[10, 10], [5, 18]])
-    paths = plot_all(log, scenario, tmp_path / "plots", guarded_radius_m=2.6)
+    paths = plot_all(log, scenario, tmp_path / "plots", EnvConfig(), guarded_radius_m=2.6)
     assert sorted(p.name for p in paths.values()) == ["obstacle_distance.png", "orientation.png",
                                                       "trajectory.png"]
     for p in paths.values():
@@ -136,20 +149,14 @@ def test_plot_all_writes_the_three_pngs(tmp_path) -> None:
 
 
 def test_plot_all_rejects_an_empty_log(tmp_path) -> None:
-    from marsnav.telemetry import plot_all
-
     log = tmp_path / "log.txt"
     with RoverLogWriter(log):
         pass
     with pytest.raises(ValueError, match="no data rows"):
-        plot_all(log, None, tmp_path)
+        plot_all(log, None, tmp_path, EnvConfig())
 
 
 def test_plot_command_redraws_from_log_and_summary(tmp_path) -> None:
-    import json
-
-    from marsnav.cli import main
-
     log = tmp_path / "rover_log.txt"
     _episode_log(log)
     scenario = Scenario([2, 3], [20, 20], [[10, 10], [5, 18]])
@@ -158,3 +165,17 @@ def test_plot_command_redraws_from_log_and_summary(tmp_path) -> None:
     assert main(["plot", str(log), "--out", str(out)]) == 0
     assert {p.name for p in out.iterdir()} == {"trajectory.png", "orientation.png",
                                                "obstacle_distance.png"}
+
+
+def test_plot_command_uses_the_configuration_the_episode_ran_with(tmp_path) -> None:
+    log = tmp_path / "rover_log.txt"
+    _episode_log(log)
+    scenario = Scenario([2, 3], [20, 20], [[10, 10], [5, 18]])
+    ran = SystemConfig().replace(**{"filter.mode": "assignment", "env.boulder_radius_m": 1.5})
+    (tmp_path / "summary.json").write_text(json.dumps({"scenario": scenario.to_dict(), "config": ran.to_dict()}))
+    assert scenario_for(log, None, None) == (scenario, ran)
+    other = tmp_path / "other.yaml"
+    other.write_text("filter: {mode: none}\n")
+    assert scenario_for(log, None, other) == (scenario, SystemConfig().replace(**{"filter.mode": "none"}))
+    (tmp_path / "summary.json").unlink()
+    assert scenario_for(log, None, None) == (None, SystemConfig())

@@ -3,12 +3,16 @@
 import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecEnv
+from support import assignment_filter, config
 
 from marsnav.controllers import StraightLinePolicy
-from marsnav.env import Event, MarsRoverEnv, MarsRoverVecEnv, sample_scenarios
-from marsnav.env.rollout import rollout_f0
+from marsnav.env import DEFAULT_CONFIG, Event, MarsRoverEnv, MarsRoverVecEnv, sample_scenarios
+from marsnav.system import rollout
 
-N_SCENARIOS = 1000
+N_SCENARIOS = 100
+"""25 per noise level: every outcome occurs (seeds 11 and 12: 48 reached_target, 32 collision,
+4 out_of_bounds, 16 timeout) in about 8,600 single-env steps. The single env (one rover per
+Python call, ~0.6 ms a step) is the cost: the 1,000 scenarios of the slow run take a minute."""
 
 
 def noisy_actions(rng, obs, noise):
@@ -16,32 +20,37 @@ def noisy_actions(rng, obs, noise):
     return (obs[..., 2:4] - obs[..., :2]) / 10.0 + rng.normal(scale=noise, size=obs[..., :2].shape)
 
 
-def test_same_scenarios_and_actions_give_the_same_trajectories_as_the_single_env():
-    scenarios = sample_scenarios(np.random.default_rng(11), N_SCENARIOS)
+@pytest.mark.parametrize("n_scenarios", [N_SCENARIOS, pytest.param(1000, marks=pytest.mark.slow)])
+def test_same_scenarios_and_actions_give_the_same_trajectories_as_the_single_env(n_scenarios):
+    scenarios = sample_scenarios(np.random.default_rng(11), n_scenarios)
     rng = np.random.default_rng(12)
-    noise = np.repeat([0.05, 0.5, 2.0, 20.0], N_SCENARIOS // 4)[:, None]
-    venv = MarsRoverVecEnv(N_SCENARIOS, seed=0)
+    noise = np.repeat([0.05, 0.5, 2.0, 20.0], n_scenarios // 4)[:, None]
+    venv = MarsRoverVecEnv(n_scenarios, seed=0)
     obs = venv.reset_to(scenarios)
-    singles = [MarsRoverEnv() for _ in range(N_SCENARIOS)]
+    singles = [MarsRoverEnv() for _ in range(n_scenarios)]
     single_obs = np.stack([e.reset(options={"scenario": s})[0] for e, s in zip(singles, scenarios)])
     np.testing.assert_array_equal(obs, single_obs)
-    live = np.ones(N_SCENARIOS, dtype=bool)
+    live = np.ones(n_scenarios, dtype=bool)
     events = {}
-    for _ in range(200):
+    for _ in range(DEFAULT_CONFIG.max_steps):
         actions = noisy_actions(rng, obs, noise)
         obs, rewards, dones, infos = venv.step(actions)
-        for i in np.flatnonzero(live):
-            o, r, terminated, truncated, info = singles[i].step(actions[i])
-            final = infos[i]["terminal_observation"] if dones[i] else obs[i]
-            np.testing.assert_array_equal(final, o)
-            assert rewards[i] == np.float32(r)
-            assert dones[i] == (terminated or truncated)
+        rows = np.flatnonzero(live)
+        results = [singles[i].step(actions[i]) for i in rows]
+        # Compared all live rows at once: the same checks as one assertion per rover, cheaper.
+        final = np.stack([infos[i]["terminal_observation"] if dones[i] else obs[i] for i in rows])
+        np.testing.assert_array_equal(final, np.stack([o for o, *_ in results]))
+        assert np.array_equal(rewards[rows], np.float32([r for _, r, *_ in results]))
+        assert np.array_equal(dones[rows], [terminated or truncated for _, _, terminated, truncated, _ in results])
+        for i, (_, _, _, truncated, info) in zip(rows.tolist(), results):
             if dones[i]:
                 assert infos[i]["event"] == info["event"] and infos[i]["steps"] == info["steps"]
                 assert infos[i]["TimeLimit.truncated"] == truncated
                 assert infos[i]["scenario"] == scenarios[i]
                 events[info["event"]] = events.get(info["event"], 0) + 1
                 live[i] = False
+        if not live.any():
+            break
     assert not live.any()
     assert set(events) == {"reached_target", "collision", "out_of_bounds", "timeout"}, events
 
@@ -88,7 +97,7 @@ def test_reset_to_checks_the_scenarios():
 
 def test_rollout_f0_matches_the_vec_env():
     scenarios = sample_scenarios(np.random.default_rng(21), 64)
-    batch = rollout_f0(StraightLinePolicy(), scenarios)
+    batch = rollout("F0", StraightLinePolicy(), scenarios, config(**{"filter.mode": "none"}))
     venv = MarsRoverVecEnv(64, seed=0)
     obs = venv.reset_to(scenarios)
     done_at = np.zeros(64, dtype=int)
@@ -102,8 +111,8 @@ def test_rollout_f0_matches_the_vec_env():
 
 
 def test_a_filter_for_another_time_step_is_refused():
-    from marsnav.safety import CBFFilter
-
+    half_step = assignment_filter(**{"env.dt_s": 0.5})
+    assert half_step.dt_s == 0.5
     with pytest.raises(ValueError, match="dt_s"):
-        MarsRoverVecEnv(2, safety_filter=CBFFilter(dt_s=0.5))
-    MarsRoverVecEnv(2, safety_filter=CBFFilter(dt_s=0.5), dt_s=0.5)  # consistent: accepted
+        MarsRoverVecEnv(2, safety_filter=half_step)
+    MarsRoverVecEnv(2, safety_filter=half_step, dt_s=0.5)  # consistent: accepted

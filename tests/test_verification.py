@@ -1,15 +1,34 @@
 """Campaigns: seeding independent of sharding, consistency checks, backends, resume, CLI."""
 
 import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 
+import marsnav.policy
+from marsnav.cli import main
+from marsnav.controllers import StraightLinePolicy
 from marsnav.env import sample_scenarios
-from marsnav.verification import markdown_table
-from marsnav.verification.campaign import campaign_shards, run_campaign
-from marsnav.verification.shard import campaign_scenarios
-from marsnav.verification.spec import CampaignSpec, PolicySpec, Row
+from marsnav.env.observation import ASSIGNMENT_OBSERVATION
+from marsnav.loop.tracker import EpisodeTracker
+from marsnav.system import SystemConfig, build_filter, rollout
+from marsnav.verification import plots, shard, store
+from marsnav.verification.campaign import (
+    campaign_shards,
+    load_row,
+    run_campaign,
+    worst_trajectories,
+)
+from marsnav.verification.cli import resolve_policy
+from marsnav.verification.report import markdown_table
+from marsnav.verification.shard import WORST_PER_SHARD, campaign_scenarios
+from marsnav.verification.spec import CampaignSpec, PolicySpec, Row, filter_kind_for, row_config
 from marsnav.verification.summary import chord_factor, faster_than_oracle, worst_episodes
 
 STRAIGHT = PolicySpec("straight_line")
@@ -100,13 +119,66 @@ def test_campaign_figures_are_consistent(serial_run):
 
 def test_episodes_match_a_direct_rollout(serial_run):
     """The campaign's numbers are the rollout's numbers on the campaign's scenarios."""
-    from marsnav.controllers import StraightLinePolicy
-    from marsnav.env.rollout import rollout_f0
-
     _, summary = serial_run
-    scenarios = campaign_scenarios(7, 0, 300, 200, small_spec().config)
-    direct = rollout_f0(StraightLinePolicy(), scenarios)
+    scenarios = campaign_scenarios(7, 0, 300, 200, small_spec().config.env)
+    direct = rollout("F0", StraightLinePolicy(), scenarios, SystemConfig().replace(**{"filter.mode": "none"}))
     assert summary["rows"][0]["counts"] == direct.counts()
+
+
+def test_worst_episodes_figure_shows_the_trajectories_the_shards_stored(serial_run):
+    """Each row's worst episode over the whole row, with the trajectory its shard kept, which is
+    that episode's trajectory (the same rollout again gives it)."""
+    out, _ = serial_run
+    spec = small_spec()
+    found = worst_trajectories(spec, out, 3)
+    assert [item["row"] for item in found] == list(spec.rows)
+    shards = spec.shards()
+    for item in found:
+        row, index = item["row"], item["index"]
+        row_shards = [s for s in shards if s.row == row]
+        arrays = load_row(out, row_shards)
+        assert worst_episodes(arrays, 1) == [index]  # the row's worst, not only its shard's
+        (holder,) = [s for s in row_shards if s.lo <= index < s.hi]
+        stored = store.read_shard(out, holder)
+        assert len(stored["worst_index"]) == WORST_PER_SHARD
+        (j,) = np.flatnonzero(stored["worst_index"] == index)
+        np.testing.assert_array_equal(item["trajectory"], stored[f"worst_trajectory_{j}"])
+        scenarios = campaign_scenarios(spec.seed, index, index + 1, spec.block_size, spec.config.env)
+        again = rollout(row.fidelity, StraightLinePolicy(), scenarios, row_config(row, spec.config),
+                        record_trajectories=True)
+        np.testing.assert_array_equal(item["trajectory"], again.trajectories[0])
+        assert item["steps"] == int(again.steps[0]) == len(item["trajectory"]) - 1
+        assert item["clearance"] == float(arrays["min_segment_clearance_m"][index])
+
+
+def test_plots_never_rerun_a_rollout(serial_run, tmp_path, monkeypatch):
+    """Redrawing a finished campaign's figures (a resume with every shard done) runs no episode:
+    the worst-episodes grid is drawn from the stored trajectories."""
+    out, serial = serial_run
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "worst_episodes.png").unlink()
+
+    def no_rollout(*args, **kwargs):
+        raise AssertionError("a rollout ran while drawing the figures")
+
+    monkeypatch.setattr(EpisodeTracker, "step", no_rollout)
+    drawn = {}
+    real_write_plots = plots.write_plots
+
+    def spy(spec, summary, rows, worst, out_dir):
+        drawn["worst"] = worst
+        return real_write_plots(spec, summary, rows, worst, out_dir)
+
+    monkeypatch.setattr(plots, "write_plots", spy)
+    resumed = run_campaign(small_spec(), copy, resume=True, workers=1, progress=False, plots=True, worst=3)
+    assert resumed["run"]["shards_run"] == 0
+    assert results(resumed) == results(serial)
+    assert (copy / "worst_episodes.png").stat().st_size > 0
+    expected = worst_trajectories(small_spec(), out, 3)
+    assert [(w["row"], w["index"]) for w in drawn["worst"]] == [(w["row"], w["index"]) for w in expected]
+    for got, want in zip(drawn["worst"], expected):
+        np.testing.assert_array_equal(got["trajectory"], want["trajectory"])
 
 
 def test_markdown_table_has_every_row(serial_run):
@@ -167,8 +239,6 @@ def test_ray_local_mode_gives_identical_results(tmp_path):
 
 
 def test_cli_writes_summary_table_and_plots(tmp_path, capsys):
-    from marsnav.cli import main
-
     out = tmp_path / "cli"
     code = main(["verify", "--policies", "straight_line", "random", "--fidelity", "F0", "--filter", "off",
                  "--episodes", "120", "--shard-size", "40", "--seed", "3", "--out", str(out),
@@ -183,8 +253,6 @@ def test_cli_writes_summary_table_and_plots(tmp_path, capsys):
 
 
 def test_cli_rejects_a_missing_model(tmp_path, capsys):
-    from marsnav.cli import main
-
     code = main(["verify", "--policies", "ppo_cbf", "--models-dir", str(tmp_path), "--out", str(tmp_path / "o")])
     assert code == 1
     assert "ppo_cbf.npz do not exist" in capsys.readouterr().err
@@ -223,12 +291,6 @@ def test_f2_rows_run_and_report_contacts(tmp_path):
 @pytest.mark.slow
 def test_killed_campaign_resumes_to_identical_numbers(tmp_path):
     """SIGKILL a real `marsnav verify` mid-run; --resume then matches an uninterrupted run."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-
     args = ["verify", "--policies", "straight_line", "--fidelity", "F0", "F1", "--episodes", "2000",
             "--shard-size", "100", "--seed", "5", "--workers", "1", "--no-progress", "--no-plots"]
     command = [sys.executable, "-m", "marsnav.cli", *args]
@@ -252,10 +314,14 @@ def test_killed_campaign_resumes_to_identical_numbers(tmp_path):
 
 class _ToyLearned:
     """Stands in for a loaded exported policy (the .npz format belongs to marsnav.policy): heads
-    for the target, with the metadata fields a campaign reads."""
+    for the target, with the fields a campaign reads (its training configuration, weights hash)."""
 
-    def __init__(self, trained_filter, sha="a" * 64):
-        self.metadata = {"filter": trained_filter, "weights_sha256": sha}
+    observation_names = ASSIGNMENT_OBSERVATION
+
+    def __init__(self, trained_config: SystemConfig, sha="a" * 64):
+        self.config = trained_config
+        self.sha256 = sha
+        self.metadata = {"config": trained_config.to_dict()}
 
     def act(self, obs):
         obs = np.asarray(obs, dtype=np.float64)
@@ -263,19 +329,17 @@ class _ToyLearned:
 
 
 def test_learned_policy_rows_use_their_training_filter(tmp_path, monkeypatch):
-    import marsnav.policy
-    from marsnav.safety import deployment_filter
-    from marsnav.verification import shard
-    from marsnav.verification.cli import resolve_policy
-    from marsnav.verification.spec import filter_kind_for
-
-    loaded = {"policy": _ToyLearned(deployment_filter().to_dict())}
-    monkeypatch.setattr(marsnav.policy, "load_policy", lambda path: loaded["policy"])
+    trained = SystemConfig()  # the deployment filter, as ppo_cbf was trained
+    loaded = {"policy": _ToyLearned(trained)}
+    monkeypatch.setattr(marsnav.policy, "load_policy", lambda path: loaded["policy"])  # resolve_policy
+    monkeypatch.setattr(shard, "load_policy", lambda path: loaded["policy"])  # the shards
     shard._load_learned.cache_clear()
     model = tmp_path / "toy.npz"
     spec_policy = resolve_policy(f"toy={model}", tmp_path)
     assert spec_policy.path == str(model.resolve()) and spec_policy.sha256 == "a" * 64
-    assert spec_policy.trained_filter["clearance_m"] > 1.5
+    assert spec_policy.trained_config == trained.to_dict() and spec_policy.trained_with_filter
+    trained_clearance = SystemConfig.from_dict(spec_policy.trained_config).derived.filter_clearance_m
+    assert trained_clearance > 1.5
     rows = tuple(Row(spec_policy, f, filter_kind_for(spec_policy, f)) for f in ("F0", "F1"))
     assert [r.filter_kind for r in rows] == ["training", "training"]
     spec = CampaignSpec(rows=rows, episodes=100, seed=2, shard_sizes=dict(SHARDS), block_size=200)
@@ -283,9 +347,11 @@ def test_learned_policy_rows_use_their_training_filter(tmp_path, monkeypatch):
     for row in summary["rows"]:
         assert row["counts"]["collision"] == 0
         assert "training, R = 2.65" in row["label"]
-        assert row["filter_config"]["clearance_m"] == pytest.approx(spec_policy.trained_filter["clearance_m"])
+        assert row["filter_config"]["clearance_m"] == pytest.approx(trained_clearance)
+        assert row["filter_config"] == pytest.approx(build_filter(trained).to_dict() | {
+            "guarded_radius_m": trained.derived.guarded_radius_m})
     # Same name, other weights: a resumed campaign must not mix results of two models.
-    loaded["policy"] = _ToyLearned(deployment_filter().to_dict(), sha="b" * 64)
+    loaded["policy"] = _ToyLearned(trained, sha="b" * 64)
     shard._load_learned.cache_clear()
     with pytest.raises(ValueError, match="model changed"):
         run_campaign(spec, tmp_path / "other", workers=1, progress=False, plots=False)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from pathlib import Path
 
 # name -> (module, what it measures)
 BENCHMARKS = {
@@ -24,6 +25,9 @@ def run(args: argparse.Namespace) -> int:
     module_name, description = BENCHMARKS[args.name]
     module = importlib.import_module(module_name)
     bench = argparse.ArgumentParser(prog=f"marsnav bench {args.name}", description=description)
+    # The benchmarks read args.config: `marsnav bench --config FILE NAME` or `marsnav bench NAME --config FILE`.
+    bench.add_argument("--config", type=Path, default=getattr(args, "config", None), metavar="FILE",
+                       help="system configuration (YAML or JSON); default: the defaults")
     module.add_arguments(bench)
     return int(module.run(bench.parse_args(args.rest)) or 0)
 

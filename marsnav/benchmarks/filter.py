@@ -20,8 +20,13 @@ import time
 
 import numpy as np
 
+from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.env import sample_scenarios
-from marsnav.safety import CBFFilter
+from marsnav.safety import SOLVERS, CBFFilter
+from marsnav.system.config import SystemConfig
+from marsnav.system.factory import build_filter
+from marsnav.system.fidelities import rollout
+from marsnav.system.io import load_config
 
 TARGETS = {"exact_single_us_max": 20.0, "speedup_vs_cvxpy_min": 50.0, "batched_per_s_min": 1_000_000.0}
 
@@ -74,13 +79,11 @@ def _median_us(flt: CBFFilter, position, boulders, w_nom, rows: np.ndarray) -> f
     return float(np.median(_single_latencies(flt, position[rows], boulders[rows], w_nom[rows], rows.size))) * 1e6
 
 
-def deadlocks(seed: int, episodes: int, flt: CBFFilter) -> dict:
-    """Straight line to the target through the filter: how often it stalls (the CBF deadlock)."""
-    from marsnav.controllers.nominal import StraightLinePolicy
-    from marsnav.env.rollout import rollout_f0
-
-    batch = rollout_f0(StraightLinePolicy(), sample_scenarios(np.random.default_rng(seed), episodes),
-                       safety_filter=flt)
+def deadlocks(seed: int, episodes: int, config: SystemConfig) -> dict:
+    """Straight line to the target through the configuration's filter at F0: how often it stalls
+    (the CBF deadlock)."""
+    batch = rollout("F0", StraightLinePolicy(), sample_scenarios(np.random.default_rng(seed), episodes,
+                                                                 config.env), config)
     counts = batch.counts()
     return {"episodes": episodes, "seed": seed, "counts": counts,
             "deadlock_rate": counts["timeout"] / episodes,
@@ -89,7 +92,9 @@ def deadlocks(seed: int, episodes: int, flt: CBFFilter) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    filters = {s: CBFFilter(solver=s) for s in ("exact", "osqp", "cvxpy")}
+    config = load_config(args.config)
+    base = config.replace(**{"filter.mode": "assignment"})
+    filters = {s: build_filter(base.replace(**{"filter.solver": s})) for s in SOLVERS}
     exact = filters["exact"]
     n = max(args.problems, args.batch)
     position, boulders, w_nom = problems(args.seed, n, args.near_share, exact)
@@ -153,10 +158,8 @@ def run(args: argparse.Namespace) -> int:
         "load_average_1min": round(os.getloadavg()[0], 2), "cpu_count": os.cpu_count(),
     }
     if args.deadlock_episodes > 0:
-        from marsnav.safety import deployment_filter
-
         report["straight_line_deadlock"] = {
-            "assignment_filter": deadlocks(args.seed, args.deadlock_episodes, exact),
-            "deployment_filter": deadlocks(args.seed, args.deadlock_episodes, deployment_filter())}
+            f"{mode}_filter": deadlocks(args.seed, args.deadlock_episodes, config.replace(**{"filter.mode": mode}))
+            for mode in ("assignment", "deployment")}
     print(json.dumps(report))
     return 0

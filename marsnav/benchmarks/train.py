@@ -4,7 +4,8 @@ Both sides run the very same PPO (``marsnav.policy.train.build_model`` with the 
 settings: network, ``n_envs``, ``n_steps``, epochs, minibatches) for the same number of env
 steps; only the env differs:
 
-* batched: ``MarsRoverVecEnv`` (all rovers stepped at once in numpy, the filter batched);
+* batched: the closed loop's ``VecEnv`` on the F0 plant (all rovers stepped at once in numpy,
+  the filter batched), as ``marsnav train`` builds it;
 * baseline: ``DummyVecEnv`` of single ``MarsRoverEnv``s, each wrapped in
   ``marsnav.safety.SafetyFilterWrapper`` when the filter is on (one QP per rover per step).
 
@@ -23,7 +24,7 @@ from typing import Any
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--filter", choices=("on", "off"), default="on",
-                        help="on: the deployment filter in the loop (as ppo_cbf trains); off: none")
+                        help="on: the configuration's filter in the loop (as the shipped policies train); off: none")
     parser.add_argument("--n-envs", type=int, default=None, help="envs per side (default: the shipped setting)")
     parser.add_argument("--rollouts", type=int, default=2,
                         help="PPO iterations (rollout + update) per timed run")
@@ -42,27 +43,30 @@ def run(args: argparse.Namespace) -> int:
     from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
-    from marsnav.env import MarsRoverEnv, MarsRoverVecEnv
-    from marsnav.policy.train import TrainSettings, build_model, make_filter
+    from marsnav.env import MarsRoverEnv
+    from marsnav.policy.train import TrainSettings, build_model, make_env
+    from marsnav.system.factory import build_filter
+    from marsnav.system.io import load_config
 
     base = TrainSettings()
     n_envs = args.n_envs or base.n_envs
     settings = TrainSettings(n_envs=n_envs, seed=args.seed, eval_seed=args.seed + 1,
-                             batch_size=min(base.batch_size, n_envs * base.n_steps),
-                             filter="deployment" if args.filter == "on" else "none")
+                             batch_size=min(base.batch_size, n_envs * base.n_steps))
+    config = load_config(args.config)
+    if args.filter == "off":
+        config = config.replace(**{"filter.mode": "none"})
     torch.set_num_threads(settings.torch_threads)
     timesteps = args.rollouts * settings.n_envs * settings.n_steps
     reward = settings.reward
 
     def batched():
-        return VecMonitor(MarsRoverVecEnv(n_envs, seed=args.seed, safety_filter=make_filter(settings.filter),
-                                          reward=reward))
+        return VecMonitor(make_env(settings, config))
 
     def dummy():
         def make(i: int):
             def thunk():
-                env = MarsRoverEnv(reward=reward)
-                cbf = make_filter(settings.filter)
+                env = MarsRoverEnv(reward=reward, config=config.env)
+                cbf = build_filter(config)
                 if cbf is not None:
                     from marsnav.safety import SafetyFilterWrapper
 
@@ -75,13 +79,13 @@ def run(args: argparse.Namespace) -> int:
     times: dict[str, list[float]] = {"dummy": [], "batched": []}
     for _ in range(args.repeats):
         for name, factory in (("dummy", dummy), ("batched", batched)):
-            model = build_model(settings, factory(), MarsRoverVecEnv(1).config)
+            model = build_model(settings, factory(), config.env)
             model.set_logger(Logger(None, []))  # no output: time the loop, not the logging
             times[name].append(_timed_learn(model, timesteps))
     median = {k: statistics.median(v) for k, v in times.items()}
     result: dict[str, Any] = {
         "benchmark": "train",
-        "filter": settings.filter,
+        "filter": config.filter.mode,
         "n_envs": n_envs,
         "n_steps": settings.n_steps,
         "n_epochs": settings.n_epochs,

@@ -13,9 +13,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from marsnav.env.config import DEFAULT_CONFIG
-
-FILTERS = ("cbf", "heading-margin", "deployment", "none")
+from marsnav.system.config import FILTER_MODES
+from marsnav.system.factory import build_controller
+from marsnav.system.io import load_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,23 +26,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     cost = sub.add_parser("f1-cost", help="straight line + filter at F0 vs F1 on the same scenarios")
     cost.add_argument("--episodes", type=int, default=10_000, help="number of scenarios (default 10000)")
     cost.add_argument("--seed", type=int, default=0, help="seed of sample_scenarios (default 0)")
-    cost.add_argument("--filter", choices=FILTERS, default="cbf",
-                      help="cbf: marsnav.safety.CBFFilter() (the assignment's 2 m disk); "
-                      "heading-margin: that disk plus the margin for the 1 deg heading error only "
-                      "(deployment_filter(footprint_m=1, pose_error_m=0)); deployment: "
-                      "marsnav.safety.deployment_filter() (footprint and pose error too); "
-                      "none: no filter (default cbf)")
-    cost.add_argument("--max-cycles", type=int, default=None,
-                      help="F1 time limit in cycles (default DEFAULT_F1_MAX_CYCLES)")
+    cost.add_argument("--filter", choices=FILTER_MODES, default=None,
+                      help="override the configuration's filter mode: assignment (the env's 2 m "
+                      "disk), deployment (footprint and margins), none; a filter with only the "
+                      "heading margin is filter {mode: deployment, footprint_m: 1, pose_error_m: 0} "
+                      "in a --config file")
     cost.add_argument("--out", type=Path, default=Path("runs/analysis/f1_cost"),
                       help="output directory (default: runs/analysis/f1_cost)")
 
 
 def run(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
+    config = load_config(args.config)
     if args.analysis == "heading":
-        return _heading(args.out)
-    return _f1_cost(args)
+        return _heading(args.out, config)
+    return _f1_cost(args, config)
 
 
 def _write(path: Path, data: dict[str, Any]) -> Path:
@@ -50,8 +48,7 @@ def _write(path: Path, data: dict[str, Any]) -> Path:
     return path
 
 
-def _heading(out: Path) -> int:
-    from marsnav.controllers.heading import HeadingController
+def _heading(out: Path, config) -> int:  # noqa: ANN001 - a SystemConfig
     from marsnav.controllers.heading_analysis import analyze_heading
     from marsnav.controllers.heading_plots import (
         plot_cycles_to_align,
@@ -59,7 +56,7 @@ def _heading(out: Path) -> int:
         plot_step_responses,
     )
 
-    controller = HeadingController()
+    controller = build_controller(config)
     result = analyze_heading(controller)
     responses = result.pop("_responses")
     limits = result["controller"]
@@ -78,34 +75,14 @@ def _heading(out: Path) -> int:
     return 0
 
 
-def _safety_filter(kind: str):
-    if kind == "none":
-        return None
-    try:
-        import marsnav.safety as safety
-    except ImportError as missing:
-        raise ValueError(f"--filter {kind} needs marsnav.safety ({missing}); use --filter none") from None
-    if kind == "cbf":
-        return safety.CBFFilter()
-    if not hasattr(safety, "deployment_filter"):
-        raise ValueError("marsnav.safety.deployment_filter() is not available in this build; "
-                         "use --filter cbf")
-    if kind == "heading-margin":
-        # The assignment's clearance stands in for the footprint, with no pose error: only the
-        # margin for driving up to 1 deg off w* remains, which is exactly what F1 adds.
-        return safety.deployment_filter(footprint_m=DEFAULT_CONFIG.clearance_m, pose_error_m=0.0)
-    return safety.deployment_filter()
-
-
-def _f1_cost(args: argparse.Namespace) -> int:
+def _f1_cost(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a SystemConfig
     from marsnav.controllers.fidelity_cost import f1_cost_campaign
-    from marsnav.controllers.kinematics import DEFAULT_F1_MAX_CYCLES
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-    max_cycles = DEFAULT_F1_MAX_CYCLES if args.max_cycles is None else args.max_cycles
-    result = f1_cost_campaign(args.seed, args.episodes, _safety_filter(args.filter), max_cycles=max_cycles)
-    result["filter"] = args.filter
+    if args.filter is not None:
+        config = config.replace(**{"filter.mode": args.filter})
+    result = f1_cost_campaign(args.seed, args.episodes, config)
     path = _write(args.out / "f1_cost.json", result)
     print(f"wrote {path}")
     for name in ("f0", "f1"):

@@ -7,12 +7,13 @@ from typing import Any
 
 import numpy as np
 
-from marsnav.controllers.kinematics import DEFAULT_F1_MAX_CYCLES, rollout_f1
-from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
-from marsnav.env.interfaces import VelocityFilter
-from marsnav.env.rollout import EpisodeBatch, Policy, rollout_f0
+from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.env.rules import Event
 from marsnav.env.scenario import ScenarioBatch, sample_scenarios
+from marsnav.interfaces import Policy
+from marsnav.loop.tracker import EpisodeBatch
+from marsnav.system.config import SystemConfig
+from marsnav.system.fidelities import rollout
 
 
 def summarize(batch: EpisodeBatch) -> dict[str, Any]:
@@ -37,17 +38,15 @@ def summarize(batch: EpisodeBatch) -> dict[str, Any]:
     return summary
 
 
-def compare_f0_f1(policy: Policy, scenarios: ScenarioBatch, safety_filter: VelocityFilter | None,
-                  config: EnvConfig = DEFAULT_CONFIG,
-                  max_cycles: int = DEFAULT_F1_MAX_CYCLES) -> dict[str, Any]:
+def compare_f0_f1(policy: Policy, scenarios: ScenarioBatch, config: SystemConfig) -> dict[str, Any]:
     """Run both fidelities on the same scenarios and compare them.
 
     Besides each fidelity's :func:`summarize`, ``paired`` compares the episodes that reached
     the target in both: mean times and the mean extra time F1 spends (turning, mostly), so the
     figure is not skewed by episodes only one fidelity completes.
     """
-    f0 = rollout_f0(policy, scenarios, safety_filter, config)
-    f1 = rollout_f1(policy, scenarios, safety_filter, config=config, max_cycles=max_cycles)
+    f0 = rollout("F0", policy, scenarios, config)
+    f1 = rollout("F1", policy, scenarios, config)
     both = (f0.event == Event.REACHED_TARGET) & (f1.event == Event.REACHED_TARGET)
     paired: dict[str, Any] = {"episodes": int(np.sum(both))}
     if both.any():
@@ -60,16 +59,12 @@ def compare_f0_f1(policy: Policy, scenarios: ScenarioBatch, safety_filter: Veloc
             "mean_turn_cycles": float(np.mean(f1.extra["turn_cycles"][both])),
         })
     return {"f0": summarize(f0), "f1": summarize(f1), "paired": paired,
-            "f1_max_cycles": max_cycles, "f0_max_steps": config.max_steps}
+            "f1_max_cycles": config.derived.f1_max_cycles, "f0_max_steps": config.env.max_steps}
 
 
-def f1_cost_campaign(seed: int, episodes: int, safety_filter: VelocityFilter | None,
-                     config: EnvConfig = DEFAULT_CONFIG,
-                     max_cycles: int = DEFAULT_F1_MAX_CYCLES) -> dict[str, Any]:
+def f1_cost_campaign(seed: int, episodes: int, config: SystemConfig) -> dict[str, Any]:
     """The straight-line baseline on ``sample_scenarios(default_rng(seed), episodes)`` at F0 and F1."""
-    from marsnav.controllers.nominal import StraightLinePolicy
-
-    scenarios = sample_scenarios(np.random.default_rng(seed), episodes, config)
-    result = compare_f0_f1(StraightLinePolicy(), scenarios, safety_filter, config, max_cycles)
+    scenarios = sample_scenarios(np.random.default_rng(seed), episodes, config.env)
+    result = compare_f0_f1(StraightLinePolicy(), scenarios, config)
     result.update({"seed": seed, "policy": "straight_line", "config": config.to_dict()})
     return result

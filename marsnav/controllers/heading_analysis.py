@@ -1,4 +1,4 @@
-"""The heading loop as a control system, modelled with python-control (DESIGN.md §4).
+"""The heading loop as a control system, modelled with python-control (docs/ARCHITECTURE.md, "Safety" and the controller).
 
 Plant: while the rover turns in place its heading integrates the commanded rate held for one
 period, ``ψ[k+1] = ψ[k] + Δt·ω[k]``, i.e. ``P(z) = Δt / (z − 1)``. Controller: the proportional
@@ -142,7 +142,7 @@ def _complex_list(values: NDArray[np.complexfloating]) -> list[list[float]]:
     return [[float(np.real(v)), float(np.imag(v))] for v in np.atleast_1d(values)]
 
 
-def analyze_heading(controller: HeadingController | None = None, angle_step_deg: float = 0.5) -> dict[str, Any]:
+def analyze_heading(controller: HeadingController, angle_step_deg: float = 0.5) -> dict[str, Any]:
     """The full analysis as a JSON-ready dict, plus the step responses under ``"_responses"``.
 
     Keys: the transfer functions (as text), the closed-loop pole(s) and DC gain, the stable gain
@@ -150,7 +150,6 @@ def analyze_heading(controller: HeadingController | None = None, angle_step_deg:
     the angle (simulated vs :func:`cycles_to_align` vs ``ceil(|θ|/ω_maxΔt)``; the comparison
     leaves out grid points exactly on a rounding edge, listed under ``rounding_edge_angles_deg``).
     """
-    controller = controller or HeadingController()
     dt = controller.dt_s
     gain = 1.0 / dt
     loop = closed_loop(gain, dt)

@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from marsnav.env.observation import ASSIGNMENT_OBSERVATION
+
 
 class StraightLinePolicy:
     """Go to goal: head straight for the target centre, ignoring the boulders.
@@ -18,6 +20,7 @@ class StraightLinePolicy:
     """
 
     metadata: dict = {"name": "straight_line"}
+    observation_names = ASSIGNMENT_OBSERVATION
 
     def act(self, obs: ArrayLike) -> NDArray[np.float64]:
         obs = np.asarray(obs, dtype=np.float64)
@@ -28,6 +31,7 @@ class RandomDirectionPolicy:
     """A uniformly random direction every step, from its own seeded generator."""
 
     metadata: dict = {"name": "random"}
+    observation_names = ASSIGNMENT_OBSERVATION
 
     def __init__(self, seed: int | None = 0) -> None:
         self._rng = np.random.default_rng(seed)

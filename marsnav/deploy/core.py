@@ -1,10 +1,11 @@
-"""The logic of the ROS nodes, without ROS (DESIGN.md §6: nodes are thin shells over this).
+"""The logic of the ROS nodes, without ROS (the nodes are thin shells over this).
 
 * :class:`ObstacleDetector`: rover position -> distance to the closest boulder edge and the unit
   direction to its centre (``obstacle_detector`` node).
-* :class:`MotionCore`: pose + obstacle data -> policy -> safety filter -> heading controller ->
-  ``(linear, angular)`` and the log record of the cycle (``motion_command`` node).
-* :class:`Freshness`: when input is too old to act on (the stale-input stop).
+* :class:`MotionCore`: pose + obstacle data -> the closed loop's per-cycle decision
+  (:meth:`marsnav.loop.stack.ControlStack.decide`: policy, safety filter, heading controller)
+  -> ``(linear, angular)`` (``motion_command`` node).
+* :class:`Watchdog`: when input is too old to act on (the stale-input stop).
 
 Everything here is deterministic and unit-testable; the nodes add topics, parameters and time.
 """
@@ -13,23 +14,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from marsnav.controllers.heading import HeadingController
+from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.env import rules
-from marsnav.telemetry.log import StepRecord
+from marsnav.env.observation import build_observation
+from marsnav.interfaces import Policy
+from marsnav.loop.stack import Decision
+from marsnav.policy.loading import load_npz
+from marsnav.system.config import SystemConfig
+from marsnav.system.factory import build_stack
 
-
-class Policy(Protocol):
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.floating]: ...
-
-
-class VelocityFilter(Protocol):
-    def filter(self, position: NDArray[np.float64], boulders: NDArray[np.float64],
-               w_nom: NDArray[np.float64]) -> NDArray[np.float64]: ...
+STRAIGHT_LINE = "straight_line"
+"""The ``policy`` parameter value of the classical baseline (no model file)."""
 
 
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
@@ -57,7 +57,7 @@ class ObstacleReading:
 class ObstacleDetector:
     """The simulated 360° LiDAR of the assignment: the nearest boulder from known positions."""
 
-    def __init__(self, boulders: ArrayLike, boulder_radius_m: float = 1.0) -> None:
+    def __init__(self, boulders: ArrayLike, boulder_radius_m: float) -> None:
         self.boulders = np.asarray(boulders, dtype=np.float64).reshape(-1, 2)
         if self.boulders.shape[0] == 0:
             raise ValueError("obstacle_detector needs at least one obstacle")
@@ -76,97 +76,72 @@ class ObstacleDetector:
 
 
 @dataclass(frozen=True)
-class Command:
+class CycleResult:
+    """What one ``motion_command`` cycle decided (one rover; m, rad, m/s, rad/s)."""
+
     linear_m_s: float
     angular_rad_s: float
-    record: StepRecord | None
-    """The log line of this cycle (``None`` when the input was invalid)."""
+    decision: Decision | None
+    """The closed loop's decision (None when the input was invalid and the rover stops)."""
+    position: NDArray[np.float64]
+    yaw_rad: float
     arrived: bool = False
+    """The reference point is inside the target square (the command is zero)."""
     error: str | None = None
     """Why the rover was stopped (invalid input), for the node's error log."""
 
 
-STOP = (0.0, 0.0)
-
-
 class MotionCore:
-    """One control cycle of ``motion_command`` (DESIGN.md §4).
+    """One control cycle of ``motion_command``: the same decision as every fidelity's loop.
 
     The policy sees the obstacle topics, as the assignment's graph says. The safety filter
     guards every known boulder (``boulders``: from the world file or the ``obstacles``
-    parameter — the assignment fixes them in advance), because its proof of forward invariance
-    holds for the full constraint set. Without known boulders it falls back to the nearest one
-    reconstructed from the topics (``centre = x + (d + r)·u``); that is still safe while
-    boulders lie more than ``2·(R + v·Δt)`` apart (the rover cannot reach a second guarded disk
-    of radius ``R`` in one step while it is nearer the first), which the 6.8 m placement rule
-    gives for ``R`` up to 2.9 m, but it is not the filter the campaigns verified.
+    parameter: the assignment fixes them in advance), because its proof of forward invariance
+    holds for the full constraint set.
+
+    Args:
+        policy: ``.act(obs)`` with ``observation_names``.
+        target: target centre ``(2,)`` (m).
+        boulders: boulder centres ``(k, 2)`` (m).
+        config: the system configuration (filter, controller, rules).
     """
 
-    def __init__(self, policy: Policy, target: ArrayLike, controller: HeadingController,
-                 safety_filter: VelocityFilter | None = None, speed_m_s: float = 0.5,
-                 boulder_radius_m: float = 1.0, target_half_size_m: float = 1.0,
-                 boulders: ArrayLike | None = None) -> None:
+    def __init__(self, policy: Policy, target: ArrayLike, boulders: ArrayLike, config: SystemConfig) -> None:
         self.policy = policy
         self.target = np.asarray(target, dtype=np.float64)
         if self.target.shape != (2,) or not np.all(np.isfinite(self.target)):
             raise ValueError(f"target must be two finite numbers (x, y), got {target!r}")
-        self.controller = controller
-        self.safety_filter = safety_filter
-        self.speed_m_s = float(speed_m_s)
-        self.boulder_radius_m = float(boulder_radius_m)
-        self.target_half_size_m = float(target_half_size_m)
-        self.boulders = None if boulders is None else np.asarray(boulders, dtype=np.float64).reshape(-1, 2)
-        if self.boulders is not None and not np.all(np.isfinite(self.boulders)):
-            raise ValueError(f"obstacle positions must be finite, got {self.boulders.tolist()}")
-        self.arrived = False
+        self.boulders = np.asarray(boulders, dtype=np.float64).reshape(-1, 2)
+        if self.boulders.shape[0] == 0 or not np.all(np.isfinite(self.boulders)):
+            raise ValueError(f"obstacle positions must be finite and at least one, got {self.boulders.tolist()}")
+        self.config = config
+        self.stack = build_stack(config, "F3")
 
-    def step(self, time_s: float, x: float, y: float, yaw: float, distance_m: float,
-             direction: tuple[float, float]) -> Command:
-        values = (time_s, x, y, yaw, distance_m, *direction)
+    def step(self, x: float, y: float, yaw: float, distance_m: float, direction: tuple[float, float]
+             ) -> CycleResult:
+        """Decide one cycle from the pose and the obstacle topics; a zero command and an
+        ``error`` for non-finite input or a failing policy (never a NaN on the wheels)."""
+        position = np.array([x, y], dtype=np.float64)
+        values = (x, y, yaw, distance_m, *direction)
         if not all(math.isfinite(v) for v in values):
-            return Command(*STOP, None, self.arrived,
-                           error=f"non-finite input at t={time_s}: pose=({x}, {y}, yaw {yaw}), "
-                                 f"obstacle distance {distance_m}, direction {direction}; stopping")
-        position = np.array([x, y])
-        target_distance = float(np.hypot(*(self.target - position)))
-        obs = np.array([x, y, *self.target, distance_m, *direction], dtype=np.float32)
+            return CycleResult(0.0, 0.0, None, position, yaw,
+                               error=f"non-finite input: pose=({x}, {y}, yaw {yaw}), obstacle distance "
+                                     f"{distance_m}, direction {direction}; stopping")
+        obs = build_observation(self.policy.observation_names, position[None], np.array([yaw]),
+                                self.target[None], np.array([distance_m]), np.asarray(direction)[None])
         try:
-            raw = np.asarray(self.policy.act(obs), dtype=np.float64).reshape(2)
-            u = rules.unit_direction(raw, name="policy output")
+            action = np.asarray(self.policy.act(obs), dtype=np.float64).reshape(1, 2)
+            decision = self.stack.decide(action, position[None], np.array([yaw]), self.boulders[None],
+                                         self.target[None])
         except ValueError as error:
-            return Command(*STOP, None, self.arrived, error=f"policy failed at t={time_s}: {error}; stopping")
-        nominal = self.speed_m_s * u
-        velocity = nominal
-        if self.safety_filter is not None:
-            boulders = self.boulders
-            if boulders is None:
-                boulders = (position + (distance_m + self.boulder_radius_m)
-                            * np.asarray(direction, dtype=np.float64))[None, :]
-            velocity = np.asarray(self.safety_filter.filter(position, boulders, nominal),
-                                  dtype=np.float64).reshape(2)
-            if not np.all(np.isfinite(velocity)):
-                return Command(*STOP, None, self.arrived,
-                               error=f"safety filter returned {velocity.tolist()} at t={time_s}; stopping")
-        active = bool(np.any(velocity != nominal))
-        inside = bool(rules.in_target(position, self.target, self.target_half_size_m))
-        # Once in the target the rover stays stopped: the episode is over (assignment §6 step 5).
-        self.arrived = self.arrived or inside
-        if self.arrived:
-            linear, angular = STOP
-        else:
-            try:
-                linear, angular = self.controller.command(yaw, velocity)
-            except ValueError as error:
-                return Command(*STOP, None, self.arrived, error=f"heading controller: {error}")
-        record = StepRecord(
-            time_s=float(time_s), x_m=float(x), y_m=float(y), yaw_rad=float(yaw),
-            policy_dx=float(u[0]), policy_dy=float(u[1]),
-            filtered_vx_m_s=float(velocity[0]), filtered_vy_m_s=float(velocity[1]),
-            obstacle_dx=float(direction[0]), obstacle_dy=float(direction[1]),
-            obstacle_distance_m=float(distance_m), target_distance_m=target_distance,
-            linear_m_s=float(linear), angular_rad_s=float(angular), filter_active=float(active),
-        )
-        return Command(float(linear), float(angular), record, self.arrived)
+            return CycleResult(0.0, 0.0, None, position, yaw, error=f"policy or filter failed: {error}; stopping")
+        linear = float(decision.command.linear_m_s[0])
+        angular = float(decision.command.angular_rad_s[0])
+        if not (math.isfinite(linear) and math.isfinite(angular)):
+            return CycleResult(0.0, 0.0, None, position, yaw,
+                               error=f"non-finite command ({linear}, {angular}); stopping")
+        arrived = bool(rules.in_target(position, self.target, self.config.env.target_half_size_m))
+        return CycleResult(linear, angular, decision, position, yaw, arrived)
 
 
 class Watchdog:
@@ -179,7 +154,7 @@ class Watchdog:
     cycles. The half-period slack absorbs transport jitter around the boundary.
     """
 
-    def __init__(self, period_s: float, stale_cycles: int = 2) -> None:
+    def __init__(self, period_s: float, stale_cycles: int) -> None:
         self.limit_s = (stale_cycles - 0.5) * period_s
         self.last_cycle_s: float | None = None
 
@@ -195,52 +170,14 @@ class Watchdog:
         return age if age > self.limit_s else None
 
 
-def policy_from_spec(spec: str) -> tuple[Policy, dict[str, Any]]:
+def load_deployed_policy(spec: str) -> Policy:
     """``straight_line`` (the classical baseline) or the path of an exported ``.npz`` policy
     (weights loaded without pickle, SHA-256 checked against its metadata)."""
-    if spec == "straight_line":
-        from marsnav.controllers.nominal import StraightLinePolicy
-
-        return StraightLinePolicy(), dict(StraightLinePolicy.metadata)
-    from pathlib import Path
-
+    if spec == STRAIGHT_LINE:
+        return StraightLinePolicy()
     path = Path(spec)
     if path.suffix != ".npz":
-        # DESIGN.md §10: the deployed path never unpickles (an SB3 .zip can run code on load).
+        # The deployed path never unpickles (an SB3 .zip can run code on load).
         raise ValueError(f"policy {path}: the deployed rover loads only exported .npz policies; "
                          "convert it with `marsnav export`")
-    if not path.is_file():
-        raise FileNotFoundError(f"policy model file not found: {path}")
-    from marsnav.policy.loading import load_npz
-
-    policy = load_npz(path)
-    return policy, dict(getattr(policy, "metadata", {}) or {})
-
-
-def build_filter(mode: str, policy_metadata: dict[str, Any], gamma: float = 0.0,
-                 speed_m_s: float = 0.5, dt_s: float = 1.0) -> VelocityFilter | None:
-    """The safety filter of the deployed rover.
-
-    ``deployment``: :func:`marsnav.safety.deployment_filter` (guards the footprint plus the
-    heading and pose error margins, DESIGN.md §3); ``policy``: the filter the policy was trained
-    with (its metadata's ``filter`` kwargs); ``none``: no filter (a baseline, never the default).
-    ``gamma`` > 0 overrides the filter's decay rate.
-    """
-    if mode == "none":
-        return None
-    from marsnav import safety
-
-    if mode == "deployment":
-        return safety.deployment_filter(speed_m_s=speed_m_s, dt_s=dt_s,
-                                        gamma=gamma if gamma else safety.DEFAULT_GAMMA)
-    if mode == "policy":
-        kwargs = policy_metadata.get("filter")
-        if not kwargs:
-            raise ValueError("filter 'policy' needs a policy whose metadata names its training filter; "
-                             "this one has none (use filter 'deployment')")
-        kwargs = dict(kwargs)
-        kwargs.update(speed_m_s=speed_m_s, dt_s=dt_s)
-        if gamma:
-            kwargs["gamma"] = gamma
-        return safety.CBFFilter(**kwargs)
-    raise ValueError(f"unknown filter mode {mode!r} (deployment, policy, none)")
+    return load_npz(path)

@@ -16,35 +16,33 @@ from typing import Any
 
 import numpy as np
 
+from marsnav.deploy.core import load_deployed_policy
 from marsnav.deploy.graph import build_workspace
 from marsnav.deploy.orchestrator import DEFAULT_POLICY, _display, run_episode
 from marsnav.env.rules import Event
+from marsnav.env.scenario import sample_scenarios
+from marsnav.sdf.world import write_world
+from marsnav.system.config import SystemConfig
+from marsnav.system.fidelities import rollout
 
 PARITY_FILE = "parity.json"
 
 
-def f3_vs_f2(out_dir: str | os.PathLike[str], n: int = 20, seed: int = 0,
-             policy: str | os.PathLike[str] = DEFAULT_POLICY, filter_mode: str = "deployment",
+def f3_vs_f2(out_dir: str | os.PathLike[str], config: SystemConfig, n: int = 20, seed: int = 0,
+             policy: str | os.PathLike[str] = DEFAULT_POLICY,
              workspace: str | os.PathLike[str] | None = None) -> dict[str, Any]:
-    """Run ``n`` scenarios drawn from ``default_rng(seed)`` at F3 and F2; write and return the
-    comparison (``out_dir/parity.json``)."""
-    from marsnav.deploy.core import build_filter, policy_from_spec
-    from marsnav.env.scenario import sample_scenarios
-    from marsnav.sdf import write_world
-    from marsnav.sim.rollout import rollout_f2
-
+    """Run ``n`` scenarios drawn from ``default_rng(seed)`` at F3 and F2 with ``config``; write
+    and return the comparison (``out_dir/parity.json``)."""
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     install = build_workspace(workspace if workspace is not None else out / "ros_ws")
-    scenarios = sample_scenarios(np.random.default_rng(seed), n)
-    policy_obj, metadata = policy_from_spec(str(policy))
-    safety = build_filter(filter_mode, metadata)
-    f2 = rollout_f2(policy_obj, scenarios, safety_filter=safety)
+    scenarios = sample_scenarios(np.random.default_rng(seed), n, config.env)
+    f2 = rollout("F2", load_deployed_policy(str(policy)), scenarios, config)
     rows = []
     for i, scenario in enumerate(scenarios):
-        world = write_world(out / "worlds" / f"scenario_{i:03d}.sdf", scenario)
-        f3 = run_episode(out / "episodes" / f"{i:03d}", world=world, policy=policy,
-                         backend="physics", filter_mode=filter_mode, workspace=install.parent)
+        world = write_world(out / "worlds" / f"scenario_{i:03d}.sdf", scenario, config=config)
+        f3 = run_episode(out / "episodes" / f"{i:03d}", config, world=world, policy=policy,
+                         backend="physics", workspace=install.parent)
         rows.append({
             "scenario": i,
             "f2_event": Event(int(f2.event[i])).label, "f3_event": f3["event"],
@@ -60,7 +58,7 @@ def f3_vs_f2(out_dir: str | os.PathLike[str], n: int = 20, seed: int = 0,
     speedups = [r["f3_speedup_vs_real_time"] for r in rows]
     summary = {
         "episodes": n, "seed": seed, "policy": _display(Path(policy)) if Path(policy).is_file() else str(policy),
-        "filter": filter_mode,
+        "config": config.to_dict(),
         "same_events": all(r["f2_event"] == r["f3_event"] for r in rows),
         "event_mismatches": [r["scenario"] for r in rows if r["f2_event"] != r["f3_event"]],
         "f3_events": _counts(r["f3_event"] for r in rows),

@@ -1,115 +1,100 @@
 """The logic of the ``sim`` node (the stand-in for Gazebo + ros_gz_bridge), without ROS.
 
-A backend moves the rover under a held ``(linear, angular)`` command, as DiffDrive does:
-
-* :class:`KinematicRover` — fidelity F1's unicycle (turn in place or drive, never both, the rule
-  of :func:`marsnav.controllers.rollout_f1`), exact and instant;
-* :func:`physics_rover` — fidelity F2, the MuJoCo rover built from the SDF world
-  (:func:`marsnav.sim.load_world`), with real contacts.
-
-:class:`EpisodeJudge` classifies each 1 Hz sample with the env's rules (plus physical contacts),
-and :class:`PoseFaults` decides which pose messages are dropped or delayed (seeded).
+:class:`SimCore` is a batch-of-one run of the closed loop's plant and bookkeeping, driven by the
+twists that arrive over ROS instead of by an in-process decision: the plant is F1's unicycle
+(``kinematic``) or the physics built from the SDF world (``physics``, MuJoCo; ``dart``, Gazebo's
+own engine), and :class:`marsnav.loop.tracker.EpisodeTracker` judges every 1 Hz sample exactly
+as at F1 and F2. :class:`PoseFaults` decides which pose messages are dropped or delayed (seeded).
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import Any
 
 import numpy as np
 
-from marsnav.env import rules
-from marsnav.env.config import EnvConfig
 from marsnav.env.rules import Event
-from marsnav.env.scenario import Scenario
+from marsnav.env.scenario import Scenario, ScenarioBatch
+from marsnav.interfaces import Command, Plant
+from marsnav.loop.plants import UnicyclePlant
+from marsnav.loop.tracker import EpisodeBatch, EpisodeTracker
+from marsnav.system.config import SystemConfig
+
+BACKENDS = ("physics", "dart", "kinematic")
+"""The sim node's plants: MuJoCo physics (F2), DART physics (F2), F1 kinematics."""
+ONE = np.array([0])
 
 
-class RoverBackend(Protocol):
-    def apply(self, linear: float, angular: float) -> None: ...
-    def advance(self, seconds: float) -> None: ...
-    def pose(self) -> tuple[float, float, float]: ...
-    def contacts(self) -> Sequence[object]: ...
-    def close(self) -> None: ...
+def make_backend(backend: str, world_file: str | None, config: SystemConfig, video_fps: float = 0.0) -> Plant:
+    """The plant of one rover for a sim-node backend; physics back ends load ``world_file``
+    itself (so a hand-edited or Gazebo world runs as written)."""
+    if backend == "kinematic":
+        return UnicyclePlant(1, config.env.dt_s)
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown sim backend {backend!r}; choose from {', '.join(BACKENDS)}")
+    if not world_file:
+        raise ValueError(f"the {backend} backend needs a world file")
+    from marsnav.sim.plant import PhysicsPlant, engine_loader
+
+    text = Path(world_file).read_text(encoding="utf-8")
+    states = 1.0 / video_fps if video_fps > 0 and backend == "physics" else None
+    return PhysicsPlant(1, config.env.dt_s, lambda _batch, _i: text,
+                        engine_loader("mujoco" if backend == "physics" else "dart"), state_period_s=states)
 
 
-def _wrap(angle: float) -> float:
-    # The same wrap as F1 (only angles outside (-π, π] are touched), so the two agree bit for bit.
-    if angle > math.pi:
-        return angle - 2 * math.pi
-    if angle <= -math.pi:
-        return angle + 2 * math.pi
-    return angle
+class SimCore:
+    """One rover's episode in ``plant`` under held twist commands, judged every period.
 
-
-class KinematicRover:
-    """F1 deployment kinematics as a held-command backend.
-
-    Like F1 the rover turns in place (``yaw += ω·Δt``) or drives along its yaw
-    (``x += v·(cos yaw, sin yaw)·Δt``); a command with both (never sent by the heading
-    controller) turns first, then drives along the new heading. The command is held until the
-    next one, as DiffDrive holds it.
+    Args:
+        plant: a plant of one rover.
+        scenario: the episode's scenario (from the world file).
+        config: the rules and the deployed fidelities' time limit.
+        initial_yaw_rad: the spawn heading.
     """
 
-    def __init__(self, x: float, y: float, yaw: float = 0.0) -> None:
-        self._x, self._y, self._yaw = float(x), float(y), float(yaw)
-        self._linear = 0.0
-        self._angular = 0.0
+    def __init__(self, plant: Plant, scenario: Scenario, config: SystemConfig, initial_yaw_rad: float = 0.0) -> None:
+        self.plant, self.scenario, self.config = plant, scenario, config
+        batch = ScenarioBatch.stack([scenario])
+        plant.reset(ONE, batch, np.array([initial_yaw_rad]))
+        rules = config.env.replace(max_steps=config.derived.f1_max_cycles)
+        self.tracker = EpisodeTracker(1, rules, record_trajectories=True)
+        self.tracker.start(ONE, batch, *plant.pose(ONE))
+        self.held = (0.0, 0.0)
+        self.cycles = 0
 
-    def apply(self, linear: float, angular: float) -> None:
-        if not (math.isfinite(linear) and math.isfinite(angular)):
-            raise ValueError(f"non-finite command ({linear}, {angular})")
-        self._linear, self._angular = float(linear), float(angular)
-
-    def advance(self, seconds: float) -> None:
-        if self._angular != 0.0:
-            self._yaw = _wrap(self._yaw + self._angular * seconds)
-        if self._linear != 0.0:
-            self._x += self._linear * seconds * math.cos(self._yaw)
-            self._y += self._linear * seconds * math.sin(self._yaw)
+    @property
+    def time_s(self) -> float:
+        return round(self.cycles * self.config.env.dt_s, 9)
 
     def pose(self) -> tuple[float, float, float]:
-        return self._x, self._y, self._yaw
+        position, yaw = self.plant.pose(ONE)
+        return float(position[0, 0]), float(position[0, 1]), float(yaw[0])
 
-    def contacts(self) -> tuple[object, ...]:
-        return ()  # a point rover has no body to touch anything; F1 judges by clearance only
+    def step(self, command: tuple[float, float] | None) -> Event:
+        """Run one period under ``command`` (``None``: DiffDrive holds the last one); returns
+        the sample's outcome."""
+        if command is not None:
+            if not all(math.isfinite(v) for v in command):
+                raise ValueError(f"non-finite command {command}")
+            self.held = (float(command[0]), float(command[1]))
+        twist = Command(None, np.array([self.held[0]]), np.array([self.held[1]]))
+        self.plant.apply(ONE, twist)
+        self.plant.advance(ONE)
+        self.cycles += 1
+        position, yaw = self.plant.pose(ONE)
+        outcome = self.tracker.step(ONE, position, yaw, twist, None, self.plant.trace(ONE))
+        return Event(int(outcome[0]))
+
+    def result(self) -> EpisodeBatch:
+        """The episode so far, as every fidelity reports it (interventions are motion_command's
+        to count: the sim sees only twists)."""
+        return self.tracker.result(ONE, extra=self.plant.extras(ONE))
 
     def close(self) -> None:
-        pass
-
-
-def physics_rover(world_path: str | Path) -> RoverBackend:
-    """The F2 MuJoCo rover of ``world_path`` (fidelity F2)."""
-    from marsnav.sim import load_world
-
-    return load_world(world_path)
-
-
-@dataclass
-class EpisodeJudge:
-    """The outcome of each 1 Hz sample: the env's rules on the reference point."""
-
-    scenario: Scenario
-    config: EnvConfig = field(default_factory=EnvConfig)
-    max_cycles: int = 618
-    cycles: int = 0
-    min_clearance_m: float = math.inf
-
-    def judge(self, x: float, y: float) -> Event:
-        """Classify the sample after one more cycle (the rule of F1 and F2: the reference point
-        against the clearance, the map and the target; physical contacts are counted by the
-        backend, as F2 counts them, and do not end the episode)."""
-        self.cycles += 1
-        position = np.array([x, y])
-        clearance = float(rules.nearest_obstacle(position, self.scenario.boulders,
-                                                 self.config.boulder_radius_m)[0])
-        self.min_clearance_m = min(self.min_clearance_m, clearance)
-        config = self.config.replace(max_steps=self.max_cycles)
-        return Event(int(rules.classify(position, self.scenario.target, self.scenario.boulders,
-                                        np.asarray(self.cycles), config)))
+        self.plant.close()
 
 
 class PoseFaults:
@@ -137,3 +122,9 @@ class PoseFaults:
             self.dropped += 1
             return None
         return out
+
+
+def contact_dict(contact: Any) -> dict[str, Any]:
+    """A physics contact as JSON (time, boulder, link, point, depth)."""
+    fields = ("time_s", "boulder", "link", "position", "penetration_m")
+    return {f: getattr(contact, f) for f in fields if hasattr(contact, f)}

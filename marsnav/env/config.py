@@ -1,8 +1,9 @@
-"""The rules of the world, as data.
+"""The rules of the world, as data: the ``env`` section of the system configuration.
 
-Every number of the assignment lives here once, as a default. The single env, the batched env,
-the filter, the campaigns and the ROS nodes all read the same :class:`EnvConfig`, so that a sweep
-(say 8 boulders, or a 0.3 m/s rover) changes every fidelity at once.
+Every number of the assignment's environment lives here once, as a default of
+:class:`EnvConfig`; :class:`marsnav.system.SystemConfig` holds it beside the rover's and the
+filter's settings, so that a sweep (say 8 boulders, or a 0.3 m/s rover) changes every fidelity at
+once. This module is the bottom of the package: it imports nothing of marsnav.
 """
 
 from __future__ import annotations
@@ -11,6 +12,14 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
+
+
+class ConfigError(ValueError):
+    """A setting that cannot be used, named by its dotted key (``env.speed_m_s``)."""
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(f"{key} {message}")
+        self.key = key
 
 
 @dataclass(frozen=True)
@@ -50,26 +59,24 @@ class EnvConfig:
     """Number of whole-scenario redraws before placement gives up with an error."""
 
     def __post_init__(self) -> None:
-        positive = ("map_size_m", "rover_size_m", "target_half_size_m", "speed_m_s", "dt_s")
-        for name in positive:
+        for name in ("map_size_m", "rover_size_m", "target_half_size_m", "speed_m_s", "dt_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"EnvConfig.{name} must be a finite number > 0, got {value!r}")
+                raise ConfigError(f"env.{name}", f"must be a finite number > 0, got {value!r}")
         for name in ("boulder_radius_m", "clearance_m", "min_target_distance_m",
                      "min_boulder_separation_m", "placement_margin_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"EnvConfig.{name} must be a finite number >= 0, got {value!r}")
+                raise ConfigError(f"env.{name}", f"must be a finite number >= 0, got {value!r}")
         for name in ("num_boulders", "max_steps", "max_placement_tries", "max_placement_restarts"):
             value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < (0 if name == "num_boulders" else 1):
-                raise ValueError(f"EnvConfig.{name} must be an integer >= "
-                                 f"{0 if name == 'num_boulders' else 1}, got {value!r}")
+            lowest = 0 if name == "num_boulders" else 1
+            if not isinstance(value, int) or isinstance(value, bool) or value < lowest:
+                raise ConfigError(f"env.{name}", f"must be an integer >= {lowest}, got {value!r}")
         if 2 * self.placement_margin_m >= self.map_size_m:
-            raise ValueError(
-                f"EnvConfig.placement_margin_m={self.placement_margin_m} leaves no room on a "
-                f"{self.map_size_m} m map; use a margin below {self.map_size_m / 2}"
-            )
+            raise ConfigError("env.placement_margin_m",
+                              f"= {self.placement_margin_m} leaves no room on a {self.map_size_m} m "
+                              f"map; use a margin below {self.map_size_m / 2}")
 
     @property
     def guarded_radius_m(self) -> float:
@@ -96,20 +103,29 @@ class EnvConfig:
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Reward weights (see :func:`marsnav.env.rules.reward` for why each term exists)."""
+    """Reward weights of :func:`marsnav.env.rules.reward` (the shipped policies' design).
 
-    progress: float = 1.0
-    """Per metre of distance to the target gained, divided by one full step length."""
-    step_penalty: float = 0.01
-    """Paid every step: time is the cost the policy must minimise."""
-    success_bonus: float = 10.0
-    """Paid once on reaching the target."""
-    collision_penalty: float = 10.0
-    """Paid once on hitting a boulder."""
-    out_of_bounds_penalty: float = 10.0
-    """Paid once on leaving the map."""
-    correction_penalty: float = 0.1
-    """Per unit of safety-filter correction ``‖w* − w_nom‖ / v`` (0 without a filter)."""
+    The ratios are the design; the scale (a tenth of "one step straight at the target is worth
+    1") keeps returns of order 1–5: actor and critic share one optimiser and one gradient-norm
+    clip, and with returns of 10–60 the critic's gradient filled the clip and starved the actor.
+    """
+
+    progress: float = 0.1
+    """Per full step of distance gained towards the target square: the dense signal that teaches
+    "go to the target"; potential-based, so it does not change which route is best."""
+    step_penalty: float = 0.005
+    """Paid every control cycle: progress alone pays a detour as much as the straight route once
+    the target is reached; this makes every extra cycle (a turn in place included) cost."""
+    success_bonus: float = 1.0
+    """Paid on reaching the target: worth far more than any detour costs."""
+    collision_penalty: float = 1.0
+    """Paid on a hit (only reachable without a filter, or with one smaller than the rule)."""
+    out_of_bounds_penalty: float = 1.0
+    """Paid on leaving the map: as bad as a hit."""
+    correction_penalty: float = 0.2
+    """Per unit of filter correction ``‖w* − w_nom‖ / v`` (0 without a filter). Two steps'
+    progress for a full correction, so the policy plans its own clearance and the filter is a
+    backstop rather than a wall to slide along."""
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

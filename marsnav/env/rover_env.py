@@ -10,19 +10,24 @@ from numpy.typing import ArrayLike, NDArray
 
 from marsnav.env import rules
 from marsnav.env.config import EnvConfig, RewardConfig
+from marsnav.env.observation import ASSIGNMENT_OBSERVATION, layout_name
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario, sample_scenario
 
 
-def observation_space(config: EnvConfig) -> gym.spaces.Box:
-    """``[x, y, xT, yT, d, dx, dy]``: positions may overshoot the map by one step before the
-    episode ends; ``d`` ranges from ``−r`` (on a centre) to the map diagonal."""
+def observation_space(config: EnvConfig, names: tuple[str, ...] = ASSIGNMENT_OBSERVATION) -> gym.spaces.Box:
+    """``[x, y, xT, yT, d, dx, dy]`` (and ``cos ψ, sin ψ`` for the heading layout): positions may
+    overshoot the map by one step before the episode ends; ``d`` ranges from ``−r`` (on a
+    centre) to the map diagonal."""
+    layout_name(names)
     reach = config.step_length_m
     lo_pos, hi_pos = -reach, config.map_size_m + reach
     diagonal = float(np.hypot(hi_pos - lo_pos, hi_pos - lo_pos))
-    low = np.array([lo_pos, lo_pos, 0, 0, -config.boulder_radius_m, -1, -1], dtype=np.float32)
-    high = np.array([hi_pos, hi_pos, config.map_size_m, config.map_size_m, diagonal, 1, 1], dtype=np.float32)
-    return gym.spaces.Box(low, high, dtype=np.float32)
+    low = [lo_pos, lo_pos, 0, 0, -config.boulder_radius_m, -1, -1]
+    high = [hi_pos, hi_pos, config.map_size_m, config.map_size_m, diagonal, 1, 1]
+    extra = len(names) - len(ASSIGNMENT_OBSERVATION)
+    return gym.spaces.Box(np.array(low + [-1] * extra, dtype=np.float32),
+                          np.array(high + [1] * extra, dtype=np.float32), dtype=np.float32)
 
 
 def action_space() -> gym.spaces.Box:
@@ -33,7 +38,7 @@ def action_space() -> gym.spaces.Box:
 class MarsRoverEnv(gym.Env):
     """A rover on a 25 × 25 m Mars map must reach a 2 × 2 m target without touching six boulders.
 
-    This is the assignment's MDP exactly (DESIGN.md §2).
+    This is the assignment's MDP exactly (docs/ARCHITECTURE.md, "The environment").
 
     **Observation** ``Box(7,)`` float32: ``[x, y, xT, yT, d, dx, dy]`` — rover centre, target
     centre, distance from the rover centre to the nearest boulder's *edge* and the unit vector
@@ -48,8 +53,9 @@ class MarsRoverEnv(gym.Env):
     velocity ``w*`` instead (``‖w*‖ ≤ v``) through :meth:`step_velocity`.
 
     **Reward** (:func:`marsnav.env.rules.reward`): progress towards the target square per full
-    step, minus a small cost per step, +10 on reaching the target, −10 on a collision or on
-    leaving the map, minus a penalty proportional to the safety filter's correction.
+    step, minus a small cost per step, a bonus on reaching the target, a penalty on a collision
+    or on leaving the map, minus a penalty proportional to the safety filter's correction
+    (weights: :class:`~marsnav.env.config.RewardConfig`).
 
     **Start**: rover, target and boulders drawn by :func:`marsnav.env.sample_scenario` from
     ``self.np_random`` (target > 12.5 m from the start, boulders > 6.8 m from everything), or

@@ -1,6 +1,6 @@
 """Scenarios: where the rover starts, where the target is, where the boulders are.
 
-Placement follows the assignment (DESIGN.md §2): centres uniform in ``[m, L − m]²``, the target
+Placement follows the assignment: centres uniform in ``[m, L − m]²``, the target
 more than 12.5 m from the start, every boulder more than 6.8 m from every other boulder, the
 target and the start (centre to centre). Sampling is batched rejection sampling in numpy with a
 bounded budget: one rule serves the single env (``n = 1``), the batched env's auto-resets and the

@@ -6,30 +6,32 @@ Shared by the training callback (periodic evaluation) and ``marsnav evaluate``. 
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from marsnav.env import rules
-from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
-from marsnav.env.interfaces import VelocityFilter
-from marsnav.env.rollout import EpisodeBatch, Policy, rollout_f0
+from marsnav.env.config import EnvConfig
 from marsnav.env.rules import Event
 from marsnav.env.scenario import ScenarioBatch, sample_scenarios
+from marsnav.interfaces import Policy
+from marsnav.loop.tracker import EpisodeBatch
+from marsnav.system.config import SystemConfig
+from marsnav.system.fidelities import rollout
 
 EVAL_SEED = 20_250_777
 """Seed of the held-out scenarios the training callback evaluates on. Training draws its
 scenarios from ``default_rng(settings.seed)``; this is a different stream, never a training seed."""
 
 
-def eval_scenarios(n: int, seed: int = EVAL_SEED, config: EnvConfig = DEFAULT_CONFIG) -> ScenarioBatch:
+def eval_scenarios(n: int, seed: int, config: EnvConfig) -> ScenarioBatch:
     """The fixed held-out scenarios: ``sample_scenarios(np.random.default_rng(seed), n)``."""
     return sample_scenarios(np.random.default_rng(seed), n, config)
 
 
-def straight_line_lower_bound_steps(scenarios: ScenarioBatch, config: EnvConfig = DEFAULT_CONFIG
-                                    ) -> NDArray[np.int64]:
+def straight_line_lower_bound_steps(scenarios: ScenarioBatch, config: EnvConfig) -> NDArray[np.int64]:
     """Fewest steps any policy could need: ``ceil(distance to the target square / (v·Δt))``.
 
     Each step moves at most ``v·Δt`` (the filter only slows the rover), so no path is faster.
@@ -38,7 +40,7 @@ def straight_line_lower_bound_steps(scenarios: ScenarioBatch, config: EnvConfig 
     return np.ceil(distance / config.step_length_m - 1e-9).astype(np.int64)
 
 
-def summarize(batch: EpisodeBatch, scenarios: ScenarioBatch, config: EnvConfig = DEFAULT_CONFIG) -> dict[str, Any]:
+def summarize(batch: EpisodeBatch, scenarios: ScenarioBatch, config: EnvConfig) -> dict[str, Any]:
     """JSON-able summary of ``batch`` (one row per scenario of ``scenarios``).
 
     Times are over successful episodes (a timeout's time says nothing about speed);
@@ -83,7 +85,16 @@ def summarize(batch: EpisodeBatch, scenarios: ScenarioBatch, config: EnvConfig =
     return summary
 
 
-def evaluate_f0(policy: Policy, scenarios: ScenarioBatch, safety_filter: VelocityFilter | None = None,
-                config: EnvConfig = DEFAULT_CONFIG) -> dict[str, Any]:
-    """:func:`~marsnav.env.rollout.rollout_f0` on ``scenarios`` and its :func:`summarize`."""
-    return summarize(rollout_f0(policy, scenarios, safety_filter=safety_filter, config=config), scenarios, config)
+def evaluate(policy: Policy, scenarios: ScenarioBatch, config: SystemConfig, fidelity: str) -> dict[str, Any]:
+    """:func:`marsnav.system.rollout` of ``policy`` on ``scenarios`` and its :func:`summarize`."""
+    return summarize(rollout(fidelity, policy, scenarios, config), scenarios, config.env)
+
+
+def held_out(policy: Policy, config: SystemConfig, episodes: int, seed: int, fidelity: str) -> dict[str, Any]:
+    """:func:`evaluate` on ``episodes`` scenarios of ``default_rng(seed)``, with the configuration
+    and the wall time (what ``marsnav evaluate`` prints)."""
+    scenarios = sample_scenarios(np.random.default_rng(seed), episodes, config.env)
+    start = time.perf_counter()
+    summary = evaluate(policy, scenarios, config, fidelity)
+    return {"fidelity": fidelity, "seed": seed, "config": config.to_dict(), **summary,
+            "wall_time_s": time.perf_counter() - start}

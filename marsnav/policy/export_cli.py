@@ -1,8 +1,9 @@
 """``marsnav export MODEL.zip [--out POLICY.npz]``: the torch-free deployment form of a policy.
 
 Writes ``POLICY.npz`` (the actor's weights, plain arrays) and ``POLICY.json`` (architecture,
-observation scaling, action post-processing, the filter it was trained with, SHA-256 of the
-weights), after checking the numpy network against SB3 on 10,000 random observations.
+observation features, action post-processing, the system configuration it was trained with,
+SHA-256 of the weights and of every metadata section), after checking the numpy network against
+SB3 on 10,000 random observations. The zip is read without unpickling.
 """
 
 from __future__ import annotations
@@ -26,6 +27,6 @@ def run(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else args.model.with_suffix(".npz")
     metadata = export_policy(args.model, out, check_samples=args.check_samples)
     print(json.dumps({"weights": str(out), "metadata": str(out.with_suffix(".json")),
-                      "weights_sha256": metadata["weights_sha256"],
+                      "weights_sha256": metadata["integrity"]["weights_sha256"],
                       "max_abs_error": metadata["export_check"]["max_abs_error"]}))
     return 0

@@ -1,13 +1,23 @@
-"""Load a trained policy: the exported ``.npz`` (numpy only, the deployed path) or an SB3 ``.zip``.
+"""Load a trained policy, never running code from the file: the exported ``.npz`` or an SB3 ``.zip``.
 
-``load_policy(path).act(obs)`` maps observations ``[x, y, xT, yT, d, dx, dy]`` (shape ``(7,)`` or
-``(N, 7)``, metres) to actions (shape ``(2,)`` or ``(N, 2)``): the deterministic action of the
-trained PPO policy, exactly what SB3's ``predict(obs, deterministic=True)`` returns (the Gaussian
-mean clipped to ``[-1, 1]``). The env or the controller normalises it to a unit direction.
+``load_policy(path).act(obs)`` maps observations of the policy's layout (``observation_names``:
+``[x, y, xT, yT, d, dx, dy]``, or with ``cos ψ, sin ψ``; shape ``(d,)`` or ``(N, d)``) to actions
+(shape ``(2,)`` or ``(N, 2)``): the deterministic action of the trained PPO policy, exactly what
+SB3's ``predict(obs, deterministic=True)`` returns (the Gaussian mean clipped to the action box).
+The control stack normalises it to a unit direction. ``.config`` is the system configuration the
+policy was trained with.
 
-The ``.npz`` path imports no torch, reads the arrays with ``allow_pickle=False`` and checks their
-SHA-256 against the metadata beside them: an SB3 ``.zip`` is a pickle and can run arbitrary code
-when loaded, so the rover never opens one (DESIGN.md §10).
+Both forms become the same numpy network (:class:`NumpyMLPPolicy`):
+
+* ``.npz`` + ``.json`` (``marsnav export``): arrays read with ``allow_pickle=False``;
+* SB3 ``.zip`` (``marsnav train``'s ``model.save``): only its ``policy.pth``, read as plain
+  tensors with ``torch.load(weights_only=True)``, and the project's own metadata
+  ``marsnav_policy.json``; SB3's ``data`` member, whose pickled classes can run arbitrary code
+  when SB3 loads the file, is never read. A ``.zip`` without that metadata is refused.
+
+**Integrity.** The metadata records the SHA-256 of the weights and of each of its own sections
+(``integrity``): weights or a section changed after export (say the filter's settings) are
+refused, naming what changed; a key the format does not know is refused by name.
 """
 
 from __future__ import annotations
@@ -21,11 +31,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from marsnav.policy.preprocessing import OBS_DIM, features
+from marsnav.env.observation import ASSIGNMENT_OBSERVATION, layout_name
+from marsnav.policy.preprocessing import features
+from marsnav.system.config import SystemConfig
 
-METADATA_FORMAT = "marsnav-policy/1"
+METADATA_FORMAT = "marsnav-policy/2"
 ZIP_METADATA_MEMBER = "marsnav_policy.json"
-"""Name of the metadata file ``marsnav train`` appends inside the SB3 ``.zip``."""
+"""Name of the metadata file ``marsnav train`` writes inside the SB3 ``.zip``."""
+INTEGRITY = "integrity"
+REQUIRED_KEYS = frozenset({"format", "name", "observation", "observation_scaling", "architecture",
+                           "action_postprocessing", "config", "training", INTEGRITY})
+OPTIONAL_KEYS = frozenset({"algorithm", "source_model", "weights_file", "export_check"})
 
 
 class PolicyFileError(ValueError):
@@ -48,13 +64,81 @@ def weights_sha256(arrays: dict[str, NDArray[Any]]) -> str:
     return digest.hexdigest()
 
 
-def check_observation(obs: ArrayLike) -> NDArray[np.float64]:
-    """``obs`` as float64 of shape ``(7,)`` or ``(N, 7)``, or a ``ValueError`` saying what is wrong."""
+def section_sha256(value: Any) -> str:
+    """SHA-256 of a metadata section's canonical JSON (sorted keys, no spaces)."""
+    text = json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def seal(metadata: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> dict[str, Any]:
+    """``metadata`` with its ``integrity`` record: the weights' and every section's SHA-256."""
+    body = {k: v for k, v in metadata.items() if k != INTEGRITY}
+    return {**body, INTEGRITY: {"weights_sha256": weights_sha256(arrays),
+                                "sections_sha256": {k: section_sha256(v) for k, v in sorted(body.items())}}}
+
+
+def policy_sha256(metadata: dict[str, Any]) -> str:
+    """One digest for the whole policy (weights and metadata): what campaigns record."""
+    return section_sha256(metadata[INTEGRITY])
+
+
+def check_metadata(metadata: Any, arrays: dict[str, NDArray[Any]], where: str,
+                   weights_where: str | None = None) -> dict[str, Any]:
+    """``metadata`` (from ``where``) if it is this format's, knows every key and matches its
+    integrity record and ``arrays`` (from ``weights_where``); :class:`PolicyFileError` naming
+    the first problem otherwise."""
+    if not isinstance(metadata, dict) or metadata.get("format") != METADATA_FORMAT:
+        found = metadata.get("format") if isinstance(metadata, dict) else type(metadata).__name__
+        raise PolicyFileError(f"{where} is not marsnav policy metadata (format {found!r}, expected "
+                              f"{METADATA_FORMAT!r}); export the policy again with `marsnav export`")
+    unknown = sorted(set(metadata) - REQUIRED_KEYS - OPTIONAL_KEYS)
+    if unknown:
+        raise PolicyFileError(f"{where}: unknown key {unknown[0]!r}; policy metadata has "
+                              f"{', '.join(sorted(REQUIRED_KEYS | OPTIONAL_KEYS))}")
+    missing = sorted(REQUIRED_KEYS - set(metadata))
+    if missing:
+        raise PolicyFileError(f"{where}: missing key {missing[0]!r}; export the policy again")
+    record = metadata[INTEGRITY]
+    if not isinstance(record, dict) or not isinstance(record.get("sections_sha256"), dict):
+        raise PolicyFileError(f"{where}: the integrity record is malformed; export the policy again")
+    if record.get("weights_sha256") != weights_sha256(arrays):
+        raise PolicyFileError(f"{weights_where or where}: the weights do not match the SHA-256 recorded "
+                              f"in {where}: they were modified or belong to another export; export the "
+                              "policy again")
+    recorded = record["sections_sha256"]
+    for key in sorted(set(metadata) - {INTEGRITY}):
+        if recorded.get(key) != section_sha256(metadata[key]):
+            raise PolicyFileError(f"{where}: the {key!r} section was changed after export (its SHA-256 "
+                                  "does not match the recorded one); a policy is used only as it was "
+                                  "trained: export it again rather than editing the metadata")
+    stale = sorted(set(recorded) - set(metadata))
+    if stale:
+        raise PolicyFileError(f"{where}: the {stale[0]!r} section recorded at export is missing")
+    return metadata
+
+
+def observation_names(metadata: dict[str, Any]) -> tuple[str, ...]:
+    """The observation layout a policy's metadata names (the assignment's when it names none)."""
+    names = tuple(metadata.get("observation", {}).get("names", ASSIGNMENT_OBSERVATION))
+    layout_name(names)  # refuses an unknown layout by name
+    return names
+
+
+def policy_config(metadata: dict[str, Any], source: str) -> SystemConfig | None:
+    """The system configuration a policy was trained with (None when its metadata has none)."""
+    data = metadata.get("config")
+    return None if data is None else SystemConfig.from_dict(data, f"{source}: config")
+
+
+def check_observation(obs: ArrayLike, names: tuple[str, ...] = ASSIGNMENT_OBSERVATION) -> NDArray[np.float64]:
+    """``obs`` as float64 of shape ``(d,)`` or ``(N, d)`` for the layout ``names``, or a
+    ``ValueError`` saying what is wrong."""
     array = np.asarray(obs, dtype=np.float64)
-    if array.ndim not in (1, 2) or array.shape[-1] != OBS_DIM:
+    d = len(names)
+    if array.ndim not in (1, 2) or array.shape[-1] != d:
         raise ValueError(
-            f"observation must have shape ({OBS_DIM},) or (N, {OBS_DIM}) — [x, y, xT, yT, d, dx, dy] "
-            f"per rover — got shape {array.shape}"
+            f"observation must have shape ({d},) or (N, {d}) — [{', '.join(names)}] per rover — "
+            f"got shape {array.shape}"
         )
     if not np.all(np.isfinite(array)):
         bad = np.argwhere(~np.isfinite(array))[:3].tolist()
@@ -66,21 +150,31 @@ _ACTIVATIONS = {"tanh": np.tanh, "relu": lambda z: np.maximum(z, 0.0)}
 
 
 class NumpyMLPPolicy:
-    """The exported actor in plain numpy: scaling, hidden layers, output layer, clip.
+    """The trained actor in plain numpy: features, hidden layers, output layer, clip.
 
-    ``z = features(obs)`` (:func:`~marsnav.policy.preprocessing.features`); ``h_{i+1} = act(W_i h_i + c_i)``; ``mean = W_out h + c_out``;
-    ``action = clip(mean, low, high)``. Weights are float32 as trained; the arithmetic is float64.
+    ``z = features(obs)`` (:func:`~marsnav.policy.preprocessing.features`); ``h_{i+1} = act(W_i h_i + c_i)``;
+    ``mean = W_out h + c_out``; ``action = clip(mean, low, high)``. Weights are float32 as
+    trained; the arithmetic is float64.
 
     Attributes:
-        metadata: the JSON metadata (architecture, scaling, ``"filter"``: the ``CBFFilter`` kwargs
-            it was trained with or ``None``, reward, env rules, training settings, hash).
-        path: the ``.npz`` file.
+        metadata: the JSON metadata (architecture, features, observation layout, ``"config"``:
+            the system configuration it was trained with, training settings, integrity).
+        observation_names: the observation layout it reads.
+        config: that system configuration (:class:`marsnav.system.SystemConfig`), or None.
+        sha256: one digest of the weights and the metadata.
+        path: the file it came from.
     """
 
     def __init__(self, arrays: dict[str, NDArray[Any]], metadata: dict[str, Any], path: Path | None = None) -> None:
         self.metadata = metadata
         self.path = path
         where = f" in {path}" if path is not None else ""
+        try:
+            self.observation_names = observation_names(metadata)
+            self.config = policy_config(metadata, str(path or "policy"))
+        except ValueError as error:
+            raise PolicyFileError(f"policy metadata{where}: {error}") from None
+        self.sha256 = policy_sha256(metadata) if INTEGRITY in metadata else None
         arch = metadata.get("architecture", {})
         activation = arch.get("activation")
         if activation not in _ACTIVATIONS:
@@ -97,21 +191,32 @@ class NumpyMLPPolicy:
                          np.asarray(arrays["out_bias"], dtype=np.float64))
             self._low = np.asarray(arrays["action_low"], dtype=np.float64)
             self._high = np.asarray(arrays["action_high"], dtype=np.float64)
-        except KeyError as missing:
-            raise PolicyFileError(f"weights{where} lack the array {missing}; re-export the policy "
+        except (KeyError, TypeError) as missing:
+            raise PolicyFileError(f"weights{where} lack the array {missing}; export the policy again "
                                   "with `marsnav export`") from None
-        width = self._matrix.shape[0] + 2  # the affine features, then the target direction
+        d = len(self.observation_names)
+        width = d + 2  # the affine features, then the target direction
+        if self._matrix.shape != (d, d) or self._offset.shape != (d,):
+            raise PolicyFileError(f"observation features{where} have shapes {self._matrix.shape} and "
+                                  f"{self._offset.shape}, expected ({d}, {d}) and ({d},)")
         for i, (w, c) in enumerate([*self._layers, self._out]):
             if w.ndim != 2 or w.shape[1] != width or c.shape != (w.shape[0],):
                 raise PolicyFileError(f"layer {i}{where} has weight {w.shape} and bias {c.shape}, which "
                                       f"do not chain from width {width}")
             width = w.shape[0]
-        if self._matrix.shape[1:] != (OBS_DIM,) or width != 2:
-            raise PolicyFileError(f"network{where} maps {self._matrix.shape[1:]} to {width}, not (7,) to 2")
+        if width != 2 or self._low.shape != (2,) or self._high.shape != (2,):
+            raise PolicyFileError(f"network{where} outputs {width} values with action bounds "
+                                  f"{self._low.shape} and {self._high.shape}; expected 2 and (2,)")
+        if not (np.all(np.isfinite(self._low)) and np.all(np.isfinite(self._high)) and np.all(self._low < self._high)):
+            raise PolicyFileError(f"action bounds{where} must be finite with low < high, got "
+                                  f"{self._low.tolist()} and {self._high.tolist()}")
+        for name, array in arrays.items():
+            if np.issubdtype(np.asarray(array).dtype, np.number) and not np.all(np.isfinite(array)):
+                raise PolicyFileError(f"array {name}{where} holds NaN or inf; export the policy again")
 
     def act(self, obs: ArrayLike) -> NDArray[np.float64]:
-        """Deterministic action for ``obs`` (7,) or (N, 7); returns (2,) or (N, 2)."""
-        z = features(check_observation(obs), self._matrix, self._offset)
+        """Deterministic action for ``obs`` (d,) or (N, d); returns (2,) or (N, 2)."""
+        z = features(check_observation(obs, self.observation_names), self._matrix, self._offset)
         for w, c in self._layers:
             z = self._activation(z @ w.T + c)
         mean = z @ self._out[0].T + self._out[1]
@@ -120,48 +225,20 @@ class NumpyMLPPolicy:
     __call__ = act
 
 
-class SB3Policy:
-    """An SB3 ``.zip`` behind the same interface (training tools only: loading it unpickles)."""
-
-    def __init__(self, path: Path) -> None:
-        from stable_baselines3 import PPO
-
-        self.path = path
-        try:
-            self.model = PPO.load(path, device="cpu")
-        except Exception as error:  # SB3 raises many kinds on a damaged archive
-            raise PolicyFileError(f"cannot load the SB3 model {path}: {error}") from error
-        metadata = read_zip_metadata(path)
-        self.metadata = metadata if metadata is not None else {
-            "format": "sb3-zip without marsnav metadata", "filter": None}
-
-    def act(self, obs: ArrayLike) -> NDArray[np.float32]:
-        """SB3's ``predict(obs, deterministic=True)`` for obs (7,) or (N, 7)."""
-        array = check_observation(obs).astype(np.float32)
-        return self.model.predict(array, deterministic=True)[0]
-
-    __call__ = act
-
-
-def read_zip_metadata(path: str | Path) -> dict[str, Any] | None:
-    """The metadata ``marsnav train`` stored inside an SB3 ``.zip`` (``None`` if it has none)."""
-    try:
-        with zipfile.ZipFile(path) as archive:
-            if ZIP_METADATA_MEMBER not in archive.namelist():
-                return None
-            return json.loads(archive.read(ZIP_METADATA_MEMBER).decode("utf-8"))
-    except (zipfile.BadZipFile, json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise PolicyFileError(f"{path} is not a readable SB3 model archive ({error}); retrain or "
-                              "copy it again") from error
-
-
 def metadata_path(weights: Path) -> Path:
     """The JSON metadata beside an exported ``.npz`` (same name, ``.json``)."""
     return weights.with_suffix(".json")
 
 
+def _read_json(text: bytes | str, where: str) -> Any:
+    try:
+        return json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise PolicyFileError(f"{where} is not valid JSON ({error}); export the policy again") from None
+
+
 def load_npz(path: str | Path) -> NumpyMLPPolicy:
-    """Load an exported ``.npz`` + its ``.json``: numpy only, ``allow_pickle=False``, hash checked."""
+    """Load an exported ``.npz`` + its ``.json``: numpy only, ``allow_pickle=False``, integrity checked."""
     path = Path(path)
     meta_file = metadata_path(path)
     if not path.is_file():
@@ -170,40 +247,110 @@ def load_npz(path: str | Path) -> NumpyMLPPolicy:
     if not meta_file.is_file():
         raise FileNotFoundError(f"policy metadata {meta_file} (beside {path}) does not exist; it is "
                                 "written by `marsnav export` together with the weights")
-    try:
-        metadata = json.loads(meta_file.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise PolicyFileError(f"policy metadata {meta_file} is not valid JSON ({error}); re-export "
-                              "the policy") from error
-    if not isinstance(metadata, dict) or metadata.get("format") != METADATA_FORMAT:
-        raise PolicyFileError(f"{meta_file} is not marsnav policy metadata (format "
-                              f"{metadata.get('format') if isinstance(metadata, dict) else None!r}, "
-                              f"expected {METADATA_FORMAT!r})")
+    metadata = _read_json(meta_file.read_bytes(), str(meta_file))
     try:
         with np.load(path, allow_pickle=False) as archive:
             arrays = {name: archive[name] for name in archive.files}
     except Exception as error:  # BadZipFile, CRC errors, truncated data, pickled arrays, ...
         raise PolicyFileError(f"policy weights {path} are corrupt or not an .npz of plain arrays "
-                              f"({type(error).__name__}: {error}); re-export them") from error
-    expected = metadata.get("weights_sha256")
-    actual = weights_sha256(arrays)
-    if expected != actual:
-        raise PolicyFileError(f"policy weights {path} have SHA-256 {actual} but {meta_file} expects "
-                              f"{expected}; the weights were modified or belong to another export — "
-                              "re-export them with `marsnav export`")
-    return NumpyMLPPolicy(arrays, metadata, path)
+                              f"({type(error).__name__}: {error}); export them again") from error
+    return NumpyMLPPolicy(arrays, check_metadata(metadata, arrays, str(meta_file), str(path)), path)
 
 
-def load_policy(path: str | Path) -> NumpyMLPPolicy | SB3Policy:
+def read_zip_metadata(path: str | Path) -> dict[str, Any] | None:
+    """The metadata ``marsnav train`` stored inside an SB3 ``.zip`` (``None`` if it has none)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            if ZIP_METADATA_MEMBER not in archive.namelist():
+                return None
+            data = archive.read(ZIP_METADATA_MEMBER)
+    except (zipfile.BadZipFile, OSError) as error:
+        raise PolicyFileError(f"{path} is not a readable SB3 model archive ({error}); retrain or "
+                              "copy it again") from error
+    return _read_json(data, f"{path}:{ZIP_METADATA_MEMBER}")
+
+
+def read_zip_state(path: str | Path) -> dict[str, Any]:
+    """The policy's tensors (``policy.pth``) of an SB3 ``.zip``, read with
+    ``torch.load(weights_only=True)``: plain tensors only, no object from the file is built."""
+    import io
+    import pickle
+
+    import torch
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = archive.read("policy.pth")
+        return torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    except (zipfile.BadZipFile, KeyError, RuntimeError, EOFError, OSError, pickle.UnpicklingError) as error:
+        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise PolicyFileError(f"{path} has no readable policy.pth of plain tensors ({first}); "
+                              "retrain or copy it again") from None
+
+
+_HIDDEN = "mlp_extractor.policy_net."
+
+
+def actor_arrays(state: dict[str, Any], metadata: dict[str, Any], where: str) -> dict[str, NDArray[np.float32]]:
+    """The exported form's arrays from an SB3 PPO state dict (tensors or arrays): the fixed
+    observation features (``features_extractor.matrix``/``offset``), the actor's hidden layers
+    (``mlp_extractor.policy_net.{0, 2, ...}``) and its output layer (``action_net``), with the
+    action box from the metadata. The critic and the log-std are training-only."""
+
+    def array(key: str) -> NDArray[np.float32]:
+        if key not in state:
+            raise PolicyFileError(f"{where}: policy.pth has no {key!r}; it is not a marsnav PPO policy")
+        value = state[key]
+        value = value.detach().cpu().numpy() if hasattr(value, "detach") else np.asarray(value)
+        return np.asarray(value, dtype=np.float32)
+
+    arrays = {"obs_matrix": array("features_extractor.matrix"), "obs_offset": array("features_extractor.offset")}
+    layers = sorted({int(key[len(_HIDDEN):].split(".")[0]) for key in state if key.startswith(_HIDDEN)})
+    for i, layer in enumerate(layers):
+        arrays[f"hidden_{i}_weight"] = array(f"{_HIDDEN}{layer}.weight")
+        arrays[f"hidden_{i}_bias"] = array(f"{_HIDDEN}{layer}.bias")
+    arrays["out_weight"] = array("action_net.weight")
+    arrays["out_bias"] = array("action_net.bias")
+    clip = metadata.get("action_postprocessing", {}).get("clip")
+    if not (isinstance(clip, list) and len(clip) == 2 and all(isinstance(v, (int, float)) for v in clip)):
+        raise PolicyFileError(f"{where}: the metadata's action_postprocessing.clip must be [low, high], got {clip!r}")
+    arrays["action_low"] = np.full(2, clip[0], dtype=np.float32)
+    arrays["action_high"] = np.full(2, clip[1], dtype=np.float32)
+    hidden = [int(arrays[f"hidden_{i}_bias"].shape[0]) for i in range(len(layers))]
+    declared = metadata.get("architecture", {}).get("hidden")
+    if declared != hidden:
+        raise PolicyFileError(f"{where}: the metadata declares hidden layers {declared} but policy.pth "
+                              f"holds {hidden}")
+    return arrays
+
+
+def load_zip(path: str | Path) -> NumpyMLPPolicy:
+    """An SB3 ``.zip`` written by ``marsnav train`` as the numpy network, without unpickling."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"SB3 model {path} does not exist; train one with `marsnav train`")
+    metadata = read_zip_metadata(path)
+    if metadata is None:
+        raise PolicyFileError(f"{path} has no {ZIP_METADATA_MEMBER}: it was not written by `marsnav "
+                              "train`, and reading it would mean unpickling it, which marsnav never "
+                              "does with a file it is handed; export it with `marsnav export` on a "
+                              "machine you trust, and use the .npz")
+    arrays = actor_arrays(read_zip_state(path), metadata, str(path))
+    return NumpyMLPPolicy(arrays, check_metadata(metadata, arrays, f"{path}:{ZIP_METADATA_MEMBER}"), path)
+
+
+def load_policy(path: str | Path) -> NumpyMLPPolicy:
     """Load a policy from an exported ``.npz`` (or its ``.json``), or from an SB3 ``.zip``.
 
-    Returns an object with ``.act(obs)`` (obs (7,) or (N, 7) → actions (2,) or (N, 2)) and
-    ``.metadata`` (``metadata["filter"]``: the ``CBFFilter`` keyword arguments the policy was
-    trained with, ``None`` if it was trained without a filter).
+    Returns a :class:`NumpyMLPPolicy`: ``.act(obs)`` (obs ``(d,)`` or ``(N, d)`` of its
+    ``observation_names`` → actions ``(2,)`` or ``(N, 2)``), ``.config`` (the system
+    configuration it was trained with, or None) and ``.metadata``. Nothing in the file is
+    executed.
 
     Raises:
         FileNotFoundError: the file (or the metadata beside a ``.npz``) does not exist.
-        PolicyFileError (a ``ValueError``): the file is corrupt or its hash does not match.
+        PolicyFileError (a ``ValueError``): the file is corrupt, refused, or does not match its
+            integrity record.
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -212,8 +359,6 @@ def load_policy(path: str | Path) -> NumpyMLPPolicy | SB3Policy:
     if suffix == ".npz":
         return load_npz(path)
     if suffix == ".zip":
-        if not path.is_file():
-            raise FileNotFoundError(f"SB3 model {path} does not exist; train one with `marsnav train`")
-        return SB3Policy(path)
-    raise ValueError(f"cannot load a policy from {path}: expected an exported .npz (or its .json) "
-                     "or an SB3 .zip")
+        return load_zip(path)
+    raise PolicyFileError(f"cannot load a policy from {path}: expected an exported .npz (or its .json) "
+                          "or an SB3 .zip written by `marsnav train`")

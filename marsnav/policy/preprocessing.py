@@ -1,6 +1,7 @@
 """The fixed observation features every copy of the policy computes first (numpy twin).
 
-The raw observation ``[x, y, xT, yT, d, dx, dy]`` mixes metres on a 25 m map with a unit vector.
+The raw observation ``[x, y, xT, yT, d, dx, dy]`` (and, in the heading layout, ``cos ψ, sin ψ``)
+mixes metres on a 25 m map with unit vectors.
 The network sees fixed features instead:
 
 * an affine map ``z = M·obs + b`` that brings every input to roughly ``[-1, 1]`` and hands the
@@ -22,53 +23,50 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-OBS_DIM = 7
-"""Length of the observation ``[x, y, xT, yT, d, dx, dy]``."""
+from marsnav.env.observation import ASSIGNMENT_OBSERVATION
 
 TARGET_DIRECTION_EPS_M = 1e-3
 """``ε`` of the target direction: below 1 mm from the target centre the vector shrinks to 0
 continuously instead of dividing by ~0 (the rover has long stopped there)."""
 
-FEATURE_NAMES: tuple[str, ...] = (
-    "(x - L/2) / (L/2)",
-    "(y - L/2) / (L/2)",
-    "(xT - x) / (L/2)",
-    "(yT - y) / (L/2)",
-    "(d - 2) / 4",
-    "dx",
-    "dy",
-    "(xT - x) / max(|xT - x, yT - y|, eps)",
-    "(yT - y) / max(|xT - x, yT - y|, eps)",
-)
-"""What each feature computes (``L`` = map side, ``eps`` = :data:`TARGET_DIRECTION_EPS_M`)."""
-
-FEATURE_DIM = len(FEATURE_NAMES)
+_AFFINE_NAMES = {"x": "(x - L/2) / (L/2)", "y": "(y - L/2) / (L/2)", "xT": "(xT - x) / (L/2)",
+                 "yT": "(yT - y) / (L/2)", "d": "(d - 2) / 4", "dx": "dx", "dy": "dy",
+                 "cos_yaw": "cos_yaw", "sin_yaw": "sin_yaw"}
+_DIRECTION_NAMES = ("(xT - x) / max(|xT - x, yT - y|, eps)", "(yT - y) / max(|xT - x, yT - y|, eps)")
 
 
-def affine_scaling(map_size_m: float = 25.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The matrix ``M`` (7, 7) and offset ``b`` (7,) of the affine part ``z = M·obs + b``.
+def feature_names(names: tuple[str, ...] = ASSIGNMENT_OBSERVATION) -> tuple[str, ...]:
+    """What each feature computes (``L`` = map side, ``eps`` = :data:`TARGET_DIRECTION_EPS_M`)."""
+    return tuple(_AFFINE_NAMES[n] for n in names) + _DIRECTION_NAMES
+
+
+def affine_scaling(map_size_m: float, names: tuple[str, ...] = ASSIGNMENT_OBSERVATION
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The matrix ``M`` (d, d) and offset ``b`` (d,) of the affine part ``z = M·obs + b``.
 
     Why these rows: absolute position centred on the map (walls matter), target offset (where to
     go), obstacle edge distance centred on the 2 m guarded radius and divided by 4 m so the range
-    that matters for avoidance (0–6 m) maps to about ``[-0.5, 1]``, and the unit direction as is.
-    ``M`` is invertible: no information of the observation is lost.
+    that matters for avoidance (0–6 m) maps to about ``[-0.5, 1]``, and the unit vectors as they
+    are. ``M`` is invertible: no information of the observation is lost.
     """
+    d = len(names)
     half = map_size_m / 2.0
-    matrix = np.zeros((OBS_DIM, OBS_DIM))
-    offset = np.zeros(OBS_DIM)
+    matrix = np.zeros((d, d))
+    offset = np.zeros(d)
     matrix[0, 0] = matrix[1, 1] = 1.0 / half
     offset[0] = offset[1] = -1.0
     matrix[2, 2] = matrix[3, 3] = 1.0 / half
     matrix[2, 0] = matrix[3, 1] = -1.0 / half
     matrix[4, 4] = 0.25
     offset[4] = -0.5
-    matrix[5, 5] = matrix[6, 6] = 1.0
+    for i in range(5, d):
+        matrix[i, i] = 1.0
     return matrix, offset
 
 
 def features(obs: NDArray[np.floating], matrix: NDArray[np.floating], offset: NDArray[np.floating]
              ) -> NDArray[np.float64]:
-    """Features of observations ``(..., 7)`` → ``(..., 9)`` (float64)."""
+    """Features of observations ``(..., d)`` → ``(..., d + 2)`` (float64)."""
     obs = np.asarray(obs, dtype=np.float64)
     affine = obs @ np.asarray(matrix, dtype=np.float64).T + np.asarray(offset, dtype=np.float64)
     to_target = obs[..., 2:4] - obs[..., 0:2]
@@ -76,15 +74,16 @@ def features(obs: NDArray[np.floating], matrix: NDArray[np.floating], offset: ND
     return np.concatenate([affine, to_target / norm[..., None]], axis=-1)
 
 
-def scaling_metadata(matrix: NDArray[np.floating], offset: NDArray[np.floating]) -> dict[str, Any]:
+def scaling_metadata(matrix: NDArray[np.floating], offset: NDArray[np.floating],
+                     names: tuple[str, ...] = ASSIGNMENT_OBSERVATION) -> dict[str, Any]:
     """JSON description of the features (the arrays themselves also live in the weights file)."""
     return {
         "type": "affine+target_direction",
         "formula": "z = concat(matrix @ obs + offset, (t - p) / max(|t - p|, eps)) with p = obs[0:2], "
                    "t = obs[2:4]",
         "eps_m": TARGET_DIRECTION_EPS_M,
-        "input": ["x", "y", "xT", "yT", "d", "dx", "dy"],
-        "features": list(FEATURE_NAMES),
+        "input": list(names),
+        "features": list(feature_names(names)),
         "matrix": np.asarray(matrix, dtype=np.float64).tolist(),
         "offset": np.asarray(offset, dtype=np.float64).tolist(),
     }

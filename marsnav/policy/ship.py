@@ -21,40 +21,39 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from marsnav.policy.evaluation import held_out
+from marsnav.policy.export import export_policy
+from marsnav.policy.loading import load_policy
+from marsnav.policy.train import plot_training_curve
+from marsnav.system.config import SystemConfig
+
 DEFAULT_EVAL_SEED = 2_026_000
 """Seed of the shipped evaluations' scenarios: not a training seed, not the callback's seed."""
 
 
 def ship(run_dir: Path, name: str, models_dir: Path, episodes: int, seed: int) -> dict[str, Any]:
-    from marsnav.cli import main as marsnav_main
-    from marsnav.policy.export import export_policy
-    from marsnav.policy.train import plot_training_curve
-
     models_dir.mkdir(parents=True, exist_ok=True)
     zip_path = models_dir / f"{name}.zip"
     shutil.copyfile(run_dir / "model.zip", zip_path)
-    export_policy(zip_path, models_dir / f"{name}.npz")
+    npz = models_dir / f"{name}.npz"
+    export_policy(zip_path, npz)
     shutil.copyfile(run_dir / "settings.json", models_dir / f"{name}.train.json")
     plot_training_curve(run_dir, models_dir / f"{name}.curve.png")
 
-    npz = models_dir / f"{name}.npz"
-    metadata = json.loads(npz.with_suffix(".json").read_text())
+    policy = load_policy(npz)
+    config = policy.config if policy.config is not None else SystemConfig()
     runs = [("F0", "off")]
-    if metadata.get("filter") is not None:
+    if config.filter.mode != "none":
         runs = [("F0", "on"), ("F1", "on"), ("F0", "off")]
     evaluations: dict[str, Any] = {}
     for fidelity, mode in runs:
-        out = models_dir / f".{name}.{fidelity}.{mode}.json"
-        argv = ["evaluate", "--policy", str(npz), "--episodes", str(episodes), "--seed", str(seed),
-                "--filter", mode, "--fidelity", fidelity, "--out", str(out)]
-        if marsnav_main(argv) != 0:
-            raise RuntimeError(f"`marsnav {' '.join(argv)}` failed")
-        result = json.loads(out.read_text())
-        out.unlink()
-        result["command"] = "marsnav " + " ".join(a for a in argv[:-2])
+        run_config = config if mode == "on" else config.replace(**{"filter.mode": "none"})
+        result = held_out(policy, run_config, episodes, seed, fidelity)
+        result["command"] = (f"marsnav evaluate --policy {npz} --episodes {episodes} --seed {seed} "
+                             f"--filter {mode} --fidelity {fidelity}")
         evaluations[f"{fidelity}_filter_{mode}"] = result
     summary = {"name": name, "source_run": run_dir.name,
-               "training_wall_time_s": metadata.get("training", {}).get("wall_time_s"),
+               "training_wall_time_s": policy.metadata.get("training", {}).get("wall_time_s"),
                "evaluations": evaluations}
     (models_dir / f"{name}.eval.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

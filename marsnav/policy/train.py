@@ -1,10 +1,11 @@
 """Train the rover policy with PPO, the safety filter in the loop (CleanRL-style, one file).
 
-Read top to bottom: the settings (every knob, with why), the filter, the env, the network, the
-periodic held-out evaluation, the training loop, and what is written beside the run::
+Read top to bottom: the settings (every knob, with why), the env (the closed loop on the F0 or
+F1 plant, with the system configuration's filter), the metadata, the periodic held-out
+evaluation, the network and the training loop, and what is written beside the run::
 
     runs/{exp_name}__{seed}__{unix_time}/
-        settings.json     these settings + the resolved filter, reward and env rules
+        settings.json     these settings + the system configuration (rules, rover, filter)
         model.zip         model.save(...): the SB3 deliverable (+ marsnav_policy.json inside)
         progress.csv      SB3's log (rollout/ep_rew_mean, train/*, eval/*)
         eval.csv          the held-out evaluations, one row each
@@ -29,13 +30,22 @@ from typing import Any
 import numpy as np
 
 from marsnav.env.config import EnvConfig, RewardConfig
+from marsnav.env.observation import LAYOUTS
 from marsnav.env.scenario import ScenarioBatch
-from marsnav.policy.evaluation import EVAL_SEED, eval_scenarios, evaluate_f0
-from marsnav.policy.loading import METADATA_FORMAT
+from marsnav.policy.evaluation import EVAL_SEED, eval_scenarios, evaluate
+from marsnav.policy.loading import (
+    METADATA_FORMAT,
+    actor_arrays,
+    observation_names,
+    read_zip_metadata,
+    read_zip_state,
+    seal,
+)
 from marsnav.policy.loading import ZIP_METADATA_MEMBER as METADATA_MEMBER
-from marsnav.policy.preprocessing import affine_scaling, scaling_metadata
+from marsnav.policy.preprocessing import affine_scaling, feature_names, scaling_metadata
+from marsnav.system.config import SystemConfig
 
-FILTER_CHOICES = ("deployment", "assignment", "none")
+TRAINING_FIDELITIES = ("F0", "F1")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -47,6 +57,13 @@ class TrainSettings:
 
     exp_name: str = "ppo_cbf"
     """Experiment name; the run directory is ``{exp_name}__{seed}__{unix_time}``."""
+    fidelity: str = "F0"
+    """The plant the policy learns on: ``F0`` (the assignment's kinematics: the rover moves by
+    ``w*``) or ``F1`` (the deployed turn-or-drive unicycle with the configuration's controller:
+    every cycle spent turning in place costs time, so the policy learns to turn rarely)."""
+    observation: str = "assignment"
+    """The observation layout: ``assignment`` ``[x, y, xT, yT, d, dx, dy]`` or ``heading``, which
+    adds ``cos ψ, sin ψ`` (a unicycle's best direction depends on where it points)."""
     seed: int = 1
     """Seeds torch, PPO's sampling and the env's stream of training scenarios
     (``default_rng(seed)``). Held-out evaluation uses other seeds (see ``eval_seed``)."""
@@ -58,49 +75,16 @@ class TrainSettings:
     """Rovers stepped at once by the batched env. Many short rollouts decorrelate the batch and
     make a PPO update see hundreds of episodes."""
 
-    # -- the safety filter in the loop ------------------------------------------------------
-    filter: str = "deployment"
-    """``deployment``: ``marsnav.safety.deployment_filter()``, guarding the physical footprint
-    (boulder radius + footprint circumradius + margin), the filter the rover deploys with.
-    ``assignment``: ``CBFFilter()`` guarding the assignment's 2 m. ``none``: the assignment's
-    constant-speed env (``--no-filter``)."""
+    init_from: str = ""
+    """An SB3 ``.zip`` (e.g. ``models/ppo_cbf.zip``) whose actor and critic start this run
+    (fine-tuning); its observation features are matched to this run's by name and the features
+    it lacks start at weight 0, so the run begins as that policy. Read as plain tensors
+    (``torch.load(weights_only=True)``): nothing from the file is executed. Empty: from scratch."""
 
-    # -- reward weights (marsnav.env.rules.reward) ------------------------------------------
-    progress: float = 1.0
-    """Per full step of distance gained towards the target square. The dense signal that teaches
-    "go to the target"; potential-based, so it does not change the optimal policy."""
-    step_penalty: float = 0.05
-    """Paid every step. Progress alone pays the same for a detour as for the straight route once
-    the target is reached; this makes every extra step cost, so the fastest route wins and
-    stalling against the filter is never a way to wait out the episode."""
-    success_bonus: float = 10.0
-    """Paid on reaching the target: worth far more than any detour costs, so the policy never
-    trades arrival for speed."""
-    collision_penalty: float = 10.0
-    """Paid on a hit (only reachable without a filter or with one smaller than the rule)."""
-    out_of_bounds_penalty: float = 10.0
-    """Paid on leaving the map: as bad as a hit."""
-    correction_penalty: float = 2.0
-    """Per unit of filter correction ``‖w* − w_nom‖ / v``. Large (two steps' progress for a
-    full correction) so the policy plans its own clearance around the guarded disks and the
-    filter is a backstop: a policy that drives into the guarded zone and lets the filter slide it
-    along the boundary pays for every such step (and is slowed as well). Measured at 6M steps on
-    the same seed (10,000 held-out scenarios): 1.0 gave 0.97 interventions per episode, a 1.073×
-    straight-line time and one deadlock; 2.0 gives 0.28, 1.064× and every episode reaching the
-    target. (At 3M steps, 3.0 gave 0.74 and 1.124×.)"""
-    turn_penalty: float = 0.0
-    """Per turning cycle the deployed rover would need between consecutive moves (heading change
-    > 1°: ``ceil(Δθ / 10°)`` cycles), see :mod:`marsnav.policy.turn_penalty`. Deployment turns in
-    place, so a wobbling direction costs real time there though none in the assignment's env.
-    Off (0) in the shipped policy: measured weights 0.05–0.3 shortened deployment episodes only a
-    little, and made the policy lean on the filter 3–6× more often with more timeouts (sliding
-    along the filter's boundary is the smoothest way around a boulder)."""
-    reward_scale: float = 0.1
-    """Multiplies every weight above before the env sees them (the ratios are the design; this is
-    the units). It keeps returns of order 1–5 instead of 10–60: actor and critic share one
-    optimiser and one gradient-norm clip, and with unscaled returns the critic's loss gradient
-    filled the clip, starving the actor; the first policies trained that way had near-zero,
-    drifting action means in easy states (a 0.5 m dither beside the target until the timeout)."""
+    # -- reward ---------------------------------------------------------------------------------
+    reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
+    """Reward weights (:class:`marsnav.env.RewardConfig`: the shipped design). The safety filter
+    in the loop is the system configuration's (``filter.mode``; ``--no-filter`` turns it off)."""
 
     # -- network -------------------------------------------------------------------------------
     net_arch: tuple[int, ...] = (64, 64)
@@ -150,8 +134,12 @@ class TrainSettings:
 
     def __post_init__(self) -> None:
         self.net_arch = tuple(int(h) for h in self.net_arch)
-        if self.filter not in FILTER_CHOICES:
-            raise ValueError(f"filter must be one of {FILTER_CHOICES}, got {self.filter!r}")
+        if isinstance(self.reward, dict):
+            self.reward = RewardConfig(**self.reward)
+        if self.fidelity not in TRAINING_FIDELITIES:
+            raise ValueError(f"fidelity must be one of {TRAINING_FIDELITIES}, got {self.fidelity!r}")
+        if self.observation not in LAYOUTS:
+            raise ValueError(f"observation must be one of {sorted(LAYOUTS)}, got {self.observation!r}")
         if self.activation not in ("tanh", "relu"):
             raise ValueError(f"activation must be 'tanh' or 'relu', got {self.activation!r}")
         if (self.n_envs * self.n_steps) % self.batch_size:
@@ -162,20 +150,14 @@ class TrainSettings:
         if self.total_timesteps < 1 or self.n_envs < 1 or self.n_steps < 1:
             raise ValueError("total_timesteps, n_envs and n_steps must be positive")
 
-    @property
-    def reward(self) -> RewardConfig:
-        """The weights the env uses: each design weight times ``reward_scale``."""
-        k = self.reward_scale
-        return RewardConfig(progress=k * self.progress, step_penalty=k * self.step_penalty,
-                            success_bonus=k * self.success_bonus,
-                            collision_penalty=k * self.collision_penalty,
-                            out_of_bounds_penalty=k * self.out_of_bounds_penalty,
-                            correction_penalty=k * self.correction_penalty)
-
     def to_dict(self) -> dict[str, Any]:
         data = dataclasses.asdict(self)
         data["net_arch"] = list(self.net_arch)
         return data
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        return LAYOUTS[self.observation]
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainSettings:
@@ -187,59 +169,51 @@ class TrainSettings:
 
 
 # ---------------------------------------------------------------------------------------------
-# 2. The safety filter (marsnav.safety, imported only when a run uses one).
+# 2. The env: the closed loop on the chosen plant, with the configuration's filter in the loop.
 # ---------------------------------------------------------------------------------------------
-def make_filter(kind: str):
-    """The filter of ``TrainSettings.filter``: a ``CBFFilter`` or ``None``."""
-    if kind == "none":
-        return None
-    try:
-        from marsnav import safety
-    except ImportError as error:
-        raise RuntimeError(f"filter={kind!r} needs marsnav.safety ({error}); train with --no-filter "
-                           "until it is installed") from error
-    return safety.deployment_filter() if kind == "deployment" else safety.CBFFilter()
+def make_env(settings: TrainSettings, config: SystemConfig):
+    """The batched training env: ``n_envs`` rovers of ``settings.fidelity``'s plant stepped by
+    the closed loop (:class:`marsnav.loop.vec_env.ClosedLoopVecEnv`), seeded by ``settings.seed``."""
+    from marsnav.env.rover_env import action_space, observation_space
+    from marsnav.loop.vec_env import ClosedLoopVecEnv
+    from marsnav.system.factory import build_stack
+    from marsnav.system.fidelities import make_plant
 
-
-def filter_from_dict(kwargs: dict[str, Any] | None):
-    """Rebuild the filter a policy was trained with from its metadata (``None`` → no filter)."""
-    if kwargs is None:
-        return None
-    from marsnav.safety import CBFFilter
-
-    return CBFFilter(**kwargs)
+    names = settings.observation_names
+    rules = config.env.replace(max_steps=config.derived.max_cycles(settings.fidelity, config.env.max_steps))
+    return ClosedLoopVecEnv(settings.n_envs, make_plant(settings.fidelity, settings.n_envs, config),
+                            build_stack(config, settings.fidelity), rules, names,
+                            observation_space(config.env, names), action_space(), seed=settings.seed,
+                            reward_config=settings.reward)
 
 
 # ---------------------------------------------------------------------------------------------
 # 3. Metadata that travels with the weights (inside the .zip, and beside the exported .npz).
 # ---------------------------------------------------------------------------------------------
-def policy_metadata(settings: TrainSettings, filter_kwargs: dict[str, Any] | None,
-                    env_config: EnvConfig) -> dict[str, Any]:
+def policy_metadata(settings: TrainSettings, config: SystemConfig) -> dict[str, Any]:
     """Everything needed to run the policy the way it was trained, as JSON."""
-    matrix, offset = affine_scaling(env_config.map_size_m)
+    names = settings.observation_names
+    matrix, offset = affine_scaling(config.env.map_size_m, names)
     import stable_baselines3
 
     return {
         "format": METADATA_FORMAT,
         "name": settings.exp_name,
         "algorithm": f"PPO (stable-baselines3 {stable_baselines3.__version__})",
-        "observation": {"names": ["x", "y", "xT", "yT", "d", "dx", "dy"], "shape": [7],
-                        "units": "metres (d to the nearest boulder edge), unit vector (dx, dy)"},
-        "observation_scaling": scaling_metadata(matrix, offset),
-        "architecture": {"type": "mlp", "input_dim": 7, "hidden": list(settings.net_arch),
+        "observation": {"names": list(names), "shape": [len(names)],
+                        "units": "metres (d to the nearest boulder edge), unit vectors"},
+        "observation_scaling": scaling_metadata(matrix, offset, names),
+        "architecture": {"type": "mlp", "input_dim": len(names), "hidden": list(settings.net_arch),
                          "activation": settings.activation, "output_dim": 2,
                          "output": "mean of a diagonal Gaussian (deterministic action)"},
         "action_postprocessing": {
             "clip": [-1.0, 1.0],
             "description": "action = clip(mean, -1, 1), as SB3 predict(deterministic=True); the "
-                           "env (or controller) then normalises it to a unit direction u (zero means "
-                           "stay) and the nominal velocity is speed_m_s * u",
-            "speed_m_s": env_config.speed_m_s,
+                           "control stack then normalises it to a unit direction u (zero means stay) "
+                           "and the nominal velocity is env.speed_m_s * u",
         },
-        "filter": filter_kwargs,
-        "reward": settings.reward.to_dict(),
-        "env": env_config.to_dict(),
-        "training": {"seed": settings.seed, "eval_seed": settings.eval_seed,
+        "config": config.to_dict(),
+        "training": {"seed": settings.seed, "eval_seed": settings.eval_seed, "fidelity": settings.fidelity,
                      "total_timesteps": settings.total_timesteps, "settings": settings.to_dict()},
     }
 
@@ -250,22 +224,23 @@ def policy_metadata(settings: TrainSettings, filter_kwargs: dict[str, Any] | Non
 class _PredictPolicy:
     """``.act(obs)`` = SB3's ``predict(obs, deterministic=True)`` (what deployment runs)."""
 
-    def __init__(self, model) -> None:
+    def __init__(self, model, observation_names: tuple[str, ...]) -> None:
         self.model = model
+        self.observation_names = observation_names
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return self.model.predict(obs, deterministic=True)[0]
 
 
-def _make_eval_callback(scenarios: ScenarioBatch, safety_filter, env_config: EnvConfig,
-                        eval_freq: int, csv_path: Path):
+def _make_eval_callback(scenarios: ScenarioBatch, settings: TrainSettings, config: SystemConfig,
+                        csv_path: Path):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class HeldOutEvalCallback(BaseCallback):
-        """Every ``eval_freq`` env steps (and at the end): run the deterministic policy with the
-        training filter on the same held-out scenarios; log success, collision, out-of-bounds,
-        timeout and filter-intervention rates to SB3's logger (CSV, TensorBoard) and
-        ``eval.csv``."""
+        """Every ``eval_freq`` env steps (and at the end): run the deterministic policy at the
+        training fidelity with the training configuration on the same held-out scenarios; log
+        success, collision, out-of-bounds, timeout and filter-intervention rates to SB3's logger
+        (CSV, TensorBoard) and ``eval.csv``."""
 
         keys = ("success_rate", "collision_rate", "out_of_bounds_rate", "timeout_rate",
                 "intervention_rate", "interventions_per_episode", "time_ratio_mean", "mean_time_s")
@@ -277,7 +252,8 @@ def _make_eval_callback(scenarios: ScenarioBatch, safety_filter, env_config: Env
 
         def _evaluate(self) -> None:
             self.last_eval = self.num_timesteps
-            summary = evaluate_f0(_PredictPolicy(self.model), scenarios, safety_filter, env_config)
+            policy = _PredictPolicy(self.model, settings.observation_names)
+            summary = evaluate(policy, scenarios, config, settings.fidelity)
             row = {"timesteps": self.num_timesteps, "time_s": time.time() - self.start_time,
                    **{k: summary[k] for k in self.keys}}
             self.history.append(row)
@@ -295,7 +271,7 @@ def _make_eval_callback(scenarios: ScenarioBatch, safety_filter, env_config: Env
             self.start_time = time.time()
 
         def _on_step(self) -> bool:
-            if self.num_timesteps - self.last_eval >= eval_freq:
+            if self.num_timesteps - self.last_eval >= settings.eval_freq:
                 self._evaluate()
             return True
 
@@ -309,31 +285,70 @@ def _make_eval_callback(scenarios: ScenarioBatch, safety_filter, env_config: Env
 # ---------------------------------------------------------------------------------------------
 # 5. Training.
 # ---------------------------------------------------------------------------------------------
-def build_model(settings: TrainSettings, env, env_config: EnvConfig, verbose: int = 0):
-    """The SB3 PPO model: fixed observation scaling, then separate actor and critic MLPs."""
+def policy_kwargs(settings: TrainSettings, map_size_m: float) -> dict[str, Any]:
+    """SB3's policy keyword arguments: fixed observation features, separate actor and critic MLPs
+    (also what export rebuilds the policy with to check it)."""
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.utils import LinearSchedule
 
     from marsnav.policy.features import FixedAffineScaling
 
-    matrix, offset = affine_scaling(env_config.map_size_m)
-    policy_kwargs = dict(
+    matrix, offset = affine_scaling(map_size_m, settings.observation_names)
+    return dict(
         features_extractor_class=FixedAffineScaling,
         features_extractor_kwargs=dict(matrix=matrix.tolist(), offset=offset.tolist()),
         net_arch=dict(pi=list(settings.net_arch), vf=list(settings.net_arch)),
         activation_fn={"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}[settings.activation],
         log_std_init=settings.log_std_init,
     )
+
+
+def build_model(settings: TrainSettings, env, env_config: EnvConfig, verbose: int = 0):
+    """The SB3 PPO model: fixed observation features, then separate actor and critic MLPs."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import LinearSchedule
+
     lr = (LinearSchedule(settings.learning_rate, 0.0, 1.0) if settings.anneal_lr
           else settings.learning_rate)
     return PPO(
         "MlpPolicy", env, learning_rate=lr, n_steps=settings.n_steps, batch_size=settings.batch_size,
         n_epochs=settings.n_epochs, gamma=settings.gamma, gae_lambda=settings.gae_lambda,
         clip_range=settings.clip_range, ent_coef=settings.ent_coef, vf_coef=settings.vf_coef,
-        max_grad_norm=settings.max_grad_norm, policy_kwargs=policy_kwargs, seed=settings.seed,
+        max_grad_norm=settings.max_grad_norm, policy_kwargs=policy_kwargs(settings, env_config.map_size_m),
+        seed=settings.seed,
         device="cpu", verbose=verbose,
     )
+
+
+def initialise_from(model, path: str | Path, names: tuple[str, ...]) -> None:  # noqa: ANN001 - an SB3 PPO
+    """Load the actor and critic of the SB3 ``.zip`` at ``path`` into ``model`` (see
+    :attr:`TrainSettings.init_from`); the log-std stays this run's ``log_std_init``."""
+    import torch
+
+    source = read_zip_state(path)
+    source_names = observation_names(read_zip_metadata(path) or {})
+    old_features, new_features = feature_names(source_names), feature_names(names)
+    missing = sorted(set(old_features) - set(new_features))
+    if missing:
+        raise ValueError(f"{path} reads observation features {missing} that this run's layout "
+                         f"{list(names)} does not provide; pick a matching --observation")
+    target = model.policy.state_dict()
+    loaded = {}
+    for key, tensor in source.items():
+        if key.startswith(("features_extractor", "pi_features_extractor", "vf_features_extractor", "log_std")):
+            continue  # fixed features and exploration noise belong to this run
+        if key not in target:
+            raise ValueError(f"{path} has a layer {key!r} this run's network lacks; give the same "
+                             "--net-arch and --activation as the source")
+        if key.endswith("_net.0.weight") and tensor.shape[1] != target[key].shape[1]:
+            widened = torch.zeros_like(target[key])
+            for column, name in enumerate(old_features):
+                widened[:, new_features.index(name)] = tensor[:, column]
+            tensor = widened
+        if tensor.shape != target[key].shape:
+            raise ValueError(f"{path}: layer {key} has shape {tuple(tensor.shape)}, this run's "
+                             f"{tuple(target[key].shape)}; give the same --net-arch as the source")
+        loaded[key] = tensor
+    model.policy.load_state_dict(loaded, strict=False)
 
 
 def new_run_dir(settings: TrainSettings) -> Path:
@@ -351,34 +366,24 @@ def new_run_dir(settings: TrainSettings) -> Path:
             stamp += 1
 
 
-def train(settings: TrainSettings, env_config: EnvConfig | None = None) -> Path:
-    """Run one training; returns the run directory (see the module docstring for its files)."""
+def train(settings: TrainSettings, config: SystemConfig | None = None) -> Path:
+    """Run one training under ``config`` (its rules, filter and, at F1, controller); returns the
+    run directory (see the module docstring for its files)."""
     import torch
     from stable_baselines3.common.logger import Logger, make_output_format
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from marsnav.env.vec_env import MarsRoverVecEnv
-
-    env_config = env_config or EnvConfig()
+    config = config if config is not None else SystemConfig()
     torch.set_num_threads(settings.torch_threads)
     run_dir = new_run_dir(settings)
-
-    safety_filter = make_filter(settings.filter)
-    filter_kwargs = safety_filter.to_dict() if safety_filter is not None else None
     (run_dir / "settings.json").write_text(json.dumps(
-        {"settings": settings.to_dict(), "filter": filter_kwargs, "reward": settings.reward.to_dict(),
-         "env": env_config.to_dict()}, indent=2) + "\n")
+        {"settings": settings.to_dict(), "config": config.to_dict()}, indent=2) + "\n")
 
-    # The batched env (every rover stepped at once in numpy) with the filter in the loop;
     # VecMonitor adds the episode returns and lengths SB3 logs as rollout/ep_*.
-    env = MarsRoverVecEnv(settings.n_envs, seed=settings.seed, safety_filter=safety_filter,
-                          reward=settings.reward, config=env_config)
-    if settings.turn_penalty:
-        from marsnav.policy.turn_penalty import TurnPenalty
-
-        env = TurnPenalty(env, settings.reward_scale * settings.turn_penalty)
-    env = VecMonitor(env)
-    model = build_model(settings, env, env_config)
+    env = VecMonitor(make_env(settings, config))
+    model = build_model(settings, env, config.env)
+    if settings.init_from:
+        initialise_from(model, settings.init_from, settings.observation_names)
     # CSV always (progress.csv); TensorBoard events in tb/ when tensorboard is installed.
     outputs = [make_output_format("csv", str(run_dir))]
     try:
@@ -390,25 +395,22 @@ def train(settings: TrainSettings, env_config: EnvConfig | None = None) -> Path:
     logger = Logger(str(run_dir), outputs)
     model.set_logger(logger)
 
-    scenarios = eval_scenarios(settings.eval_episodes, settings.eval_seed, env_config)
-    callback = _make_eval_callback(scenarios, safety_filter, env_config, settings.eval_freq,
-                                   run_dir / "eval.csv")
+    scenarios = eval_scenarios(settings.eval_episodes, settings.eval_seed, config.env)
+    callback = _make_eval_callback(scenarios, settings, config, run_dir / "eval.csv")
     start = time.time()
     model.learn(total_timesteps=settings.total_timesteps, callback=callback,
                 progress_bar=settings.progress_bar)
     wall = time.time() - start
 
     model.save(run_dir / "model.zip")
-    metadata = policy_metadata(settings, filter_kwargs, env_config)
+    metadata = policy_metadata(settings, config)
     metadata["training"]["wall_time_s"] = wall
     metadata["training"]["final_eval"] = callback.history[-1] if callback.history else None
+    metadata = seal(metadata, actor_arrays(model.policy.state_dict(), metadata, str(run_dir)))
     with zipfile.ZipFile(run_dir / "model.zip", "a") as archive:
         archive.writestr(METADATA_MEMBER, json.dumps(metadata, indent=2))
     logger.close()
-    try:
-        plot_training_curve(run_dir, run_dir / "curve.png")
-    except ImportError:  # matplotlib is optional for training itself
-        pass
+    plot_training_curve(run_dir, run_dir / "curve.png")
     return run_dir
 
 

@@ -1,9 +1,11 @@
 """``marsnav train``: train a PPO policy, the safety filter in the loop by default.
 
 Every field of :class:`marsnav.policy.train.TrainSettings` is an option (``--n-envs 32``,
-``--correction-penalty 0.5``, ...), its help text the field's docstring; ``--no-filter`` trains
-the assignment's approach (no filter). ``--settings run/settings.json`` starts from a saved run's
-settings (options given on the command line still win).
+``--fidelity F1``, ...), and every reward weight ``--reward-<name>`` (``--reward-correction-penalty
+0.5``); the help text is the field's docstring. The system configuration (rules, rover, filter)
+is ``--config``; ``--no-filter`` trains without the filter (the assignment's approach).
+``--settings run/settings.json`` starts from a saved run's settings (options given on the
+command line still win).
 """
 
 from __future__ import annotations
@@ -16,7 +18,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-from marsnav.policy.train import FILTER_CHOICES, TrainSettings
+from marsnav.env.config import RewardConfig
+from marsnav.policy.train import TrainSettings, train
+from marsnav.system.io import load_config
+
+REWARD_PREFIX = "reward_"
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -32,27 +38,32 @@ def field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    docs = field_docs(TrainSettings)
-    parser.add_argument("--settings", type=Path, default=None,
-                        help="JSON of a previous run (settings.json) to start from")
-    parser.add_argument("--no-filter", dest="filter", action="store_const", const="none",
-                        default=argparse.SUPPRESS,
-                        help="train without the safety filter (the assignment's approach); same as --filter none")
-    for f in dataclasses.fields(TrainSettings):
-        flag = "--" + f.name.replace("_", "-")
-        help_text = docs.get(f.name, "") + f" (default: {f.default!r})"
-        help_text = help_text.replace("%", "%%")
+def _add_fields(parser: argparse.ArgumentParser, cls: type, prefix: str = "") -> None:
+    docs = field_docs(cls)
+    defaults = cls()
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(getattr(defaults, f.name)):
+            continue  # nested settings get their own flags
+        flag = "--" + (prefix + f.name).replace("_", "-")
+        help_text = (docs.get(f.name, "") + f" (default: {getattr(defaults, f.name)!r})").replace("%", "%%")
+        dest = prefix + f.name
         if f.type == "bool":
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=argparse.SUPPRESS,
-                                help=help_text)
+            parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
+                                default=argparse.SUPPRESS, help=help_text)
         elif f.type.startswith("tuple"):
-            parser.add_argument(flag, type=int, nargs="+", default=argparse.SUPPRESS, help=help_text)
-        elif f.name == "filter":
-            parser.add_argument(flag, choices=FILTER_CHOICES, default=argparse.SUPPRESS, help=help_text)
+            parser.add_argument(flag, dest=dest, type=int, nargs="+", default=argparse.SUPPRESS, help=help_text)
         else:
             kind = {"int": int, "float": float, "str": str}[f.type]
-            parser.add_argument(flag, type=kind, default=argparse.SUPPRESS, help=help_text)
+            parser.add_argument(flag, dest=dest, type=kind, default=argparse.SUPPRESS, help=help_text)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--settings", type=Path, default=None,
+                        help="JSON of a previous run (settings.json) to start from")
+    parser.add_argument("--no-filter", action="store_true",
+                        help="train without the safety filter (the assignment's approach): filter.mode none")
+    _add_fields(parser, TrainSettings)
+    _add_fields(parser, RewardConfig, REWARD_PREFIX)
 
 
 def settings_from_args(args: argparse.Namespace) -> TrainSettings:
@@ -68,13 +79,17 @@ def settings_from_args(args: argparse.Namespace) -> TrainSettings:
         values.update(data.get("settings", data))
     names = {f.name for f in dataclasses.fields(TrainSettings)}
     values.update({k: v for k, v in vars(args).items() if k in names})
+    reward = dict(values.get("reward", {}))
+    reward.update({k[len(REWARD_PREFIX):]: v for k, v in vars(args).items() if k.startswith(REWARD_PREFIX)})
+    values["reward"] = RewardConfig(**reward)
     return TrainSettings.from_dict(values)
 
 
 def run(args: argparse.Namespace) -> int:
-    from marsnav.policy.train import train
-
     settings = settings_from_args(args)
-    run_dir = train(settings)
+    config = load_config(args.config)
+    if args.no_filter:
+        config = config.replace(**{"filter.mode": "none"})
+    run_dir = train(settings, config)
     print(json.dumps({"run_dir": str(run_dir), "model": str(run_dir / "model.zip")}))
     return 0

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from marsnav.deploy.params import TOPICS
+from marsnav.system.config import SystemConfig
 
 DEPLOY_FILES = ("trajectory.png", "orientation.png", "obstacle_distance.png", "rover.mp4",
                 "rover_log.txt", "summary.json")
@@ -37,7 +38,7 @@ def _table(rows: list[tuple[str, Any]], header: tuple[str, str] = ("quantity", "
 
 
 def ros_graph_mermaid() -> str:
-    """The nodes and topics of DESIGN.md §6 as a Mermaid flowchart (from the topic table)."""
+    """The nodes and topics of the ROS graph as a Mermaid flowchart (from the topic table)."""
     t = TOPICS
     return "\n".join([
         "```mermaid",
@@ -75,7 +76,8 @@ def training_section(models: Path, doc_dir: Path) -> str:
             ("observation", ", ".join(meta.get("observation", {}).get("names", []))),
             ("total timesteps", training.get("total_timesteps")),
             ("training seed", training.get("seed")),
-            ("safety filter in training", meta.get("filter") or "none"),
+            ("training fidelity", training.get("fidelity", "F0")),
+            ("safety filter in training", _filter_text(meta.get("config"))),
         ]))
         reward = meta.get("reward")
         if reward:
@@ -94,6 +96,15 @@ def training_section(models: Path, doc_dir: Path) -> str:
             parts.append(_evaluations(json.loads(evals.read_text()), evals, doc_dir))
         parts.append("")
     return "\n".join(parts)
+
+
+def _filter_text(config: dict[str, Any] | None) -> str:
+    """The filter a stored configuration names, e.g. ``deployment (R = 2.652 m)``."""
+    if config is None:
+        return "unknown"
+    system = SystemConfig.from_dict(config)
+    radius = system.derived.guarded_radius_m
+    return system.filter.mode + ("" if radius is None else f" (R = {radius:.3f} m)")
 
 
 def _evaluations(data: dict[str, Any], path: Path, doc_dir: Path) -> str:
@@ -116,7 +127,7 @@ def campaign_section(results: Path, doc_dir: Path, parity: Path | None = None) -
         data = json.loads(path.read_text())
         if "rows" not in data or "campaign" not in data:
             continue
-        from marsnav.verification import markdown_table
+        from marsnav.verification.report import markdown_table
 
         name = path.parent.relative_to(results.parent).as_posix()
         parts.append(f"### Campaign `{name}` (source: `{_rel(path, doc_dir)}`)\n\n{markdown_table(data)}\n")
@@ -142,7 +153,7 @@ def parity_table(data: dict[str, Any], path: Path, doc_dir: Path) -> str:
     lines = [
         f"### F3 (ROS 2 graph) against F2 (in-process physics) — `{_rel(path, doc_dir)}`\n",
         f"{data['episodes']} scenarios from seed {data['seed']}, policy `{Path(data['policy']).name}`, "
-        f"filter `{data['filter']}`; F3 runs the three node processes over DDS with the sim node "
+        f"filter `{_filter_text(data.get('config'))}`; F3 runs the three node processes over DDS with the sim node "
         "in lockstep on the MuJoCo world file.\n",
         _table([
             ("same events at F3 and F2", data["same_events"]),
@@ -173,8 +184,7 @@ def deployment_section(deploy: Path | None, doc_dir: Path) -> str:
         _table([
             ("outcome", s["event"]), ("control cycles (1 Hz)", s["cycles"]),
             ("sim time (s)", s["sim_time_s"]), ("episode wall time (s)", s["episode_wall_time_s"]),
-            ("speed vs real time" + (" (video rendered during the run)" if s.get("video_rendered_during_episode") else ""),
-             s["speedup_vs_real_time"]),
+            ("speed vs real time", s["speedup_vs_real_time"]),
             ("rover–boulder contacts", len(s["contacts"])),
             ("smallest distance reference point → boulder edge (m)", s["min_clearance_m"]),
             ("cycles where the safety filter acted", s["filter_active_cycles"]),
@@ -207,7 +217,7 @@ def build_report(out: Path, models: Path, results: Path, deploy: Path | None,
         "proposes a direction, a control-barrier-function QP filter corrects it minimally so the "
         "rover keeps its clearance, and a heading controller turns it into differential-drive "
         "commands (turn in place at ≤ 10°/s until aligned within 1°, then drive at ≤ 0.5 m/s). "
-        "The design is in `DESIGN.md`.",
+        "The architecture is in `docs/ARCHITECTURE.md`.",
         "",
         "## 1. Training methodology",
         "",

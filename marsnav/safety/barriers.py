@@ -1,4 +1,4 @@
-"""Control barrier functions of the rover and their linear CBF constraint rows (DESIGN.md §3).
+"""Control barrier functions of the rover and their linear CBF constraint rows (docs/ARCHITECTURE.md, "Safety").
 
 Pure, typed, batched functions: ``position`` has shape ``(..., 2)`` and ``boulders`` shape
 ``(..., k, 2)`` with the same leading axes (one problem: ``(2,)`` and ``(k, 2)``; a batch:
@@ -139,6 +139,30 @@ def residuals(a: ArrayLike, b: ArrayLike, w: ArrayLike) -> FloatArray:
     a = np.asarray(a, dtype=np.float64)
     w = np.asarray(w, dtype=np.float64)
     return a[..., 0] * w[..., None, 0] + a[..., 1] * w[..., None, 1] - np.asarray(b, dtype=np.float64)
+
+
+def largest_speed_along(a: ArrayLike, b: ArrayLike, direction: ArrayLike, max_speed_m_s: float) -> FloatArray:
+    """The largest ``s ∈ [0, max_speed]`` with ``aⱼᵀ(s·d) ≥ bⱼ`` for every row: ``(...)`` m/s.
+
+    Along a fixed unit direction ``d`` each row is a bound on ``s``: rows with ``aᵀd < 0`` give
+    ``s ≤ b/(aᵀd)``, rows with ``aᵀd > 0`` give ``s ≥ b/(aᵀd)``, rows with ``aᵀd = 0`` need
+    ``0 ≥ b``. Inside the safe set every ``b ≤ 0``, so ``s = 0`` is feasible and the answer is the
+    smallest upper bound (capped at ``max_speed``); where the bounds leave no ``s`` at all (outside
+    the safe set) it is 0. ``a`` ``(..., m, 2)``, ``b`` ``(..., m)``, ``d`` ``(..., 2)``.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    d = np.asarray(direction, dtype=np.float64)
+    ad = a[..., 0] * d[..., None, 0] + a[..., 1] * d[..., None, 1]
+    safe_ad = np.where(ad != 0.0, ad, 1.0)
+    upper = np.min(np.where(ad < 0.0, b / safe_ad, np.inf), axis=-1, initial=np.inf)
+    lower = np.max(np.where(ad > 0.0, b / safe_ad, -np.inf), axis=-1, initial=-np.inf)
+    blocked = np.any((ad == 0.0) & (b > 0.0), axis=-1)
+    # A relative hair (1e-12) below the tightest bound, so that rounding of b/(aᵀd) and of the
+    # product aᵀ(s·d) never turns a certified motion into a violated row.
+    speed = np.minimum(upper * (1.0 - 1e-12), max_speed_m_s)
+    ok = (speed >= np.maximum(lower, 0.0)) & ~blocked
+    return np.where(ok, speed, 0.0)
 
 
 def constraint_labels(num_boulders: int) -> tuple[str, ...]:

@@ -1,6 +1,6 @@
 """The CBF-QP safety filter: the velocity nearest the policy's that provably keeps the rover safe.
 
-Math in :mod:`marsnav.safety.barriers` and DESIGN.md §3. For each problem:
+Math in :mod:`marsnav.safety.barriers` and docs/ARCHITECTURE.md ("Safety"). For each problem:
 
 1. the rows ``aⱼᵀw ≥ bⱼ`` of every boulder and wall (sufficient discrete-time CBF condition);
 2. a nominal velocity that satisfies every row is returned unchanged, bit for bit;
@@ -32,20 +32,6 @@ FloatArray = NDArray[np.float64]
 
 SOLVERS: tuple[str, ...] = ("exact", "osqp", "cvxpy")
 
-DEFAULT_GAMMA = 0.5
-"""Default CBF rate ``γ``. Why 0.5 and not the least conservative 1:
-
-* with ``γ = 1`` the wall row lets the rover land exactly on the wall (``h' ≥ 0``), where one
-  rounding error of ``x + wΔt`` already reads as out of bounds; with ``γ < 1`` the guaranteed
-  ``h' ≥ (1 − γ)·h`` keeps a margin proportional to ``h`` itself, larger than rounding;
-* ``γ = 0.5`` removes at most half of the remaining barrier per 1 s step: the filter starts to
-  brake ``1 + √(1 + R²) ≈ 3.24 m`` from a boulder centre (``R = 2``), i.e. 1.24 m before the
-  guarded circle, so the rover slides round a boulder instead of hitting the constraint head on
-  in one step, while gaps between guarded disks (> 2.8 m by the placement rules) stay passable;
-* smaller values make the filter intervene far from obstacles and slow the straight-line
-  baseline for no safety gain (invariance holds for every ``γ`` in ``(0, 1]``).
-"""
-
 NUMERICAL_MARGIN_M = 1e-8
 """The barriers sit 10 nm outside the stated radius and wall margin. Why: a rover held against
 a constraint (a straight-line policy stalled between a boulder and a wall, a random policy
@@ -64,7 +50,7 @@ class CBFFilter:
         boulder_radius_m: boulder radius (m), ``≥ 0``.
         clearance_m: distance the rover's reference point keeps from a boulder's edge (m),
             ``≥ 0``; the guarded radius is ``R = boulder_radius_m + clearance_m``.
-        gamma: CBF rate in ``(0, 1]`` (:data:`DEFAULT_GAMMA`).
+        gamma: CBF rate in ``(0, 1]`` (why 0.5 by default: :class:`marsnav.system.FilterConfig`).
         wall_margin_m: distance kept from each map wall (m), ``≥ 0``.
         map_size_m: side of the square map ``[0, L]²`` (m), ``> 0``.
         dt_s: time the velocity is held (s), ``> 0``; must be the env's ``Δt``.
@@ -78,9 +64,9 @@ class CBFFilter:
     at a constraint into a hit.
     """
 
-    def __init__(self, boulder_radius_m: float = 1.0, clearance_m: float = 1.0,
-                 gamma: float = DEFAULT_GAMMA, wall_margin_m: float = 0.0, map_size_m: float = 25.0,
-                 dt_s: float = 1.0, speed_m_s: float = 0.5, solver: str = "exact") -> None:
+    def __init__(self, *, boulder_radius_m: float, clearance_m: float, gamma: float,
+                 wall_margin_m: float, map_size_m: float, dt_s: float, speed_m_s: float,
+                 solver: str = "exact") -> None:
         def number(name: str, value: Any) -> float:
             if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
                 raise ValueError(f"CBFFilter {name} must be a real number, got {value!r}")
@@ -104,7 +90,7 @@ class CBFFilter:
                 raise ValueError(f"CBFFilter {name} must be > 0, got {getattr(self, name)}")
         if not 0.0 < self.gamma <= 1.0:
             raise ValueError(f"CBFFilter gamma must lie in (0, 1] (the discrete CBF condition "
-                             f"h' >= (1 - gamma) h), got {self.gamma}; 0.5 is the default")
+                             f"h' >= (1 - gamma) h), got {self.gamma}")
         if 2 * self.wall_margin_m >= self.map_size_m:
             raise ValueError(f"CBFFilter wall_margin_m={self.wall_margin_m} leaves no room on a "
                              f"{self.map_size_m} m map; use a margin below {self.map_size_m / 2}")
@@ -136,15 +122,6 @@ class CBFFilter:
                 "map_size_m": self.map_size_m, "dt_s": self.dt_s, "speed_m_s": self.speed_m_s,
                 "solver": self.solver}
 
-    @classmethod
-    def from_env_config(cls, config: Any, **overrides: Any) -> CBFFilter:
-        """A filter guarding exactly the env's rules (:class:`marsnav.env.EnvConfig`): its boulder
-        radius, clearance, map, ``Δt`` and speed; ``overrides`` are constructor arguments."""
-        kwargs = {"boulder_radius_m": config.boulder_radius_m, "clearance_m": config.clearance_m,
-                  "map_size_m": config.map_size_m, "dt_s": config.dt_s, "speed_m_s": config.speed_m_s}
-        kwargs.update(overrides)
-        return cls(**kwargs)
-
     def __repr__(self) -> str:
         return "CBFFilter(" + ", ".join(f"{k}={v!r}" for k, v in self.to_dict().items()) + ")"
 
@@ -163,6 +140,14 @@ class CBFFilter:
         """The rows ``aⱼᵀw ≥ bⱼ``: ``a`` ``(..., k + 4, 2)``, ``b`` ``(..., k + 4)``."""
         return barriers.constraint_rows(position, boulders, self.barrier_radius_m, self.gamma,
                                         self.dt_s, self.map_size_m, self.barrier_wall_margin_m)
+
+    def certified_speed(self, position: ArrayLike, boulders: ArrayLike, heading: ArrayLike) -> FloatArray:
+        """The largest speed ``s ≤ v`` for which driving ``s·heading`` for ``Δt`` satisfies every
+        row ``aⱼᵀ(s·ĥ) ≥ bⱼ``: the certified execution rule's speed (m/s, shape ``(N,)`` or ``()``;
+        ``heading`` unit vectors of ``position``'s shape). 0 where no ``s ≥ 0`` satisfies them
+        all (only possible outside the safe set)."""
+        a, b = self.constraints(position, boulders)
+        return barriers.largest_speed_along(a, b, np.asarray(heading, dtype=np.float64), self.speed_m_s)
 
     # -- filtering ---------------------------------------------------------------------------
     def filter(self, position: ArrayLike, boulders: ArrayLike, w_nom: ArrayLike) -> FloatArray:

@@ -1,4 +1,4 @@
-"""CVXPY as the readable reference: the QP written as it reads in DESIGN.md §3.
+"""CVXPY as the readable reference: the QP written as it reads in docs/ARCHITECTURE.md ("Safety").
 
 Slow (a conic solver behind a modelling layer) and meant for tests and benchmarks; one
 parametrised problem per row count ``m`` is compiled once and re-solved with new parameters.

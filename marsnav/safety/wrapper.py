@@ -10,11 +10,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from marsnav.env import rules
-from marsnav.safety.cbf_filter import CBFFilter
+from marsnav.interfaces import VelocityFilter
 
 
 class SafetyFilterWrapper(gym.Wrapper):
-    """Filter every action of a :class:`marsnav.env.MarsRoverEnv` through a :class:`CBFFilter`.
+    """Filter every action of a :class:`marsnav.env.MarsRoverEnv` through a safety filter
+    (:class:`marsnav.safety.CBFFilter`).
 
     The action stays a direction: ``u = unit_direction(action)``, ``w_nom = v·u``, then
     ``w* = cbf_filter.filter(position, boulders, w_nom)`` and the env moves by ``w*`` (the reward
@@ -26,7 +27,7 @@ class SafetyFilterWrapper(gym.Wrapper):
             guarantee is about the env's step).
     """
 
-    def __init__(self, env: gym.Env, cbf_filter: CBFFilter) -> None:
+    def __init__(self, env: gym.Env, cbf_filter: VelocityFilter) -> None:
         super().__init__(env)
         base = env.unwrapped
         if not hasattr(base, "step_velocity") or not hasattr(base, "config"):
@@ -36,7 +37,7 @@ class SafetyFilterWrapper(gym.Wrapper):
             mine, theirs = getattr(cbf_filter, name), getattr(config, name)
             if mine != theirs:
                 raise ValueError(f"cbf_filter.{name}={mine} but the env has {name}={theirs}; build "
-                                 "the filter with CBFFilter.from_env_config(env.unwrapped.config)")
+                                 "the filter from the same configuration (marsnav.system.build_filter)")
         self.cbf_filter = cbf_filter
 
     def step(self, action: ArrayLike):

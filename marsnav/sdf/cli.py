@@ -8,15 +8,15 @@ from pathlib import Path
 
 import numpy as np
 
-from marsnav.env.config import DEFAULT_CONFIG
 from marsnav.env.scenario import Scenario, sample_scenario
 from marsnav.sdf.world import GAZEBO_FLAVOURS, write_world
+from marsnav.system.io import load_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0,
-                        help="draw the scenario from numpy.random.default_rng(SEED) with the env's "
-                             "placement rules (default 0; ignored with --scenario)")
+                        help="draw the scenario from numpy.random.default_rng(SEED) with the "
+                             "configuration's placement rules (default 0; ignored with --scenario)")
     parser.add_argument("--scenario", metavar="JSON",
                         help='an exact scenario: JSON text or a .json file with {"rover": [x, y], '
                              '"target": [x, y], "boulders": [[x, y], ...]} in metres')
@@ -39,13 +39,14 @@ def _scenario(text: str) -> Scenario:
 
 
 def run(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
     if args.scenario is not None:
         scenario, seed = _scenario(args.scenario), None
-        problems = scenario.violations(DEFAULT_CONFIG)
+        problems = scenario.violations(config.env)
         for problem in problems:
             print(f"marsnav world: warning: the scenario breaks a placement rule: {problem}")
     else:
-        scenario, seed = sample_scenario(np.random.default_rng(args.seed)), args.seed
-    path = write_world(args.out, scenario, gazebo=args.gazebo, seed=seed)
+        scenario, seed = sample_scenario(np.random.default_rng(args.seed), config.env), args.seed
+    path = write_world(args.out, scenario, gazebo=args.gazebo, config=config, seed=seed)
     print(json.dumps({"world": str(path), "gazebo": args.gazebo, "seed": seed, **scenario.to_dict()}))
     return 0

@@ -1,4 +1,4 @@
-"""The Gazebo world of a scenario, as SDFormat 1.9 text (DESIGN.md §5).
+"""The Gazebo world of a scenario, as SDFormat 1.9 text.
 
 The scenario lives in the world itself: the model ``rover_blue`` stands at the rover start (yaw
 0, facing +x), the model ``target`` at the target centre and the models ``boulder_0`` …
@@ -6,7 +6,8 @@ The scenario lives in the world itself: the model ``rover_blue`` stands at the r
 :func:`read_scenario` gives back exactly the scenario that was written — and reads a hand-edited
 world just as well, because it reads the models, not a copy of them.
 
-Every number of the rover comes from :mod:`marsnav.sdf.rover_spec`.
+The rover's geometry comes from :mod:`marsnav.rover_spec`; the map, the boulders and the
+actuation limits written into DiffDrive come from the system configuration.
 """
 
 from __future__ import annotations
@@ -20,9 +21,11 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
-from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
+from marsnav import rover_spec as spec
+from marsnav.env.config import EnvConfig
 from marsnav.env.scenario import Scenario
-from marsnav.sdf import rover_spec as spec
+from marsnav.system.config import SystemConfig
+from marsnav.system.derived import Derived
 
 SDF_VERSION = "1.9"
 WORLD_NAME = "mars"
@@ -211,7 +214,7 @@ def _boulder(w: _Writer, index: int, centre: np.ndarray, config: EnvConfig) -> N
     w.close("model")
 
 
-def _rover(w: _Writer, start: np.ndarray, flavour: _Flavour) -> None:
+def _rover(w: _Writer, start: np.ndarray, flavour: _Flavour, derived: Derived) -> None:
     w.open("model", name=spec.MODEL_NAME, canonical_link=spec.CHASSIS_LINK)
     # Yaw 0 (facing +x), as every fidelity starts; the model origin is the wheel-axle midpoint on
     # the ground, the reference point the scenario's rover position names.
@@ -266,14 +269,15 @@ def _rover(w: _Writer, start: np.ndarray, flavour: _Flavour) -> None:
     w.leaf("right_joint", spec.RIGHT_WHEEL_JOINT)
     w.leaf("wheel_separation", _num(spec.WHEEL_SEPARATION_M))
     w.leaf("wheel_radius", _num(spec.WHEEL_RADIUS_M))
-    w.leaf("odom_publish_frequency", _num(spec.ODOM_PUBLISH_FREQUENCY_HZ))
+    w.leaf("odom_publish_frequency", _num(derived.pose_rate_hz))
     w.leaf("topic", spec.CMD_VEL_TOPIC)
-    w.comment("the assignment's actuation limits (0.5 m/s, 10 deg/s); see marsnav/sdf/rover_spec.py "
-              "for the acceleration limits")
-    for kind, limit in (("linear_velocity", spec.MAX_LINEAR_SPEED_M_S),
-                        ("angular_velocity", spec.MAX_ANGULAR_SPEED_RAD_S),
-                        ("linear_acceleration", spec.MAX_LINEAR_ACCELERATION_M_S2),
-                        ("angular_acceleration", spec.MAX_ANGULAR_ACCELERATION_RAD_S2)):
+    w.comment("actuation limits from the system configuration (env.speed_m_s, rover.*); see "
+              "marsnav/system/config.py")
+    limits = derived.diff_drive
+    for kind, limit in (("linear_velocity", limits.linear_velocity_m_s),
+                        ("angular_velocity", limits.angular_velocity_rad_s),
+                        ("linear_acceleration", limits.linear_acceleration_m_s2),
+                        ("angular_acceleration", limits.angular_acceleration_rad_s2)):
         w.leaf(f"min_{kind}", _num(-limit))
         w.leaf(f"max_{kind}", _num(limit))
     w.close("plugin")
@@ -287,23 +291,25 @@ def _rover(w: _Writer, start: np.ndarray, flavour: _Flavour) -> None:
     w.leaf("publish_model_pose", "true")
     w.leaf("publish_nested_model_pose", "true")
     w.leaf("use_pose_vector_msg", "false")
-    w.leaf("update_frequency", _num(spec.POSE_UPDATE_FREQUENCY_HZ))
+    w.leaf("update_frequency", _num(derived.pose_rate_hz))
     w.close("plugin")
     w.close("model")
 
 
 # --- the world -----------------------------------------------------------------------------------
 
-def world_sdf(scenario: Scenario, gazebo: str = "harmonic", config: EnvConfig = DEFAULT_CONFIG,
+def world_sdf(scenario: Scenario, gazebo: str = "harmonic", config: SystemConfig | None = None,
               seed: int | None = None) -> str:
     """The SDFormat 1.9 text of the world of ``scenario`` for a Gazebo release.
 
     Args:
         scenario: rover start, target centre, boulder centres (m).
         gazebo: ``"harmonic"`` (``gz-sim-*`` plugins) or ``"fortress"`` (``ignition-gazebo-*``).
-        config: map size, boulder radius and target size.
+        config: the system configuration (map size, boulder radius, target size, DiffDrive's
+            limits); default ``SystemConfig()``.
         seed: recorded in the header comment when the scenario was drawn from a seed.
     """
+    config = config if config is not None else SystemConfig()
     flavour = flavour_of(gazebo)
     w = _Writer()
     w.lines.append('<?xml version="1.0" ?>')
@@ -329,18 +335,18 @@ def world_sdf(scenario: Scenario, gazebo: str = "harmonic", config: EnvConfig = 
     w.leaf("specular", "0.2 0.2 0.2 1")
     w.leaf("direction", "-0.5 0.1 -0.9")
     w.close("light")
-    _ground(w, config)
-    _target(w, scenario.target, config)
+    _ground(w, config.env)
+    _target(w, scenario.target, config.env)
     for i, centre in enumerate(scenario.boulders):
-        _boulder(w, i, centre, config)
-    _rover(w, scenario.rover, flavour)
+        _boulder(w, i, centre, config.env)
+    _rover(w, scenario.rover, flavour, config.derived)
     w.close("world")
     w.close("sdf")
     return w.text()
 
 
 def write_world(path: str | os.PathLike[str], scenario: Scenario, gazebo: str = "harmonic",
-                config: EnvConfig = DEFAULT_CONFIG, seed: int | None = None) -> Path:
+                config: SystemConfig | None = None, seed: int | None = None) -> Path:
     """Write :func:`world_sdf` to ``path`` (parent directories are created); returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,9 +1,9 @@
 """Benchmark of the F2 physics: simulated seconds per wall-clock second, one JSON line.
 
-Measured in the same run (DESIGN.md §9): the bare MuJoCo step loop of the same model (the floor
+Measured in the same run: the bare MuJoCo step loop of the same model (the floor
 no emulation can beat), the simulation driving straight (DiffDrive steady: steps batched), the
 simulation turning in place every other second (limiters ramping: steps one at a time), and one
-closed-loop F2 episode (straight line + deployment filter on the shipped world). Each figure is
+closed-loop F2 episode (straight line + the configuration's filter on the shipped world). Each figure is
 the median of ``--repeats`` runs; ratios are against the bare loop.
 
     python -m marsnav.sim.bench [--seconds 20] [--repeats 3]
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import statistics
 import sys
 import time
@@ -39,10 +38,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from marsnav.controllers import StraightLinePolicy
     from marsnav.env.scenario import ScenarioBatch
-    from marsnav.safety import deployment_filter
     from marsnav.sdf.world import SHIPPED_WORLD, read_scenario
     from marsnav.sim import load_world
-    from marsnav.sim.rollout import rollout_f2
+    from marsnav.system.fidelities import rollout
+    from marsnav.system.io import load_config
+
+    config = load_config(args.config)
+    turn_rate = config.rover.max_turn_rate_rad_s
 
     seconds = float(args.seconds)
     sim = load_world(SHIPPED_WORLD)
@@ -52,20 +54,19 @@ def run(args: argparse.Namespace) -> int:
 
     def straight() -> None:
         s = load_world(SHIPPED_WORLD)
-        s.apply(0.5, 0.0)
+        s.apply(config.env.speed_m_s, 0.0)
         s.advance(seconds)
 
     def turning() -> None:
         s = load_world(SHIPPED_WORLD)
         for k in range(int(seconds)):
-            s.apply(0.0, math.radians(10.0) if k % 2 == 0 else 0.0)
+            s.apply(0.0, turn_rate if k % 2 == 0 else 0.0)
             s.advance(1.0)
 
     drive = _median_rate(straight, seconds, args.repeats)
     turn = _median_rate(turning, seconds, args.repeats)
     start = time.perf_counter()
-    batch = rollout_f2(StraightLinePolicy(), ScenarioBatch.stack([read_scenario(SHIPPED_WORLD)]),
-                       safety_filter=deployment_filter())
+    batch = rollout("F2", StraightLinePolicy(), ScenarioBatch.stack([read_scenario(SHIPPED_WORLD)]), config)
     wall = time.perf_counter() - start
     result = {
         "benchmark": "sim", "timestep_s": sim.options.timestep_s,

@@ -1,10 +1,14 @@
-"""One closed-loop episode in F2 with every deliverable: the per-step TXT log, the three plots
-and an MP4 of the rover crossing the map (what ``marsnav sim`` and the demo run)."""
+"""One closed-loop episode in F2 with every deliverable: the per-step TXT log, the three plots,
+an MP4 of the rover crossing the map and a JSON summary (what ``marsnav sim`` and the demo run).
+
+The episode runs through the same closed loop as every fidelity (:func:`run_closed_loop`) on a
+physics plant of one rover built from the world file itself; the video is rendered after the
+episode from the recorded joint states, so it costs the control loop nothing.
+"""
 
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from pathlib import Path
@@ -12,48 +16,36 @@ from typing import Any
 
 import numpy as np
 
-from marsnav.env import rules
-from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
-from marsnav.env.rules import Event
-from marsnav.sim.loop import Cycle, control_cycle, default_controller
-from marsnav.sim.mjcf import DEFAULT_PHYSICS, PhysicsOptions
-from marsnav.sim.simulation import load_world
+from marsnav.env.rules import Event, nearest_obstacle
+from marsnav.env.scenario import ScenarioBatch
+from marsnav.interfaces import Command, Policy
+from marsnav.loop.closed_loop import Cycle, run_closed_loop
+from marsnav.sdf.reader import parse_world
+from marsnav.sdf.world import scenario_from_world
+from marsnav.sim.plant import PhysicsPlant, engine_loader
+from marsnav.system.config import SystemConfig
+from marsnav.system.factory import build_stack
+from marsnav.telemetry.log import RoverLogWriter, StepRecord
 
 LOG_NAME = "rover_log.txt"
 VIDEO_NAME = "episode.mp4"
 SUMMARY_NAME = "summary.json"
+ONE = np.array([0])
+"""The rows of a plant of one rover."""
 
 
-def _record(cycle: Cycle, scenario, config: EnvConfig):  # noqa: ANN001, ANN202
-    from marsnav.telemetry.log import StepRecord
-
-    distance, direction = rules.nearest_obstacle(cycle.position, scenario.boulders, config.boulder_radius_m)
-    return StepRecord(
-        time_s=cycle.time_s, x_m=float(cycle.position[0]), y_m=float(cycle.position[1]),
-        yaw_rad=cycle.yaw_rad, policy_dx=float(cycle.direction[0]), policy_dy=float(cycle.direction[1]),
-        filtered_vx_m_s=float(cycle.velocity[0]), filtered_vy_m_s=float(cycle.velocity[1]),
-        obstacle_dx=float(direction[0]), obstacle_dy=float(direction[1]),
-        obstacle_distance_m=float(distance),
-        target_distance_m=float(np.hypot(*(cycle.position - scenario.target))),
-        linear_m_s=cycle.linear_m_s, angular_rad_s=cycle.angular_rad_s,
-        filter_active=float(cycle.filter_active))
-
-
-def run_episode(world_path: str | os.PathLike[str], policy: Any, out_dir: str | os.PathLike[str],
-                safety_filter: Any = None, controller: Any = None, config: EnvConfig = DEFAULT_CONFIG,
-                max_cycles: int | None = None, video: bool = True, frames_per_cycle: int = 2,
-                fps: float = 10.0, size: tuple[int, int] = (640, 480), plots: bool = True,
-                options: PhysicsOptions = DEFAULT_PHYSICS) -> dict[str, Any]:
+def run_episode(world_path: str | os.PathLike[str], policy: Policy, out_dir: str | os.PathLike[str],
+                config: SystemConfig, *, physics: str = "mujoco", video: bool = True,
+                frames_per_cycle: int = 2, fps: float = 10.0, size: tuple[int, int] = (640, 480),
+                plots: bool = True) -> dict[str, Any]:
     """Run the world's scenario to its end in the physics and write the deliverables.
 
     Args:
         world_path: the SDF world (its scenario is read from it).
-        policy: ``.act(obs) -> direction``.
+        policy: ``.act(obs)``.
         out_dir: receives ``rover_log.txt``, the plots, ``episode.mp4`` and ``summary.json``.
-        safety_filter: ``.filter(position, boulders, w_nom)`` or None.
-        controller: heading controller (default: the assignment's limits).
-        config: the rules.
-        max_cycles: time limit in 1 Hz cycles (default: F1's).
+        config: the system configuration (filter, controller, rules, F2's time limit).
+        physics: ``mujoco`` or ``dart``.
         video: render an MP4 (``frames_per_cycle`` frames per simulated second, played at
             ``fps``, ``size = (width, height)`` pixels).
         plots: draw trajectory.png, orientation.png and obstacle_distance.png.
@@ -62,83 +54,80 @@ def run_episode(world_path: str | os.PathLike[str], policy: Any, out_dir: str | 
         The summary (also written as ``summary.json``): event, cycles, time, contacts, clearance,
         physics speed and the paths written.
     """
-    from marsnav.controllers.kinematics import DEFAULT_F1_MAX_CYCLES
-    from marsnav.telemetry.log import RoverLogWriter
-
     if frames_per_cycle < 1:
         raise ValueError(f"frames_per_cycle must be >= 1, got {frames_per_cycle}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    controller = controller or default_controller(config)
-    max_cycles = DEFAULT_F1_MAX_CYCLES if max_cycles is None else int(max_cycles)
-    cfg = config.replace(max_steps=max_cycles)
-    sim = load_world(world_path, options)
-    scenario = sim.scenario()
+    text = Path(world_path).read_text(encoding="utf-8")
+    scenario = scenario_from_world(parse_world(text, str(world_path)))
+    plant = PhysicsPlant(1, config.env.dt_s, lambda _batch, _i: text, engine_loader(physics),
+                         state_period_s=config.env.dt_s / frames_per_cycle if video else None)
+    stack = build_stack(config, "F2")
+    rules = config.env.replace(max_steps=config.derived.f1_max_cycles)
     log_path = out / LOG_NAME
-    writer = None
-    if video:
-        from marsnav.sim.render import VideoWriter
 
-        writer = VideoWriter(out / VIDEO_NAME, fps=fps)
-    physics_s = 0.0
-    render_s = 0.0
-    min_clear = float(rules.nearest_obstacle(np.array(sim.pose()[:2]), scenario.boulders,
-                                             config.boulder_radius_m)[0])
-    outcome, steps, interventions = Event.NONE, 0, 0
+    def log_cycle(cycle: Cycle) -> None:
+        d = cycle.decision
+        log.write(StepRecord.of_cycle(cycle.time_s[0], cycle.position[0], cycle.yaw[0], d.direction[0],
+                                      d.velocity[0], cycle.direction[0], cycle.distance[0], scenario.target,
+                                      d.command.linear_m_s[0], d.command.angular_rad_s[0],
+                                      bool(d.intervened[0])))
+
+    started = time.perf_counter()
     try:
         with RoverLogWriter(log_path) as log:
-            if writer is not None:
-                writer.write(sim.render(*size))
-            while outcome == Event.NONE:
-                cycle = control_cycle(sim, scenario, policy, safety_filter, controller, cfg)
-                log.write(_record(cycle, scenario, config))
-                for _ in range(frames_per_cycle if writer is not None else 1):
-                    start = time.perf_counter()
-                    sim.advance(cfg.dt_s / (frames_per_cycle if writer is not None else 1))
-                    physics_s += time.perf_counter() - start
-                    if writer is not None:
-                        start = time.perf_counter()
-                        writer.write(sim.render(*size))
-                        render_s += time.perf_counter() - start
-                steps += 1
-                interventions += cycle.filter_active
-                position = np.array(sim.pose()[:2])
-                min_clear = min(min_clear, float(rules.nearest_obstacle(
-                    position, scenario.boulders, config.boulder_radius_m)[0]))
-                outcome = Event(int(rules.classify(position, scenario.target, scenario.boulders, steps, cfg)))
+            batch = run_closed_loop(plant, policy, stack, ScenarioBatch.stack([scenario]), rules,
+                                    on_cycle=log_cycle)
             # The last line: where the episode ended, with the stop the node sends on arrival.
-            x, y, yaw = sim.pose()
-            sim.apply(0.0, 0.0)
-            final = Cycle(sim.time_s, np.array([x, y]), yaw, cycle.observation, cycle.direction,
-                          cycle.nominal * 0, cycle.velocity * 0, 0.0, 0.0)
-            log.write(_record(final, scenario, config))
+            position, yaw = plant.pose(ONE)
+            plant.apply(ONE, Command(np.zeros((1, 2)), np.zeros(1), np.zeros(1)))
+            distance, direction = nearest_obstacle(position[0], scenario.boulders, config.env.boulder_radius_m)
+            log.write(StepRecord.of_cycle(float(batch.time_s[0]), position[0], yaw[0], np.zeros(2),
+                                          np.zeros(2), direction, float(distance), scenario.target,
+                                          0.0, 0.0, False))
+        episode_s = time.perf_counter() - started
+        written = {"log": str(log_path)}
+        render_s = 0.0
+        if video:
+            start = time.perf_counter()
+            written["video"] = str(render_video(plant.sims[0], out / VIDEO_NAME, fps, size))
+            render_s = time.perf_counter() - start
+        extras = plant.extras(ONE)
     finally:
-        if writer is not None:
-            writer.close()
-        sim.close()
-    written = {"log": str(log_path)}
-    if writer is not None:
-        written["video"] = str(out / VIDEO_NAME)
+        plant.close()
     if plots:
         from marsnav.telemetry import plot_all
 
-        guarded = getattr(safety_filter, "guarded_radius_m", None)
-        for name, path in plot_all(log_path, scenario, out, boulder_radius_m=config.boulder_radius_m,
-                                   clearance_m=config.clearance_m, guarded_radius_m=guarded,
-                                   target_half_size_m=config.target_half_size_m,
-                                   map_size_m=config.map_size_m).items():
+        for name, path in plot_all(log_path, scenario, out, config.env,
+                                   guarded_radius_m=config.derived.guarded_radius_m).items():
             written[name] = str(path)
-    contacts = sim.contacts()
+    contacts = extras["contact_events"][0]
     summary = {
-        "world": str(world_path), "event": outcome.label, "cycles": steps, "time_s": steps * cfg.dt_s,
-        "contacts": len(contacts), "contact_time_s": sim.contact_time_s,
+        "world": str(world_path), "physics": physics, "event": Event(int(batch.event[0])).label,
+        "cycles": int(batch.steps[0]), "time_s": float(batch.time_s[0]),
+        "contacts": len(contacts), "contact_time_s": float(extras["contact_time_s"][0]),
         "contact_events": [{"time_s": c.time_s, "boulder": c.boulder, "link": c.link} for c in contacts],
-        "min_clearance_m": min_clear, "filter_interventions": int(interventions),
-        "filter": getattr(safety_filter, "to_dict", lambda: None)(),
-        "final_pose": {"x_m": x, "y_m": y, "yaw_rad": yaw},
-        "physics_x_real_time": (steps * cfg.dt_s / physics_s) if physics_s > 0 else math.inf,
-        "render_s_per_frame": render_s / max(1, writer.frames - 1) if writer is not None else None,
+        "min_clearance_m": float(batch.min_clearance_m[0]),
+        "min_segment_clearance_m": float(batch.min_segment_clearance_m[0]),
+        "path_length_m": float(batch.path_length_m[0]),
+        "filter_interventions": int(batch.interventions[0]),
+        "config": config.to_dict(),
+        "final_pose": {"x_m": float(position[0, 0]), "y_m": float(position[0, 1]), "yaw_rad": float(yaw[0])},
+        "episode_wall_time_s": episode_s,
+        "physics_x_real_time": float(batch.time_s[0]) / max(float(extras["wall_time_s"][0]), 1e-9),
+        "video_render_s": render_s,
         "files": written,
     }
     (out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary
+
+
+def render_video(sim, path: Path, fps: float, size: tuple[int, int]) -> Path:  # noqa: ANN001 - a Simulation
+    """The MP4 of a simulation's recorded states (:meth:`Simulation.record_states`): the rover
+    and its trail so far in each frame."""
+    from marsnav.sim.render import VideoWriter
+
+    with VideoWriter(path, fps=fps) as writer:
+        for _, qpos, trail_length in sim.states:
+            writer.write(sim.render_state(qpos, sim.trail[:trail_length], *size))
+    return path

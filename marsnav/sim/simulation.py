@@ -138,6 +138,10 @@ class Simulation:
         self.trail: list[tuple[float, float]] = [self.pose()[:2]]
         self._near = self._near_boulder(*self.trail[0])
         self._renderer = None
+        self._scratch: mujoco.MjData | None = None
+        self._state_every = 0
+        self.states: list[tuple[float, np.ndarray, int]] = []
+        """``(time_s, qpos, trail length)`` samples kept by :meth:`record_states` (for video)."""
 
     # -- setup ----------------------------------------------------------------------------------
     @staticmethod
@@ -226,8 +230,23 @@ class Simulation:
             remaining -= count
             self._after_steps()
 
+    def record_states(self, period_s: float) -> None:
+        """Keep the joint positions every ``period_s`` from now on (and now), so that a video can
+        be rendered after the episode (:meth:`render_state`) instead of inside the control loop."""
+        every = round(period_s / self.options.timestep_s)
+        if every < 1 or abs(every * self.options.timestep_s - period_s) > 1e-9:
+            raise ValueError(f"record_states({period_s!r}) must be a positive multiple of the "
+                             f"{self.options.timestep_s} s timestep")
+        self._state_every = every
+        self._keep_state()
+
+    def _keep_state(self) -> None:
+        self.states.append((self.time_s, self.data.qpos.copy(), len(self.trail)))
+
     def _steps_to_next_sample(self) -> int:
         to_trail = self._trail_every - self._step % self._trail_every
+        if self._state_every:
+            to_trail = min(to_trail, self._state_every - self._step % self._state_every)
         if self.pose_publisher is None or self.pose_publisher.params.update_period_ns == 0:
             return to_trail
         due_ns = self.pose_publisher.next_due_ns()
@@ -241,6 +260,8 @@ class Simulation:
             x, y, _ = self.pose()
             self.trail.append((x, y))
             self._near = self._near_boulder(x, y)
+        if self._state_every and self._step % self._state_every == 0:
+            self._keep_state()
         publisher = self.pose_publisher
         if publisher is not None and publisher.due(time_ns):
             if publisher.params.publishes_model_pose:
@@ -308,6 +329,21 @@ class Simulation:
                 self._renderer.close()
             self._renderer = MapCamera(self.model, width, height, self.world)
         return self._renderer.frame(self.data, self.trail if trail else [])
+
+    def render_state(self, qpos: NDArray[np.float64], trail: list[tuple[float, float]],
+                     width: int = 640, height: int = 480) -> NDArray[np.uint8]:
+        """A frame of the map with the rover at joint positions ``qpos`` (from :attr:`states`)."""
+        from marsnav.sim.render import MapCamera
+
+        if self._renderer is None or self._renderer.size != (width, height):
+            if self._renderer is not None:
+                self._renderer.close()
+            self._renderer = MapCamera(self.model, width, height, self.world)
+        if self._scratch is None:
+            self._scratch = mujoco.MjData(self.model)
+        self._scratch.qpos[:] = qpos
+        mujoco.mj_forward(self.model, self._scratch)
+        return self._renderer.frame(self._scratch, trail)
 
     def close(self) -> None:
         """Free the renderer's GL context (the physics needs no cleanup)."""

@@ -2,7 +2,7 @@
 
 One line per 1 Hz control cycle, whitespace separated, with a ``#`` header that names every
 column with its unit. Lines are flushed as they are written: if the node is killed mid-episode
-the log up to the last completed cycle is on disk (DESIGN.md §10).
+the log up to the last completed cycle is on disk.
 """
 
 from __future__ import annotations
@@ -37,6 +37,21 @@ class StepRecord:
     linear_m_s: float
     angular_rad_s: float
     filter_active: float
+
+
+    @classmethod
+    def of_cycle(cls, time_s: float, position: np.ndarray, yaw_rad: float, direction: np.ndarray,
+                 velocity: np.ndarray, obstacle_direction: np.ndarray, obstacle_distance_m: float,
+                 target: np.ndarray, linear_m_s: float, angular_rad_s: float, filter_active: bool) -> StepRecord:
+        """The log line of one control cycle from what the cycle saw and decided (``(2,)`` arrays)."""
+        return cls(time_s=float(time_s), x_m=float(position[0]), y_m=float(position[1]),
+                   yaw_rad=float(yaw_rad), policy_dx=float(direction[0]), policy_dy=float(direction[1]),
+                   filtered_vx_m_s=float(velocity[0]), filtered_vy_m_s=float(velocity[1]),
+                   obstacle_dx=float(obstacle_direction[0]), obstacle_dy=float(obstacle_direction[1]),
+                   obstacle_distance_m=float(obstacle_distance_m),
+                   target_distance_m=float(np.hypot(*(np.asarray(position) - np.asarray(target)))),
+                   linear_m_s=float(linear_m_s), angular_rad_s=float(angular_rad_s),
+                   filter_active=float(filter_active))
 
 
 COLUMNS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(StepRecord))

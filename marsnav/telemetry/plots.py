@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from marsnav.env.config import EnvConfig
 from marsnav.env.scenario import Scenario
 from marsnav.telemetry.log import as_arrays, read_log
 
@@ -32,15 +33,16 @@ def _pyplot():
 
 
 def plot_all(log_path: str | os.PathLike[str], scenario: Scenario | None, out_dir: str | os.PathLike[str],
-             *, boulder_radius_m: float = 1.0, clearance_m: float = 1.0,
-             guarded_radius_m: float | None = None, target_half_size_m: float = 1.0,
-             map_size_m: float = 25.0) -> dict[str, Path]:
+             rules: EnvConfig, guarded_radius_m: float | None = None) -> dict[str, Path]:
     """Draw the three plots from ``log_path`` into ``out_dir``; returns name -> path.
 
-    ``scenario`` supplies boulders and target (``None``: trajectory without the map objects).
-    ``guarded_radius_m`` is the radius the deployed safety filter keeps the reference point out
-    of, when it differs from ``boulder_radius_m + clearance_m`` (the footprint-aware filter).
+    ``scenario`` supplies boulders and target (``None``: trajectory without the map objects);
+    ``rules`` the map, the boulder radius and the clearance rule. ``guarded_radius_m`` is the
+    radius the deployed safety filter keeps the reference point out of, drawn when it differs
+    from the rule's (the footprint-aware filter).
     """
+    boulder_radius_m, clearance_m = rules.boulder_radius_m, rules.clearance_m
+    target_half_size_m, map_size_m = rules.target_half_size_m, rules.map_size_m
     records = read_log(log_path)
     if not records:
         raise ValueError(f"rover log {log_path} has no data rows to plot")

@@ -12,11 +12,11 @@ import os
 from collections.abc import Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-from marsnav.env.config import EnvConfig
-from marsnav.verification.shard import Arrays, run_shard
-from marsnav.verification.spec import Shard
+from marsnav.system.config import SystemConfig
+from marsnav.verification.shard import run_shard
+from marsnav.verification.spec import Arrays, Shard
 
-Job = tuple[Shard, int, int, EnvConfig, float]
+Job = tuple[Shard, int, int, SystemConfig, float]
 """``(shard, seed, block_size, config, oracle_radius_m)``: the arguments of ``run_shard``."""
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")

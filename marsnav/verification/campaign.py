@@ -12,11 +12,13 @@ from typing import Any
 import numpy as np
 
 import marsnav
+from marsnav.env.rules import Event
+from marsnav.system.factory import build_filter
 from marsnav.verification import store
 from marsnav.verification.backends import Job, run_local, run_ray
-from marsnav.verification.shard import Arrays, make_filter
-from marsnav.verification.spec import FILTER_OFF, CampaignSpec, Row, Shard
-from marsnav.verification.summary import oracle_row, row_summary
+from marsnav.verification.shard import WORST_PREFIX, campaign_scenarios
+from marsnav.verification.spec import Arrays, CampaignSpec, Row, Shard, row_config
+from marsnav.verification.summary import oracle_row, row_summary, worst_episodes
 
 SUMMARY = "summary.json"
 TABLE = "table.md"
@@ -32,12 +34,12 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def filter_description(row: Row) -> tuple[dict[str, Any] | None, str]:
+def filter_description(row: Row, spec: CampaignSpec) -> tuple[dict[str, Any] | None, str]:
     """The row's filter configuration (for the JSON) and its human label."""
-    if row.filter_kind == FILTER_OFF:
+    safety_filter = build_filter(row_config(row, spec.config))
+    if safety_filter is None:
         return None, f"{row.policy.name}, no filter"
-    safety_filter = make_filter(row.filter_kind, row.policy)
-    info = dict(safety_filter.to_dict()) if hasattr(safety_filter, "to_dict") else {}
+    info = dict(safety_filter.to_dict())
     radius = float(safety_filter.guarded_radius_m)
     info["guarded_radius_m"] = radius
     return info, f"{row.policy.name} + CBF ({row.filter_kind}, R = {radius:.2f} m)"
@@ -48,7 +50,7 @@ def filter_radii(spec: CampaignSpec) -> tuple[float, ...]:
     that keeps that filter's clearance can be)."""
     radii = set()
     for row in spec.rows:
-        info, _ = filter_description(row)
+        info, _ = filter_description(row, spec)
         if info is not None:
             radii.add(float(info["guarded_radius_m"]))
     return tuple(sorted(radii))
@@ -59,8 +61,7 @@ def campaign_shards(spec: CampaignSpec) -> list[Shard]:
     return spec.shards(filter_radii(spec))
 
 
-def load_row(out_dir: Path, shards: list[Shard]) -> Arrays:
-    """Concatenate the shard files of one row (or the oracle) in episode order."""
+def _shard_arrays(out_dir: Path, shards: list[Shard]) -> list[Arrays]:
     parts = []
     for shard in sorted(shards, key=lambda s: s.lo):
         arrays = store.read_shard(out_dir, shard)
@@ -68,32 +69,63 @@ def load_row(out_dir: Path, shards: list[Shard]) -> Arrays:
             raise ValueError(f"shard {store.shard_path(out_dir, shard)} is missing or unreadable; "
                              "run the campaign again with --resume to redo it")
         parts.append(arrays)
-    return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]}
+    return parts
+
+
+def load_row(out_dir: Path, shards: list[Shard]) -> Arrays:
+    """Concatenate the per-episode arrays of one row's (or the oracle's) shards in episode order."""
+    parts = _shard_arrays(out_dir, shards)
+    return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]
+            if not name.startswith(WORST_PREFIX)}
+
+
+def worst_trajectories(spec: CampaignSpec, out_dir: Path, count: int) -> list[dict[str, Any]]:
+    """The worst episodes' trajectories the shards kept: ``count`` in all, shared evenly between
+    the rows (at least one each), ranked as :func:`worst_episodes` ranks them."""
+    found = []
+    shards = spec.shards()
+    per_row = max(1, count // max(1, len(spec.rows)))
+    for row in spec.rows[:count]:
+        parts = _shard_arrays(out_dir, [s for s in shards if s.row == row])
+        kept = {int(i): p[f"{WORST_PREFIX}trajectory_{j}"] for p in parts
+                for j, i in enumerate(p[f"{WORST_PREFIX}index"])}
+        arrays = {name: np.concatenate([p[name] for p in parts]) for name in ("event", "steps",
+                                                                             "min_segment_clearance_m")}
+        candidates = np.array(sorted(kept), dtype=np.int64)
+        picked = worst_episodes({k: v[candidates] for k, v in arrays.items()}, min(per_row, len(candidates)))
+        for index in candidates[picked].tolist():
+            scenario = campaign_scenarios(spec.seed, index, index + 1, spec.block_size, spec.config.env)[0]
+            found.append({"row": row, "index": index, "scenario": scenario, "trajectory": kept[index],
+                          "event": Event(int(arrays["event"][index])).label,
+                          "steps": int(arrays["steps"][index]),
+                          "clearance": float(arrays["min_segment_clearance_m"][index])})
+    return found
 
 
 def summarise(spec: CampaignSpec, out_dir: Path) -> dict[str, Any]:
     """The campaign's figures from its shard files (pure function of the files)."""
     shards = campaign_shards(spec)
 
-    def oracle_at(radius: float | None) -> np.ndarray:
+    def oracle_at(radius: float | None) -> Arrays:
         if radius is not None and radius == spec.oracle_radius:
             radius = None
         picked = [s for s in shards if s.row is None and s.oracle_radius_m == radius]
-        return load_row(out_dir, picked)["oracle_length_m"]
+        return load_row(out_dir, picked)
 
     oracle = oracle_at(None)
     rows = []
     for row in spec.rows:
-        info, label = filter_description(row)
+        info, label = filter_description(row, spec)
         arrays = load_row(out_dir, [s for s in shards if s.row == row])
         radius = None if info is None else float(info["guarded_radius_m"])
         filter_oracle = None if radius is None else oracle_at(radius)
-        rows.append(row_summary(row, arrays, oracle, spec, info, label, filter_oracle, radius))
+        rows.append(row_summary(row, arrays, oracle, spec, info, label, filter_oracle, radius,
+                                row_config(row, spec.config)))
     return {
         "marsnav_version": marsnav.__version__,
         "campaign": spec.to_dict(),
         "rows": rows,
-        "oracle": oracle_row(oracle, spec),
+        "oracle": oracle_row(oracle["oracle_length_m"], spec),
     }
 
 
@@ -125,7 +157,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
     out = Path(out_dir)
     # Describe every row up front: a missing filter or model fails before any work is done.
     for row in spec.rows:
-        filter_description(row)
+        filter_description(row, spec)
     store.prepare(out, spec, resume)
     all_shards = campaign_shards(spec)
     todo = [s for s in all_shards if store.read_shard(out, s) is None]
@@ -180,5 +212,18 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
     if plots:
         from marsnav.verification.plots import write_plots
 
-        write_plots(spec, out, summary, worst=worst)
+        write_plots(spec, summary, _plot_data(spec, out), worst_trajectories(spec, out, worst) if worst else [],
+                    out)
     return summary
+
+
+def _plot_data(spec: CampaignSpec, out_dir: Path) -> list[tuple[Row, Arrays]]:
+    """Each row's per-episode arrays, with ``oracle_time_s`` added, for the figures."""
+    shards = spec.shards()
+    oracle = load_row(out_dir, [s for s in shards if s.row is None])["oracle_length_m"]
+    data = []
+    for row in spec.rows:
+        arrays = load_row(out_dir, [s for s in shards if s.row == row])
+        arrays["oracle_time_s"] = oracle / spec.config.env.speed_m_s
+        data.append((row, arrays))
+    return data

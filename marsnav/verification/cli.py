@@ -15,6 +15,7 @@ import os
 import sys
 from pathlib import Path
 
+from marsnav.system.io import load_config
 from marsnav.verification.spec import (
     BUILTIN_POLICIES,
     DEFAULT_SHARD_SIZES,
@@ -74,8 +75,8 @@ def resolve_policy(text: str, models_dir: Path) -> PolicySpec:
 
     resolved = Path(path).resolve()
     policy = load_policy(resolved)
-    metadata = getattr(policy, "metadata", {}) or {}
-    return PolicySpec(name, str(resolved), metadata.get("weights_sha256"), metadata.get("filter"))
+    config = policy.config.to_dict() if policy.config is not None else None
+    return PolicySpec(name, str(resolved), policy.sha256, config)
 
 
 def build_spec(args: argparse.Namespace) -> CampaignSpec:
@@ -98,7 +99,8 @@ def build_spec(args: argparse.Namespace) -> CampaignSpec:
     if args.shard_size is not None:
         shard_sizes = {f: args.shard_size for f in FIDELITIES}
     return CampaignSpec(rows=tuple(rows), episodes=args.episodes, seed=args.seed,
-                        oracle_radius_m=args.oracle_radius, shard_sizes=shard_sizes)
+                        config=load_config(args.config), oracle_radius_m=args.oracle_radius,
+                        shard_sizes=shard_sizes)
 
 
 def run(args: argparse.Namespace) -> int:

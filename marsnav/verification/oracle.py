@@ -30,6 +30,7 @@ and ``R`` ≤ 3.4 m) and a start outside every disk; both are checked.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -56,8 +57,35 @@ _PAIR_BASE = 14
 _PARTNER = np.array([1, 0, 2, 3])
 
 
+@dataclass(frozen=True)
+class Routes:
+    """The oracle's shortest paths, per scenario: what an F1 reference needs of their shape."""
+
+    length_m: FloatArray
+    """Path length (``inf`` where no path exists)."""
+    first_heading_rad: FloatArray
+    """Direction of the path's first straight leg (the rover must turn to it first)."""
+    arc_turn_rad: FloatArray
+    """Total heading change along the path's arcs round the disks (the path is smooth at every
+    tangent point, so this is all the turning it needs after the first leg)."""
+
+
+def oracle_routes(start: ArrayLike, target: ArrayLike, centres: ArrayLike, radius: float,
+                  half_size: float, map_size: float) -> Routes:
+    """:func:`oracle_lengths` with the shape of each path (batched shapes only: ``(N, 2)``,
+    ``(N, 2)``, ``(N, k, 2)``)."""
+    start, target, centres = _batch(start, target, centres, radius)
+    length, first, turn = np.empty(len(start)), np.zeros((len(start), 2)), np.zeros(len(start))
+    for lo in range(0, start.shape[0], _CHUNK):
+        hi = min(lo + _CHUNK, start.shape[0])
+        length[lo:hi], first[lo:hi], turn[lo:hi] = _lengths(
+            start[lo:hi], target[lo:hi], centres[lo:hi], float(radius), float(half_size), float(map_size))
+    leg = first - start
+    return Routes(length, np.arctan2(leg[:, 1], leg[:, 0]), turn)
+
+
 def oracle_lengths(start: ArrayLike, target: ArrayLike, centres: ArrayLike, radius: float,
-                   half_size: float = 1.0, map_size: float = 25.0) -> FloatArray:
+                   half_size: float, map_size: float) -> FloatArray:
     """Length (m) of the shortest path from ``start`` to the target square avoiding the disks.
 
     Args:
@@ -75,12 +103,43 @@ def oracle_lengths(start: ArrayLike, target: ArrayLike, centres: ArrayLike, radi
     Raises:
         ValueError: bad shapes, a start inside a disk, or overlapping disks.
     """
+    single = np.ndim(start) == 1
+    if single:
+        start, target, centres = np.asarray(start)[None], np.asarray(target)[None], np.asarray(centres)[None]
+    length = oracle_routes(start, target, centres, radius, half_size, map_size).length_m
+    return length[0] if single else length
+
+
+def f1_reference_times(length_m: ArrayLike, first_heading_rad: ArrayLike, arc_turn_rad: ArrayLike,
+                       speed_m_s: float, dt_s: float, turn_rate_rad_s: float,
+                       initial_yaw_rad: float = 0.0) -> tuple[FloatArray, FloatArray]:
+    """What the oracle's path costs a turn-or-drive rover (F1): ``(reference_s, lower_bound_s)``.
+
+    * **reference**: the path executed by F1's kinematics in whole control cycles: turn in place
+      from the spawn heading to the first leg, and along the arcs, at the turn-rate limit
+      (``ceil(total turn / ω_max·Δt)`` cycles), and drive the length at ``v``
+      (``ceil(L / v·Δt)`` cycles). The path is smooth at every tangent point, so that is all
+      its turning.
+    * **lower bound**: ``L / v`` plus the initial turn at ``ω_max``, in continuous time.
+
+    Inputs of shape ``(N,)`` (an :class:`Routes`' arrays); ``inf`` where no path exists.
+    """
+    length = np.asarray(length_m, dtype=np.float64)
+    initial = np.abs(np.angle(np.exp(1j * (np.asarray(first_heading_rad) - initial_yaw_rad))))
+    turn = initial + np.asarray(arc_turn_rad, dtype=np.float64)
+    # A hair below whole numbers counts as whole: the path lengths carry rounding.
+    turn_cycles = np.ceil(turn / (turn_rate_rad_s * dt_s) - 1e-9)
+    drive_cycles = np.ceil(length / (speed_m_s * dt_s) - 1e-9)
+    reference = (turn_cycles + drive_cycles) * dt_s
+    lower = length / speed_m_s + initial / turn_rate_rad_s
+    return reference, lower
+
+
+def _batch(start: ArrayLike, target: ArrayLike, centres: ArrayLike, radius: float
+           ) -> tuple[FloatArray, FloatArray, FloatArray]:
     start = np.asarray(start, dtype=np.float64)
-    single = start.ndim == 1
     target = np.asarray(target, dtype=np.float64)
     centres = np.asarray(centres, dtype=np.float64)
-    if single:
-        start, target, centres = start[None], target[None], centres[None]
     if (start.ndim != 2 or start.shape[1] != 2 or target.shape != start.shape
             or centres.ndim != 3 or centres.shape[0] != start.shape[0] or centres.shape[2] != 2):
         raise ValueError("oracle_lengths expects start (N, 2), target (N, 2), centres (N, k, 2) "
@@ -88,16 +147,11 @@ def oracle_lengths(start: ArrayLike, target: ArrayLike, centres: ArrayLike, radi
     if not (math.isfinite(radius) and radius > 0):
         raise ValueError(f"radius must be a finite number > 0, got {radius!r}")
     _check_geometry(start, centres, radius)
-    out = np.empty(start.shape[0])
-    for lo in range(0, start.shape[0], _CHUNK):
-        hi = min(lo + _CHUNK, start.shape[0])
-        out[lo:hi] = _lengths(start[lo:hi], target[lo:hi], centres[lo:hi], float(radius),
-                              float(half_size), float(map_size))
-    return out[0] if single else out
+    return start, target, centres
 
 
 def oracle_times(start: ArrayLike, target: ArrayLike, centres: ArrayLike, radius: float,
-                 speed_m_s: float = 0.5, half_size: float = 1.0, map_size: float = 25.0) -> FloatArray:
+                 speed_m_s: float, half_size: float, map_size: float) -> FloatArray:
     """The oracle path's duration (s) at ``speed_m_s`` (same shapes as :func:`oracle_lengths`)."""
     return oracle_lengths(start, target, centres, radius, half_size, map_size) / speed_m_s
 
@@ -195,28 +249,32 @@ def _pair_slot(i: int, j: int) -> int:
 
 
 def _lengths(start: FloatArray, target: FloatArray, centres: FloatArray, radius: float,
-             half_size: float, map_size: float) -> FloatArray:
+             half_size: float, map_size: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(length, first point after the start, arc turning)`` of each scenario's shortest path."""
     n, k = centres.shape[:2]
     corners = target[:, None, :] + half_size * _CORNER_SIGNS  # (N, 4, 2)
     ends = np.concatenate([_nearest_on_square(start, target, half_size)[:, None], corners], axis=1)
     direct = np.hypot(*np.moveaxis(ends - start[:, None], -1, 0))  # (N, 5)
-    if k == 0:
-        return direct[:, 0]
-    blocked = segments_blocked(np.repeat(start[:, None], 5, axis=1), ends, centres, radius)
-    direct = np.where(blocked, np.inf, direct)
+    if k:
+        blocked = segments_blocked(np.repeat(start[:, None], 5, axis=1), ends, centres, radius)
+        direct = np.where(blocked, np.inf, direct)
     result = direct[:, 0].copy()
+    first = ends[:, 0].copy()
+    turn = np.zeros(n)
     hard = np.flatnonzero(~np.isfinite(result))
     if hard.size:
         # The nearest point is hidden: the answer may still be a straight leg to a corner, or a
         # path around disks; the graph search decides.
-        result[hard] = _pruned_graph_lengths(start[hard], target[hard], centres[hard], corners[hard],
-                                             np.min(direct[hard], axis=1), radius, half_size, map_size)
-    return result
+        best = np.argmin(direct[hard], axis=1)
+        result[hard], first[hard], turn[hard] = _pruned_graph_lengths(
+            start[hard], target[hard], centres[hard], corners[hard], direct[hard, best],
+            ends[hard, best], radius, half_size, map_size)
+    return result, first, turn
 
 
 def _pruned_graph_lengths(start: FloatArray, target: FloatArray, centres: FloatArray, corners: FloatArray,
-                          start_leg: FloatArray, radius: float, half_size: float,
-                          map_size: float) -> FloatArray:
+                          start_leg: FloatArray, start_end: FloatArray, radius: float, half_size: float,
+                          map_size: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Graph search on the disks that can matter, exact by a bound check.
 
     Every point ``x`` of a path of length ``ℓ`` has ``|S − x| + dist(x, square) ≤ ℓ``. A disk
@@ -235,23 +293,29 @@ def _pruned_graph_lengths(start: FloatArray, target: FloatArray, centres: FloatA
     count = relevant.sum(axis=1)
     order = np.argsort(~relevant, axis=1, kind="stable")  # relevant disks first
     out = np.full(start.shape[0], np.inf)
+    first = np.zeros((start.shape[0], 2))
+    turn = np.zeros(start.shape[0])
+
+    def solve(rows: NDArray[np.intp], discs: FloatArray) -> None:
+        out[rows], first[rows], turn[rows] = _graph_lengths(
+            start[rows], target[rows], discs, corners[rows], start_leg[rows], start_end[rows],
+            radius, half_size, map_size)
+
     for c in np.unique(count):
         rows = np.flatnonzero(count == c)
         if c == 0:  # cannot happen for a blocked line (its blocker is relevant); stay exact anyway
             rows_all = rows
         else:
-            sub = np.take_along_axis(centres[rows], order[rows, :c, None], axis=1)
-            out[rows] = _graph_lengths(start[rows], target[rows], sub, corners[rows], start_leg[rows],
-                                       radius, half_size, map_size)
+            solve(rows, np.take_along_axis(centres[rows], order[rows, :c, None], axis=1))
             rows_all = rows[~(out[rows] <= bound[rows])]
         if rows_all.size:
-            out[rows_all] = _graph_lengths(start[rows_all], target[rows_all], centres[rows_all],
-                                           corners[rows_all], start_leg[rows_all], radius, half_size, map_size)
-    return out
+            solve(rows_all, centres[rows_all])
+    return out, first, turn
 
 
 def _graph_lengths(start: FloatArray, target: FloatArray, centres: FloatArray, corners: FloatArray,
-                   start_leg: FloatArray, radius: float, half_size: float, map_size: float) -> FloatArray:
+                   start_leg: FloatArray, start_end: FloatArray, radius: float, half_size: float,
+                   map_size: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     n, k = centres.shape[:2]
     angles, exists = _slots(start, corners, centres, radius)
     m = angles.shape[2]
@@ -342,5 +406,28 @@ def _graph_lengths(start: FloatArray, target: FloatArray, centres: FloatArray, c
     vals = np.concatenate([w_all, w_all, start_leg, leg_len[leg_ok_all]])
     finite = np.isfinite(vals)
     graph = csr_matrix((vals[finite], (rows[finite], cols[finite])), shape=(sup + 1, sup + 1))
-    distance = dijkstra(graph, directed=True, indices=sup)
-    return distance[base[:, 0]]
+    distance, predecessor = dijkstra(graph, directed=True, indices=sup, return_predecessors=True)
+    # The rover's route is the tree path from its start back to the super source: the first
+    # node after the start gives the first leg; consecutive nodes on one circle are an arc,
+    # whose length over R is the heading change along it.
+    start_node = base[:, 0]
+    after = predecessor[start_node]
+    points = np.concatenate([flat.reshape(-1, 2), np.zeros((1, 2))])  # circle nodes by local id - 1
+
+    def local(node: NDArray[np.int64]) -> NDArray[np.int64]:
+        return node - base[:, 0]
+
+    direct = (after == sup) | (after < 0)
+    first = np.where(direct[:, None], start_end,
+                     points[np.where(direct, 0, np.arange(n) * (nodes - 1) + local(after) - 1)])
+    turn = np.zeros(n)
+    cur, nxt = start_node.copy(), after.copy()
+    walking = ~direct
+    while np.any(walking):
+        a, b = local(cur) - 1, local(nxt) - 1
+        on_one_circle = walking & (a >= 0) & (b >= 0) & (a // m == b // m) & (nxt != sup)
+        turn += np.where(on_one_circle, (distance[cur] - distance[np.where(walking, nxt, cur)]) / radius, 0.0)
+        cur = np.where(walking, nxt, cur)
+        nxt = np.where(walking, predecessor[cur], nxt)
+        walking = walking & (nxt != sup) & (nxt >= 0)
+    return distance[start_node], first, turn

@@ -8,10 +8,8 @@ from typing import Any
 import numpy as np
 
 from marsnav.env.rules import Event
-from marsnav.verification.campaign import load_row
-from marsnav.verification.shard import campaign_scenarios, make_filter, make_policy, rollout
-from marsnav.verification.spec import CampaignSpec
-from marsnav.verification.summary import OUTCOMES, worst_episodes
+from marsnav.verification.spec import Arrays, CampaignSpec, Row
+from marsnav.verification.summary import OUTCOMES
 
 _COLOURS = {"reached_target": "tab:green", "collision": "tab:red", "out_of_bounds": "tab:orange",
             "timeout": "tab:gray"}
@@ -98,42 +96,6 @@ def plot_clearance(rows: list[tuple[str, str, np.ndarray]], clearance_rule_m: fl
     plt.close(fig)
 
 
-def worst_trajectories(spec: CampaignSpec, out_dir: Path, count: int) -> list[dict[str, Any]]:
-    """Re-run the worst episodes with trajectories recorded: ``count`` in all, shared evenly
-    between the rows (at least one each; a one-row campaign shows its ``count`` worst).
-
-    The scenario is re-run alone; batched arithmetic can differ in the last bit with the batch
-    size, so if the lone run does not reproduce the recorded outcome the whole shard is re-run.
-    """
-    found = []
-    shards = spec.shards()
-    per_row = max(1, count // max(1, len(spec.rows)))
-    for row in spec.rows[:count]:
-        row_shards = [s for s in shards if s.row == row]
-        arrays = load_row(out_dir, row_shards)
-        safety_filter = make_filter(row.filter_kind, row.policy)
-        for index in worst_episodes(arrays, per_row):
-            shard = next(s for s in row_shards if s.lo <= index < s.hi)
-            policy = make_policy(row.policy, spec.seed, shard.lo)
-            alone = campaign_scenarios(spec.seed, index, index + 1, spec.block_size, spec.config)
-            batch = rollout(row.fidelity, policy, alone, safety_filter, spec.config, record_trajectories=True)
-            position = 0
-            if (int(batch.event[0]) != int(arrays["event"][index])
-                    or int(batch.steps[0]) != int(arrays["steps"][index]) or row.policy.name == "random"):
-                scenarios = campaign_scenarios(spec.seed, shard.lo, shard.hi, spec.block_size, spec.config)
-                policy = make_policy(row.policy, spec.seed, shard.lo)
-                batch = rollout(row.fidelity, policy, scenarios, safety_filter, spec.config,
-                                record_trajectories=True)
-                position = index - shard.lo
-                alone = scenarios
-            found.append({"row": row, "index": index, "scenario": alone[position],
-                          "trajectory": batch.trajectories[position],
-                          "event": Event(int(batch.event[position])).label,
-                          "steps": int(batch.steps[position]),
-                          "clearance": float(batch.min_segment_clearance_m[position])})
-    return found
-
-
 def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path,
                filter_radii: dict[str, float] | None = None) -> None:
     """Grid of the worst episodes: boulders, the rule's 2 m disks (dashed), the filter's guarded
@@ -144,7 +106,7 @@ def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path,
     cols = min(4, len(found))
     rows = (len(found) + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.8 * rows), squeeze=False)
-    config = spec.config
+    config = spec.config.env
     for ax in axes.ravel():
         ax.set_axis_off()
     for ax, item in zip(axes.ravel(), found):
@@ -173,25 +135,24 @@ def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path,
     plt.close(fig)
 
 
-def write_plots(spec: CampaignSpec, out_dir: Path, summary: dict[str, Any], worst: int = 12) -> list[Path]:
-    """Write every campaign figure into ``out_dir``; returns the files."""
-    shards = spec.shards()
-    oracle = load_row(out_dir, [s for s in shards if s.row is None])["oracle_length_m"]
+def write_plots(spec: CampaignSpec, summary: dict[str, Any], rows: list[tuple[Row, Arrays]],
+                worst: list[dict[str, Any]], out_dir: Path) -> list[Path]:
+    """Write every campaign figure into ``out_dir``; returns the files.
+
+    ``rows``: each row's per-episode arrays (with ``oracle_time_s``); ``worst``: the worst
+    episodes' trajectories the campaign kept (no rollout is re-run here)."""
     ratios, clearances = [], []
-    for row, entry in zip(spec.rows, summary["rows"]):
-        arrays = load_row(out_dir, [s for s in shards if s.row == row])
+    for (row, arrays), entry in zip(rows, summary["rows"]):
         success = arrays["event"] == int(Event.REACHED_TARGET)
-        oracle_time = oracle / spec.config.speed_m_s
-        ratios.append((row.fidelity, entry["label"], (arrays["time_s"] / oracle_time)[success]))
+        ratios.append((row.fidelity, entry["label"], (arrays["time_s"] / arrays["oracle_time_s"])[success]))
         clearances.append((row.fidelity, entry["label"], arrays["min_segment_clearance_m"]))
     paths = [out_dir / "outcomes.png", out_dir / "time_ratio.png", out_dir / "clearance.png"]
     plot_outcomes(summary, paths[0])
     plot_time_ratio(ratios, paths[1])
-    plot_clearance(clearances, spec.config.clearance_m, paths[2])
-    if worst > 0:
+    plot_clearance(clearances, spec.config.env.clearance_m, paths[2])
+    if worst:
         paths.append(out_dir / "worst_episodes.png")
         radii = {r["key"]: r["filter_config"]["guarded_radius_m"] for r in summary["rows"]
                  if r.get("filter_config")}
-        plot_worst(worst_trajectories(spec, out_dir, worst), spec, paths[-1], radii)
+        plot_worst(worst, spec, paths[-1], radii)
     return paths
-

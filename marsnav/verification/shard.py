@@ -8,30 +8,27 @@ task. Policies and scenario blocks are cached per process because a worker runs 
 from __future__ import annotations
 
 import functools
-from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from marsnav.controllers.nominal import RandomDirectionPolicy, StraightLinePolicy
 from marsnav.env.config import EnvConfig
-from marsnav.env.rollout import EpisodeBatch, rollout_f0
 from marsnav.env.scenario import ScenarioBatch, sample_scenarios
-from marsnav.verification.oracle import oracle_lengths
-from marsnav.verification.spec import (
-    FILTER_ASSIGNMENT,
-    FILTER_DEPLOYMENT,
-    FILTER_OFF,
-    FILTER_TRAINING,
-    PolicySpec,
-    Row,
-    Shard,
-)
-
-Arrays = dict[str, NDArray[Any]]
+from marsnav.loop.tracker import EpisodeBatch
+from marsnav.policy.loading import load_policy
+from marsnav.system.config import SystemConfig
+from marsnav.system.fidelities import rollout
+from marsnav.verification.oracle import oracle_routes
+from marsnav.verification.spec import Arrays, PolicySpec, Row, Shard, row_config
+from marsnav.verification.summary import worst_episodes
 
 EPISODE_FIELDS = ("event", "steps", "time_s", "min_clearance_m", "min_segment_clearance_m",
                   "interventions", "path_length_m")
-"""Per-episode arrays every fidelity reports (see :class:`marsnav.env.rollout.EpisodeBatch`)."""
+"""Per-episode arrays every fidelity reports (see :class:`marsnav.loop.tracker.EpisodeBatch`)."""
+WORST_PER_SHARD = 2
+"""Trajectories a shard keeps of its worst episodes, for the campaign's worst-episodes figure."""
+WORST_PREFIX = "worst_"
+"""Shard arrays under this prefix hold those trajectories (not one value per episode)."""
 
 
 @functools.lru_cache(maxsize=4)
@@ -57,13 +54,10 @@ def campaign_scenarios(seed: int, lo: int, hi: int, block_size: int, config: Env
 
 @functools.lru_cache(maxsize=8)
 def _load_learned(path: str, sha256: str | None):
-    from marsnav.policy import load_policy
-
     policy = load_policy(path)
-    actual = policy.metadata.get("weights_sha256")
-    if sha256 is not None and actual != sha256:
-        raise ValueError(f"policy {path} has weights SHA-256 {actual}, but the campaign was set up "
-                         f"with {sha256}; the model changed — start a fresh campaign")
+    if sha256 is not None and policy.sha256 != sha256:
+        raise ValueError(f"policy {path} has SHA-256 {policy.sha256}, but the campaign was set up "
+                         f"with {sha256}; the model changed: start a fresh campaign")
     return policy
 
 
@@ -71,53 +65,11 @@ def make_policy(spec: PolicySpec, seed: int, lo: int):
     """The policy object of a row. ``random`` gets its own stream per shard (seed, lo)."""
     if spec.path is not None:
         return _load_learned(spec.path, spec.sha256)
-    from marsnav.controllers import RandomDirectionPolicy, StraightLinePolicy
-
     if spec.name == "straight_line":
         return StraightLinePolicy()
     if spec.name == "random":
         return RandomDirectionPolicy(seed=np.random.SeedSequence([seed, lo]).generate_state(1)[0])
     raise ValueError(f"unknown built-in policy {spec.name!r}; give a model as NAME=PATH.npz")
-
-
-def make_filter(kind: str, policy: PolicySpec):
-    """The safety filter object for a filter kind (None when ``off``)."""
-    if kind == FILTER_OFF:
-        return None
-    try:
-        from marsnav import safety
-    except ImportError as error:  # the safety package is another issue's work
-        raise ValueError(f"filter {kind!r} needs marsnav.safety, which is not available: {error}") from error
-    if kind == FILTER_ASSIGNMENT:
-        return safety.CBFFilter()
-    if kind == FILTER_DEPLOYMENT:
-        return safety.deployment_filter()
-    if kind == FILTER_TRAINING:
-        if policy.trained_filter is None:
-            raise ValueError(f"policy {policy.name!r} was trained without a filter; it has no "
-                             "training filter to use")
-        return safety.CBFFilter(**policy.trained_filter)
-    raise ValueError(f"unknown filter kind {kind!r}")
-
-
-def rollout(fidelity: str, policy, scenarios: ScenarioBatch, safety_filter, config: EnvConfig,
-            record_trajectories: bool = False) -> EpisodeBatch:
-    """Dispatch to the fidelity's batched rollout (all return an :class:`EpisodeBatch`)."""
-    if fidelity == "F0":
-        return rollout_f0(policy, scenarios, safety_filter, config, record_trajectories=record_trajectories)
-    if fidelity == "F1":
-        from marsnav.controllers import rollout_f1
-
-        return rollout_f1(policy, scenarios, safety_filter=safety_filter, config=config,
-                          record_trajectories=record_trajectories)
-    if fidelity == "F2":
-        try:
-            from marsnav.sim import rollout_f2
-        except ImportError as error:
-            raise ValueError(f"fidelity F2 needs marsnav.sim.rollout_f2, which is not available: {error}") from error
-        return rollout_f2(policy, scenarios, safety_filter=safety_filter, config=config,
-                          record_trajectories=record_trajectories)
-    raise ValueError(f"unknown fidelity {fidelity!r}")
 
 
 def episode_arrays(batch: EpisodeBatch) -> Arrays:
@@ -131,15 +83,29 @@ def episode_arrays(batch: EpisodeBatch) -> Arrays:
     return out
 
 
-def run_shard(shard: Shard, seed: int, block_size: int, config: EnvConfig, oracle_radius_m: float) -> Arrays:
-    """Run one shard: the oracle's lengths, or one row's episodes. Pure and deterministic."""
-    scenarios = campaign_scenarios(seed, shard.lo, shard.hi, block_size, config)
+def worst_arrays(batch: EpisodeBatch, arrays: Arrays, lo: int) -> Arrays:
+    """The trajectories of the shard's :data:`WORST_PER_SHARD` worst episodes, as arrays:
+    ``worst_index`` (campaign episode numbers) and ``worst_trajectory_<j>`` ``(steps + 1, 2)``."""
+    picked = worst_episodes(arrays, min(WORST_PER_SHARD, len(batch)))
+    out: Arrays = {f"{WORST_PREFIX}index": np.array([lo + i for i in picked], dtype=np.int64)}
+    for j, i in enumerate(picked):
+        out[f"{WORST_PREFIX}trajectory_{j}"] = np.asarray(batch.trajectories[i], dtype=np.float64)
+    return out
+
+
+def run_shard(shard: Shard, seed: int, block_size: int, config: SystemConfig, oracle_radius_m: float) -> Arrays:
+    """Run one shard: the oracle's lengths, or one row's episodes (and its worst trajectories).
+    Pure and deterministic."""
+    scenarios = campaign_scenarios(seed, shard.lo, shard.hi, block_size, config.env)
     if shard.row is None:
         radius = oracle_radius_m if shard.oracle_radius_m is None else shard.oracle_radius_m
-        length = oracle_lengths(scenarios.rover, scenarios.target, scenarios.boulders, radius,
-                                config.target_half_size_m, config.map_size_m)
-        return {"oracle_length_m": length}
+        env = config.env
+        routes = oracle_routes(scenarios.rover, scenarios.target, scenarios.boulders, radius,
+                               env.target_half_size_m, env.map_size_m)
+        return {"oracle_length_m": routes.length_m, "oracle_first_heading_rad": routes.first_heading_rad,
+                "oracle_arc_turn_rad": routes.arc_turn_rad}
     row: Row = shard.row
     policy = make_policy(row.policy, seed, shard.lo)
-    safety_filter = make_filter(row.filter_kind, row.policy)
-    return episode_arrays(rollout(row.fidelity, policy, scenarios, safety_filter, config))
+    batch = rollout(row.fidelity, policy, scenarios, row_config(row, config), record_trajectories=True)
+    arrays = episode_arrays(batch)
+    return {**arrays, **worst_arrays(batch, arrays, shard.lo)}

@@ -14,9 +14,13 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
+from numpy.typing import NDArray
 
-FIDELITIES = ("F0", "F1", "F2")
+from marsnav.system.config import SystemConfig
+from marsnav.system.factory import FIDELITIES
+
+Arrays = dict[str, NDArray[Any]]
+"""A shard's results: per-episode arrays by name."""
 SCENARIO_BLOCK = 10_000
 """Scenarios per seeded block (fixed: changing it changes which scenarios a seed means)."""
 DEFAULT_SHARD_SIZES = {"F0": 10_000, "F1": 10_000, "F2": 20}
@@ -29,30 +33,36 @@ LEARNED_POLICIES = {"ppo_nofilter": "models/ppo_nofilter.npz", "ppo_cbf": "model
 
 FILTER_OFF = "off"
 FILTER_TRAINING = "training"
-"""The CBF filter the learned policy was trained with (its ``metadata["filter"]``)."""
+"""The configuration the learned policy was trained with (its metadata's ``config``): its
+filter, and for F1–F3 its execution rule."""
 FILTER_ASSIGNMENT = "assignment"
-"""``CBFFilter()``: guards the assignment's 2 m (boulder radius + clearance) exactly."""
+"""``filter.mode: assignment``: guards the env's rule (boulder radius + clearance) exactly."""
 FILTER_DEPLOYMENT = "deployment"
-"""``deployment_filter()``: guards the footprint plus the heading and pose error margin."""
+"""``filter.mode: deployment``: guards the footprint plus the execution and pose error margin."""
 
 
 @dataclass(frozen=True)
 class PolicySpec:
     """A policy by name: a built-in baseline (``path`` None) or an exported ``.npz``.
 
-    ``sha256`` is the weights' hash from the policy metadata, recorded so that a resumed campaign
+    ``sha256`` is the policy's digest (weights and metadata), recorded so that a resumed campaign
     refuses to mix results of two different models under one name.
     """
 
     name: str
     path: str | None = None
     sha256: str | None = None
-    trained_filter: dict[str, Any] | None = None
-    """``CBFFilter`` keyword arguments the policy was trained with (None: trained without)."""
+    trained_config: dict[str, Any] | None = None
+    """The :class:`~marsnav.system.SystemConfig` (as a dict) the policy was trained with (None
+    for the built-in baselines)."""
 
     @property
     def learned(self) -> bool:
         return self.path is not None
+
+    @property
+    def trained_with_filter(self) -> bool:
+        return self.trained_config is not None and self.trained_config["filter"]["mode"] != "none"
 
 
 @dataclass(frozen=True)
@@ -71,17 +81,36 @@ class Row:
 
 
 def filter_kind_for(policy: PolicySpec, fidelity: str) -> str:
-    """The filter a row "with the filter" uses (documented choice, DESIGN.md §7).
+    """The filter a row "with the filter" uses (documented in docs/ARCHITECTURE.md):
 
-    * a learned policy trained with a filter keeps exactly that filter, at every fidelity;
-    * otherwise (baselines, the policy trained without a filter): at F0 the assignment's filter
-      ``CBFFilter()`` — F0 moves exactly by ``w*``, so guarding the 2 m rule is exact there —
-      and at F1/F2 the ``deployment_filter()``, whose margin covers the heading error and the
-      footprint of the rover that really turns and drives.
+    * a learned policy trained with a filter keeps exactly its training configuration, at every
+      fidelity;
+    * otherwise (baselines, the policy trained without a filter): at F0 the assignment's filter,
+      which is exact there because F0 moves exactly by ``w*``; at F1/F2 the deployment filter,
+      whose margin covers the footprint of the rover that really turns and drives.
     """
-    if policy.trained_filter is not None:
+    if policy.trained_with_filter:
         return FILTER_TRAINING
     return FILTER_ASSIGNMENT if fidelity == "F0" else FILTER_DEPLOYMENT
+
+
+def row_config(row: Row, base: SystemConfig) -> SystemConfig:
+    """The system configuration one row runs with: the policy's own for ``training``, else the
+    campaign's with the row's filter mode. The rules are always the campaign's (its scenarios
+    were drawn with them); a policy trained under other rules is refused."""
+    if row.filter_kind == FILTER_TRAINING:
+        if not row.policy.trained_with_filter:
+            raise ValueError(f"policy {row.policy.name!r} was trained without a filter; it has no "
+                             "training filter to use")
+        trained = SystemConfig.from_dict(row.policy.trained_config, f"policy {row.policy.name} metadata")
+        if trained.env != base.env:
+            raise ValueError(f"policy {row.policy.name!r} was trained under other env rules than the "
+                             "campaign's; run the campaign with its configuration (--config)")
+        return trained
+    mode = {FILTER_OFF: "none", FILTER_ASSIGNMENT: "assignment", FILTER_DEPLOYMENT: "deployment"}
+    if row.filter_kind not in mode:
+        raise ValueError(f"unknown filter kind {row.filter_kind!r}")
+    return base.replace(**{"filter.mode": mode[row.filter_kind]})
 
 
 @dataclass(frozen=True)
@@ -117,7 +146,9 @@ class CampaignSpec:
     rows: tuple[Row, ...]
     episodes: int
     seed: int
-    config: EnvConfig = DEFAULT_CONFIG
+    config: SystemConfig = field(default_factory=SystemConfig)
+    """The campaign's rules (``config.env``) and, for rows that do not use a policy's own, the
+    rover and filter settings."""
     oracle_radius_m: float | None = None
     """Guarded radius of the oracle's disks; None means the env's ``boulder_radius + clearance``
     (the assignment's safety rule, the same yardstick for every row)."""
@@ -144,7 +175,7 @@ class CampaignSpec:
 
     @property
     def oracle_radius(self) -> float:
-        return self.config.guarded_radius_m if self.oracle_radius_m is None else self.oracle_radius_m
+        return self.config.env.guarded_radius_m if self.oracle_radius_m is None else self.oracle_radius_m
 
     def shards(self, filter_radii: tuple[float, ...] = ()) -> list[Shard]:
         """Every task of the campaign: oracle blocks first (the main radius, then each filter
@@ -168,7 +199,7 @@ class CampaignSpec:
             "block_size": self.block_size,
             "shard_sizes": dict(sorted(self.shard_sizes.items())),
             "oracle_radius_m": self.oracle_radius,
-            "env_config": self.config.to_dict(),
+            "config": self.config.to_dict(),
             "rows": [{"key": r.key, "fidelity": r.fidelity, "filter": r.filter_kind,
                       "policy": asdict(r.policy)} for r in self.rows],
         }

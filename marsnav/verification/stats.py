@@ -7,8 +7,6 @@ Pure functions of counts and samples: ``wilson_interval`` for the success rate,
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy import stats as _stats
@@ -31,12 +29,12 @@ def _check_confidence(confidence: float) -> None:
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Two-sided Wilson score interval for a binomial proportion.
+    """Two-sided Wilson score interval for a binomial proportion (SciPy's ``binomtest``).
 
     Args:
         successes: number of successes ``k`` (0 ≤ k ≤ n).
         trials: number of trials ``n`` (≥ 1).
-        confidence: two-sided coverage, 0.95 by default (z = 1.959964).
+        confidence: two-sided coverage, 0.95 by default.
 
     Returns:
         ``(low, high)``, both in ``[0, 1]``. Unlike the normal approximation it never leaves
@@ -44,24 +42,17 @@ def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tu
     """
     _check_counts(successes, trials)
     _check_confidence(confidence)
-    z = float(_stats.norm.ppf(0.5 + confidence / 2.0))
-    n = float(trials)
-    p = successes / n
-    denominator = 1.0 + z * z / n
-    centre = (p + z * z / (2.0 * n)) / denominator
-    half = z / denominator * math.sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n))
-    # At k = 0 (k = n) the exact lower (upper) end is 0 (1); the formula only rounds to it.
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == trials else min(1.0, centre + half)
-    return low, high
+    interval = _stats.binomtest(int(successes), int(trials)).proportion_ci(confidence, method="wilson")
+    return float(interval.low), float(interval.high)
 
 
 def clopper_pearson_upper(events: int, trials: int, confidence: float = 0.95) -> float:
     """Exact one-sided Clopper–Pearson upper bound on a binomial probability.
 
-    The smallest ``p`` with ``P(X ≤ events | n, p) ≤ 1 − confidence``: the ``confidence``
-    quantile of ``Beta(events + 1, n − events)``. With 0 events in ``n`` trials it is
-    ``1 − (1 − confidence)^(1/n)`` ≈ 3/n for 95% (the "rule of three").
+    The smallest ``p`` with ``P(X ≤ events | n, p) ≤ 1 − confidence``: the upper end of the exact
+    two-sided interval at coverage ``2·confidence − 1`` (SciPy's ``binomtest``, method
+    ``exact``). With 0 events in ``n`` trials it is ``1 − (1 − confidence)^(1/n)`` ≈ 3/n for 95%
+    (the "rule of three").
 
     Args:
         events: observed events ``k`` (e.g. collisions), 0 ≤ k ≤ n.
@@ -73,12 +64,10 @@ def clopper_pearson_upper(events: int, trials: int, confidence: float = 0.95) ->
     """
     _check_counts(events, trials)
     _check_confidence(confidence)
-    if events == trials:
-        return 1.0
-    if events == 0:
-        # Closed form; also what the beta quantile computes, but without its rounding.
-        return -math.expm1(math.log1p(-confidence) / trials)
-    return float(_stats.beta.ppf(confidence, events + 1, trials - events))
+    if not confidence > 0.5:
+        raise ValueError(f"a one-sided bound needs confidence above 0.5, got {confidence!r}")
+    interval = _stats.binomtest(int(events), int(trials)).proportion_ci(2.0 * confidence - 1.0, method="exact")
+    return float(interval.high)
 
 
 def ratio_summary(values: ArrayLike) -> dict[str, float | int | None]:

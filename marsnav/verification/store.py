@@ -20,8 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from marsnav.verification.shard import Arrays
-from marsnav.verification.spec import CampaignSpec, Shard
+from marsnav.verification.spec import Arrays, CampaignSpec, Shard
 
 MANIFEST = "campaign.json"
 SHARD_DIR = "shards"
@@ -56,7 +55,7 @@ def read_shard(out_dir: Path, shard: Shard) -> Arrays | None:
             arrays = {name: archive[name] for name in archive.files}
     except Exception:  # truncated by a crash of the file system, not by us: redo the shard
         return None
-    if any(a.shape[:1] != (shard.size,) for a in arrays.values()):
+    if any(a.shape[:1] != (shard.size,) for name, a in arrays.items() if not name.startswith("worst_")):
         return None
     return arrays
 

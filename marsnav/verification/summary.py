@@ -14,8 +14,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from marsnav.env.rules import Event
-from marsnav.verification.shard import Arrays
-from marsnav.verification.spec import CampaignSpec, Row
+from marsnav.system.config import SystemConfig
+from marsnav.verification.oracle import f1_reference_times
+from marsnav.verification.spec import Arrays, CampaignSpec, Row
 from marsnav.verification.stats import clopper_pearson_upper, ratio_summary, wilson_interval
 
 OUTCOMES = tuple(e.label for e in Event if e != Event.NONE)
@@ -48,17 +49,20 @@ def _percentiles(values: NDArray[np.float64], qs: tuple[float, ...]) -> dict[str
     return {f"p{q:g}": float(np.percentile(values, q)) for q in qs}
 
 
-def row_summary(row: Row, arrays: Arrays, oracle_length_m: NDArray[np.float64], spec: CampaignSpec,
-                filter_info: dict[str, Any] | None, label: str,
-                filter_oracle_length_m: NDArray[np.float64] | None = None,
-                filter_radius_m: float | None = None) -> dict[str, Any]:
+def row_summary(row: Row, arrays: Arrays, oracle: Arrays, spec: CampaignSpec,
+                filter_info: dict[str, Any] | None, label: str, filter_oracle: Arrays | None,
+                filter_radius_m: float | None, row_config: SystemConfig) -> dict[str, Any]:
     """All figures of one row from its concatenated per-episode arrays.
 
-    ``oracle_length_m`` is the campaign's common oracle (the env's 2 m rule); for a row with a
-    filter, ``filter_oracle_length_m`` is the oracle around that filter's guarded disks
-    (radius ``filter_radius_m``): the fastest a rover keeping the filter's clearance can be.
+    ``oracle`` holds the campaign's common oracle routes (the env's rule); for a row with a
+    filter, ``filter_oracle`` the routes around that filter's guarded disks (radius
+    ``filter_radius_m``): the fastest a rover keeping the filter's clearance can be. Rows of the
+    deployed fidelities (F1, F2) also report their time over the F1 reference and lower bound of
+    the filter's routes (:func:`marsnav.verification.oracle.f1_reference_times`), with the row's
+    own turn rate.
     """
-    config = spec.config
+    config = spec.config.env
+    oracle_length_m = oracle["oracle_length_m"]
     n = int(arrays["event"].shape[0])
     event = arrays["event"]
     counts = {label_: int(np.sum(event == int(Event[label_.upper()]))) for label_ in OUTCOMES}
@@ -101,13 +105,22 @@ def row_summary(row: Row, arrays: Arrays, oracle_length_m: NDArray[np.float64], 
     }
     # Wall-clock extras (F2 reports one per episode) are timing, not results: they differ between
     # identical runs, so they stay in the shard files but out of the summary.
-    if filter_oracle_length_m is not None and filter_radius_m is not None:
+    if filter_oracle is not None and filter_radius_m is not None:
+        filter_oracle_length_m = filter_oracle["oracle_length_m"]
         filter_time = filter_oracle_length_m / config.speed_m_s
         out["filter_oracle_radius_m"] = filter_radius_m
         out["time_over_filter_oracle"] = ratio_summary(
             np.where(success, time_s / np.where(filter_time > 0, filter_time, np.nan), np.nan))
         out["faster_than_filter_oracle"] = int(np.sum(success & faster_than_oracle(
             arrays["path_length_m"], filter_oracle_length_m, chord_factor(filter_radius_m, config.step_length_m))))
+    if row.fidelity != "F0":
+        routes = filter_oracle if filter_oracle is not None else oracle
+        reference, lower = f1_reference_times(
+            routes["oracle_length_m"], routes["oracle_first_heading_rad"], routes["oracle_arc_turn_rad"],
+            config.speed_m_s, config.dt_s, row_config.rover.max_turn_rate_rad_s)
+        for key, bound in (("f1_reference", reference), ("f1_lower_bound", lower)):
+            out[f"time_over_{key}"] = ratio_summary(np.where(success, time_s / bound, np.nan))
+        out["f1_reference_time_s"] = ratio_summary(reference[success])
     extras = {name[6:]: arrays[name] for name in sorted(arrays)
               if name.startswith("extra_") and "wall_time" not in name}
     if extras:
@@ -134,7 +147,7 @@ def oracle_row(oracle_length_m: NDArray[np.float64], spec: CampaignSpec) -> dict
         "success_wilson95": [low, high],
         "collision_rate": 0.0,
         "collision_cp95_upper": clopper_pearson_upper(0, n),
-        "time_to_target_s": ratio_summary(oracle_length_m[reachable] / spec.config.speed_m_s),
+        "time_to_target_s": ratio_summary(oracle_length_m[reachable] / spec.config.env.speed_m_s),
         "time_over_oracle": ratio_summary(np.ones(k)),
         "path_length_m": ratio_summary(oracle_length_m[reachable]),
     }

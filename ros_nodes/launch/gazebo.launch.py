@@ -28,14 +28,11 @@ def generate_launch_description():
     world = LaunchConfiguration("world")
     policy = LaunchConfiguration("policy")
     log = LaunchConfiguration("log")
-    filter_mode = LaunchConfiguration("filter")
     common = {"use_sim_time": True}
     return LaunchDescription([
         DeclareLaunchArgument("world", description="absolute path of the SDF world"),
         DeclareLaunchArgument("policy", description="exported policy .npz, or straight_line"),
         DeclareLaunchArgument("log", default_value="rover_log.txt", description="TXT log path"),
-        DeclareLaunchArgument("filter", default_value="deployment",
-                              description="safety filter: deployment, policy or none"),
         DeclareLaunchArgument("gz_version", default_value="harmonic",
                               description="harmonic (gz sim) or fortress (ign gazebo)"),
         # -r: start running (the rover waits for commands; DiffDrive starts at rest).
@@ -53,5 +50,5 @@ def generate_launch_description():
              output="screen", parameters=[{**common, "world_file": world}]),
         Node(package="marsnav_ros", executable="motion_command", name="motion_command",
              output="screen", parameters=[{**common, "world_file": world, "policy": policy,
-                                           "log_path": log, "filter": filter_mode}]),
+                                           "log_path": log}]),
     ])

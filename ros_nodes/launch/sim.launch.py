@@ -21,17 +21,19 @@ ARGUMENTS = {
     "video": ("", "MP4 of the episode (empty: none)"),
     "backend": ("physics", "physics (MuJoCo, F2) or kinematic (F1)"),
     "lockstep": ("true", "advance a cycle as soon as its command arrived"),
-    "filter": ("deployment", "safety filter: deployment, policy or none"),
+    "config": ("", "system configuration YAML/JSON (empty: the policy's own)"),
 }
 
 
 def _nodes(context):
+    from marsnav.deploy.orchestrator import deployment_config
     from marsnav.deploy.params import graph_parameters
 
     arg = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
-    params = graph_parameters(arg["world"], arg["policy"], arg["log"], result_path=arg["result"],
+    config = deployment_config(arg["policy"], arg["config"] or None)
+    params = graph_parameters(arg["world"], arg["policy"], arg["log"], config, result_path=arg["result"],
                               video_path=arg["video"], backend=arg["backend"],
-                              lockstep=arg["lockstep"].lower() == "true", filter_mode=arg["filter"])
+                              lockstep=arg["lockstep"].lower() == "true")
     return [
         Node(package="marsnav_ros", executable="obstacle_detector", name="obstacle_detector",
              output="screen", parameters=[params["obstacle_detector"]]),

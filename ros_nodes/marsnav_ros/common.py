@@ -14,15 +14,23 @@ from collections.abc import Callable
 from typing import Any
 
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from marsnav.deploy.params import CONFIG_DEFAULTS
+
 
 def declare_parameters(node: Node, defaults: dict[str, Any]) -> dict[str, Any]:
-    """Declare every parameter with its default; return the values in effect."""
+    """Declare the node's run parameters and every system-configuration setting (dotted keys,
+    :data:`marsnav.deploy.params.CONFIG_DEFAULTS`) with their defaults; return the values in
+    effect. Settings take any type here (a YAML ``1`` for a float): the configuration checks
+    them and names the key of a wrong one."""
     for name, value in defaults.items():
         node.declare_parameter(name, value)
-    return {name: node.get_parameter(name).value for name in defaults}
+    for name, value in CONFIG_DEFAULTS.items():
+        node.declare_parameter(name, value, ParameterDescriptor(dynamic_typing=True))
+    return {name: node.get_parameter(name).value for name in (*defaults, *CONFIG_DEFAULTS)}
 
 
 class StopRequest:

@@ -1,8 +1,10 @@
 """motion_command: pose + closest-obstacle data in; safe velocity commands out (assignment §6).
 
-Each cycle, once it holds a pose and the obstacle data published for that pose: policy
-(exported ``.npz``, no torch) -> CBF safety filter -> heading controller ->
-``/rover_blue_cmd_vel`` (geometry_msgs/Twist), and one line of the TXT log (flushed).
+Each cycle, once it holds a pose and the obstacle data published for that pose, the closed loop's
+per-cycle decision (:class:`marsnav.deploy.core.MotionCore`: policy from an exported ``.npz``,
+no torch -> CBF safety filter -> heading controller, all from the system configuration in its
+parameters) -> ``/rover_blue_cmd_vel`` (geometry_msgs/Twist), and one line of the TXT log
+(flushed).
 
 It publishes a zero Twist — DiffDrive would otherwise hold the last command forever —
 
@@ -24,16 +26,14 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float32
 
-from marsnav.controllers.heading import HeadingController
-from marsnav.deploy.core import (
-    MotionCore,
-    Watchdog,
-    build_filter,
-    policy_from_spec,
-    yaw_from_quaternion,
+from marsnav.deploy.core import MotionCore, Watchdog, load_deployed_policy, yaw_from_quaternion
+from marsnav.deploy.params import (
+    MOTION_COMMAND_DEFAULTS,
+    TOPICS,
+    config_of,
+    validate_motion_command,
 )
-from marsnav.deploy.params import MOTION_COMMAND_DEFAULTS, TOPICS, validate_motion_command
-from marsnav.telemetry.log import RoverLogWriter
+from marsnav.telemetry.log import RoverLogWriter, StepRecord
 from marsnav_ros.common import declare_parameters, run
 
 INPUTS = ("pose", "obstacle distance", "obstacle direction")
@@ -44,6 +44,7 @@ class MotionCommandNode(Node):
         super().__init__("motion_command")
         params = declare_parameters(self, MOTION_COMMAND_DEFAULTS)
         validate_motion_command(params)
+        config = config_of(params)
         if params["world_file"]:
             from marsnav.sdf import read_scenario
 
@@ -52,19 +53,10 @@ class MotionCommandNode(Node):
         else:
             target = list(params["target"])
             flat = list(params["obstacles"])
-            boulders = [flat[i:i + 2] for i in range(0, len(flat), 2)] if len(flat) >= 2 else None
-        policy, metadata = policy_from_spec(params["policy"])
-        self.period_s = float(params["period_s"])
-        safety_filter = build_filter(params["filter"], metadata, params["gamma"],
-                                     speed_m_s=params["speed_m_s"], dt_s=self.period_s)
-        controller = HeadingController(max_turn_rate_rad_s=math.radians(params["max_turn_rate_deg_s"]),
-                                       align_tolerance_rad=math.radians(params["align_tolerance_deg"]),
-                                       # speed 0 is a valid "hold still" setting; the
-                                       # controller's limit must be positive
-                                       max_speed_m_s=max(params["speed_m_s"], 1e-9), dt_s=self.period_s)
-        self.core = MotionCore(policy, target, controller, safety_filter, speed_m_s=params["speed_m_s"],
-                               boulder_radius_m=params["boulder_radius_m"], boulders=boulders,
-                               target_half_size_m=params["target_half_size_m"])
+            boulders = [flat[i:i + 2] for i in range(0, len(flat), 2)]
+        policy = load_deployed_policy(params["policy"])
+        self.period_s = config.env.dt_s
+        self.core = MotionCore(policy, target, boulders, config)
         self.watchdog = Watchdog(self.period_s, params["stale_cycles"])
         self.log = RoverLogWriter(params["log_path"])
         self.cmd_pub = self.create_publisher(Twist, TOPICS["cmd_vel"], 10)
@@ -86,9 +78,8 @@ class MotionCommandNode(Node):
         self.create_time_jump_callback()
         self.stale_reason: str | None = None
         self.get_logger().info(
-            f"policy {params['policy']}, filter {params['filter']} "
-            f"({type(safety_filter).__name__ if safety_filter else 'off'}), target {list(target)}, "
-            f"log {params['log_path']}")
+            f"policy {params['policy']}, filter {config.filter.mode}, execution {config.rover.execution}, "
+            f"target {list(target)}, log {params['log_path']}")
 
     # --- inputs -------------------------------------------------------------------------------
     def now_s(self) -> float:
@@ -139,12 +130,14 @@ class MotionCommandNode(Node):
         self.watchdog.cycle_done(now)
         x, y, yaw = self.pose
         # Non-finite input is caught by the core: zero Twist and an error, never a NaN command.
-        command = self.core.step(now, x, y, yaw, self.distance, self.direction)
+        command = self.core.step(x, y, yaw, self.distance, self.direction)
         if command.error is not None:
-            self.stop(command.error)
+            self.stop(f"t={now:.1f} s: {command.error}")
             return
-        assert command.record is not None
-        self.log.write(command.record)
+        d = command.decision
+        self.log.write(StepRecord.of_cycle(now, command.position, yaw, d.direction[0], d.velocity[0],
+                                           self.direction, self.distance, self.core.target,
+                                           command.linear_m_s, command.angular_rad_s, bool(d.intervened[0])))
         self.publish(command.linear_m_s, command.angular_rad_s)
         if self.stale_reason is not None:
             self.get_logger().info("fresh input again: resuming")

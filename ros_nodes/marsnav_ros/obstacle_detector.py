@@ -17,7 +17,12 @@ from rclpy.node import Node
 from std_msgs.msg import Float32
 
 from marsnav.deploy.core import ObstacleDetector, quaternion_from_yaw
-from marsnav.deploy.params import OBSTACLE_DETECTOR_DEFAULTS, TOPICS, validate_obstacle_detector
+from marsnav.deploy.params import (
+    OBSTACLE_DETECTOR_DEFAULTS,
+    TOPICS,
+    config_of,
+    validate_obstacle_detector,
+)
 from marsnav_ros.common import declare_parameters, run
 
 
@@ -33,7 +38,7 @@ class ObstacleDetectorNode(Node):
         else:
             flat = list(params["obstacles"])
             boulders = [flat[i:i + 2] for i in range(0, len(flat), 2)]
-        self.detector = ObstacleDetector(boulders, params["boulder_radius_m"])
+        self.detector = ObstacleDetector(boulders, config_of(params).env.boulder_radius_m)
         self.distance_pub = self.create_publisher(Float32, TOPICS["distance"], 10)
         self.direction_pub = self.create_publisher(Pose, TOPICS["direction"], 10)
         self.create_subscription(Pose, TOPICS["pose"], self.on_pose, 10)

@@ -9,7 +9,8 @@ the next one as DiffDrive holds it. The rover is the MuJoCo model built from the
 ``lockstep_timeout_s``, after which the last command is held, as Gazebo would), so an episode
 runs as fast as the nodes answer and the same inputs give the same run. Otherwise the sim runs
 at ``real_time_factor`` against the wall clock. ``drop_fraction`` and ``delay_cycles`` inject
-pose-message faults. At the end it writes ``result_path`` (JSON) and exits.
+pose-message faults. The episode is :class:`marsnav.deploy.simcore.SimCore`: the closed loop's
+plant and bookkeeping, batch of one. At the end it writes ``result_path`` (JSON) and exits.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from marsnav.deploy.core import quaternion_from_yaw
-from marsnav.deploy.params import SIM_DEFAULTS, TOPICS, validate_sim
-from marsnav.deploy.simcore import EpisodeJudge, KinematicRover, PoseFaults, physics_rover
+from marsnav.deploy.params import SIM_DEFAULTS, TOPICS, config_of, validate_sim
+from marsnav.deploy.simcore import PoseFaults, SimCore, contact_dict, make_backend
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario
 from marsnav_ros.common import StopRequest, declare_parameters, run
@@ -50,24 +51,21 @@ class SimNode(Node):
             if not path.is_file():
                 raise FileNotFoundError(f"scenario file not found: {path}")
             self.scenario = Scenario.from_dict(json.loads(path.read_text()))
-        if p["backend"] == "physics":
-            self.rover = physics_rover(p["world_file"])
-        else:
-            self.rover = KinematicRover(*self.scenario.rover, p["initial_yaw_rad"])
-        self.period_s = float(p["period_s"])
-        self.judge = EpisodeJudge(self.scenario, max_cycles=p["max_cycles"])
+        config = config_of(p)
+        self.period_s = config.env.dt_s
+        plant = make_backend(p["backend"], p["world_file"], config,
+                             video_fps=p["video_fps"] if p["video_path"] else 0.0)
+        self.core = SimCore(plant, self.scenario, config, p["initial_yaw_rad"])
         self.faults = PoseFaults(p["drop_fraction"], p["delay_cycles"], p["fault_seed"])
         self.clock_pub = self.create_publisher(Clock, TOPICS["clock"], 10)
         self.pose_pub = self.create_publisher(Pose, TOPICS["pose"], 10)
         self.create_subscription(Twist, TOPICS["cmd_vel"], self.on_cmd, 10)
         self.inbox: deque[tuple[float, float]] = deque()
-        self.held = (0.0, 0.0)
         self.time_s = 0.0
         self.trajectory: list[list[float]] = []
         self.commands: list[list[float]] = []
         self.received: list[list[float]] = []
         self.missing = 0
-        self.video = None
         self.get_logger().info(f"backend {p['backend']}, lockstep {p['lockstep']}, "
                                f"world {p['world_file'] or p['scenario_json']}")
 
@@ -117,13 +115,13 @@ class SimNode(Node):
             rclpy.spin_once(self, timeout_sec=min(0.05, max(deadline - time.monotonic(), 0.0)))
         return bool(self.inbox)
 
-    def take_command(self) -> bool:
-        """The newest received command becomes the held one; True if there was one."""
+    def take_command(self) -> tuple[float, float] | None:
+        """The newest received command (None: none arrived, DiffDrive holds the last)."""
         if not self.inbox:
-            return False
-        self.held = self.inbox[-1]
+            return None
+        command = self.inbox[-1]
         self.inbox.clear()
-        return True
+        return command
 
     def loop(self, stop: StopRequest) -> None:
         import rclpy
@@ -131,7 +129,7 @@ class SimNode(Node):
         wall0 = time.monotonic()
         self.wait_for_graph(stop)
         graph_s = time.monotonic() - wall0
-        pose = self.rover.pose()
+        pose = self.core.pose()
         self.trajectory.append([self.time_s, *pose])
         # Start-up handshake: discovery can complete on our side before the others see us, so
         # re-send the first pose (same instant, so motion_command acts on it once) until the
@@ -149,20 +147,20 @@ class SimNode(Node):
         event: Event | str = Event.NONE
         rt_period = self.period_s / self.p["real_time_factor"]
         while not stop:
-            got = self.take_command()
-            self.missing = 0 if got else self.missing + 1
-            self.commands.append([self.time_s, *self.held, float(got)])
+            command = self.take_command()
+            self.missing = 0 if command is not None else self.missing + 1
+            held = command if command is not None else self.core.held
+            self.commands.append([self.time_s, *held, float(command is not None)])
             if event != Event.NONE:
                 break
             if self.missing >= self.p["max_missing_commands"]:
                 event = "stalled"
                 self.get_logger().error(f"no command for {self.missing} cycles: ending the episode")
                 break
-            self.rover.apply(*self.held)
-            self.advance()
-            pose = self.rover.pose()
+            event = self.core.step(command)
+            self.time_s = self.core.time_s
+            pose = self.core.pose()
             self.trajectory.append([self.time_s, *pose])
-            event = self.judge.judge(pose[0], pose[1])
             self.publish_clock()
             out = self.faults.filter(pose)
             if out is not None:
@@ -178,63 +176,54 @@ class SimNode(Node):
             event = "interrupted"
         self.finish(event, time.monotonic() - episode_wall0, graph_s)
 
-    def advance(self) -> None:
-        if self.p["video_path"] and self.p["backend"] == "physics":
-            # Several frames per cycle: the video shows the motion, not a 1 Hz slideshow.
-            frames = max(1, int(self.p["video_fps"] * self.period_s))
-            for _ in range(frames):
-                self.rover.advance(self.period_s / frames)
-                self.record_frame()
-        else:
-            self.rover.advance(self.period_s)
-        self.time_s = round(self.time_s + self.period_s, 9)
-
-    def record_frame(self) -> None:
-        if self.video is None:
-            from marsnav.sim.render import VideoWriter
-
-            self.video = VideoWriter(self.p["video_path"], fps=self.p["video_fps"])
-        self.video.write(self.rover.render())
-
     def finish(self, event: Event | str, episode_wall_s: float, graph_s: float) -> None:
         label = event.label if isinstance(event, Event) else event
         sim_time = self.time_s
+        batch = self.core.result()
+        contacts = batch.extra.get("contact_events", [[]])[0]
         result: dict[str, Any] = {
             "event": label,
-            "cycles": self.judge.cycles,
+            "cycles": int(batch.steps[0]),
             "sim_time_s": sim_time,
             "wall_time_s": episode_wall_s,
             "speedup_vs_real_time": sim_time / episode_wall_s if episode_wall_s > 0 else None,
             "graph_startup_s": graph_s,
             "backend": self.p["backend"],
             "lockstep": self.p["lockstep"],
-            "contacts": [_contact_dict(c) for c in self.rover.contacts()],
-            "min_clearance_m": self.judge.min_clearance_m,
+            "contacts": [contact_dict(c) for c in contacts],
+            "min_clearance_m": float(batch.min_clearance_m[0]),
+            "min_segment_clearance_m": float(batch.min_segment_clearance_m[0]),
+            "path_length_m": float(batch.path_length_m[0]),
             "poses_dropped": self.faults.dropped,
             "missing_commands": int(sum(1 for c in self.commands if not c[3])),
             "scenario": self.scenario.to_dict(),
-            "final_pose": list(self.rover.pose()),
+            "final_pose": list(self.core.pose()),
             "trajectory": self.trajectory,
             "commands": self.commands,
             "received": self.received,
         }
-        if self.video is not None:
-            self.video.close()
-            result["video"] = self.p["video_path"]
-        self.rover.close()
+        if self.p["video_path"]:
+            result["video"] = self.render_video()
+        self.core.close()
         if self.p["result_path"]:
             path = Path(self.p["result_path"])
             path.parent.mkdir(parents=True, exist_ok=True)
             tmp = path.with_suffix(".tmp")
             tmp.write_text(json.dumps(result, indent=1))
             tmp.replace(path)  # atomic: a reader never sees half a result
-        self.get_logger().info(f"episode over: {label} after {self.judge.cycles} cycles "
+        self.get_logger().info(f"episode over: {label} after {batch.steps[0]} cycles "
                                f"({sim_time:.0f} s sim time in {episode_wall_s:.2f} s wall)")
 
+    def render_video(self) -> str | None:
+        """The MP4 of the recorded physics states, rendered after the episode (not in the loop)."""
+        sims = getattr(self.core.plant, "sims", None)
+        sim = sims[0] if sims else None
+        if sim is None or not getattr(sim, "states", None):
+            self.get_logger().warning("no video: only the MuJoCo physics backend records states")
+            return None
+        from marsnav.sim.episode import render_video
 
-def _contact_dict(contact: Any) -> dict[str, Any]:
-    fields = ("time_s", "boulder", "link", "position", "penetration_m")
-    return {f: getattr(contact, f) for f in fields if hasattr(contact, f)}
+        return str(render_video(sim, Path(self.p["video_path"]), float(self.p["video_fps"]), (640, 480)))
 
 
 def main(args: list[str] | None = None) -> None:

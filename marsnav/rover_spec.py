@@ -1,8 +1,9 @@
-"""The course's lecture rover ``rover_blue``, as data (DESIGN.md §5).
+"""The course's lecture rover ``rover_blue``, as data: its links, joints, masses and outline.
 
 One source for the SDF generator, the MuJoCo model's sanity checks, the deployment margin of
-the safety filter and the drawings. Poses are ``(x, y, z, roll, pitch, yaw)`` in metres and
-radians, relative to the frame named beside them.
+the safety filter and the drawings. How fast it may move (DiffDrive's limits) is a setting of
+the system configuration (:mod:`marsnav.system`), not a fact of the rover. Poses are
+``(x, y, z, roll, pitch, yaw)`` in metres and radians, relative to the frame named beside them.
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def footprint() -> Footprint:
     return Footprint(rectangles=(chassis, *wheels), circles=(caster,))
 
 
-# --- names, colours and plugins of the world file (DESIGN.md §5 and §6) -------------------------
+# --- names, colours and topics of the world file ----------------------------------------------------
 
 MODEL_NAME = "rover_blue"
 CHASSIS_LINK = "chassis"
@@ -81,22 +82,3 @@ CASTER_RGBA = (0.0, 1.0, 0.0, 1.0)
 CMD_VEL_TOPIC = "/rover_blue_cmd_vel"
 POSE_TOPIC = f"/model/{MODEL_NAME}/pose"
 """PosePublisher does not take a topic: it publishes on ``<scoped model name>/pose``."""
-ODOM_PUBLISH_FREQUENCY_HZ = 1.0
-POSE_UPDATE_FREQUENCY_HZ = 1.0
-
-MAX_LINEAR_SPEED_M_S = 0.5
-"""The assignment's actuation limit (§6.1), written into DiffDrive's velocity limiter."""
-MAX_ANGULAR_SPEED_RAD_S = math.radians(10.0)
-"""The assignment's actuation limit (§6.1): 10°/s ≈ 0.17453 rad/s."""
-MAX_LINEAR_ACCELERATION_M_S2 = 1.0
-"""DiffDrive's linear acceleration limit (m/s²): full speed in 0.5 s.
-
-Why this value: the wheels carry about 65 % of the 4.14 kg rover's weight under Mars gravity
-(the caster takes the rest), so with a tyre friction coefficient of 1 the wheels can push at
-most ``0.65·3.73 ≈ 2.4 m/s²`` before they slip. 1 m/s² leaves a factor 2.4 of grip, and the
-start-up ramp costs ``v²/(2a) = 0.125 m`` of travel once per drive phase, which the braking
-ramp (same limit) returns when the command drops again: an odometry-neutral ramp."""
-MAX_ANGULAR_ACCELERATION_RAD_S2 = math.radians(100.0)
-"""DiffDrive's angular acceleration limit (rad/s²): 10°/s reached in 0.1 s; the wheels then
-accelerate tangentially at ``1.745·0.6 ≈ 1.05 m/s²``, the same grip budget as the linear limit.
-The ramp-up loses ``ω²/(2α) = 0.5°`` and the ramp-down returns it."""

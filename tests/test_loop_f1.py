@@ -1,4 +1,5 @@
-"""F1 deployment kinematics: turning costs, event rules, determinism, and the shape of results."""
+"""F1 deployment kinematics (``rollout("F1", ...)``, the closed loop on the unicycle plant):
+turning costs, event rules, determinism, and the shape of results."""
 
 from __future__ import annotations
 
@@ -8,23 +9,32 @@ import numpy as np
 import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
+from support import DEFAULT, config, controller
 
-from marsnav.controllers import (
-    DEFAULT_F1_MAX_CYCLES,
-    HeadingController,
-    RandomDirectionPolicy,
-    StraightLinePolicy,
-    cycles_to_align,
-    rollout_f1,
-)
-from marsnav.env import DEFAULT_CONFIG, ScenarioBatch, sample_scenarios
-from marsnav.env.rollout import rollout_f0
+from marsnav.controllers import RandomDirectionPolicy, StraightLinePolicy
+from marsnav.controllers import cycles_to_align as cycles_to_align_with
+from marsnav.env import ConfigError, ScenarioBatch, sample_scenarios
+from marsnav.env.observation import ASSIGNMENT_OBSERVATION
 from marsnav.env.rules import Event, in_target
+from marsnav.interfaces import Command
+from marsnav.loop.plants import UnicyclePlant
+from marsnav.loop.stack import ControlStack
+from marsnav.system import rollout
 
 STEP_RAD = math.radians(10.0)
 TOL_RAD = math.radians(1.0)
 # Far from the straight line y = 12.5 from the start to the target.
 FAR_BOULDERS = [(3.0, 3.0), (12.0, 3.0), (21.0, 3.0), (3.0, 22.0), (12.0, 22.0), (21.0, 22.0)]
+NO_FILTER = config(**{"filter.mode": "none"})
+"""The assignment's execution rule (1°, 10°/s) without a safety filter."""
+SHORT = NO_FILTER.replace(**{"env.max_steps": 3})
+"""F1's time limit derives from ``env.max_steps``: 3 steps give ``3·(1 + 2) + 18 = 27`` cycles,
+enough for the longest first turn (18 cycles) and a drive."""
+
+
+def cycles_to_align(theta_rad):
+    """Turning cycles before the first drive under the assignment's limits (1°, 10°/s, 1 s)."""
+    return cycles_to_align_with(theta_rad, STEP_RAD, TOL_RAD, DEFAULT.env.dt_s)
 
 
 def line_scenarios(n: int) -> ScenarioBatch:
@@ -35,16 +45,38 @@ def line_scenarios(n: int) -> ScenarioBatch:
 
 def turns_before_first_drive(theta_rad: np.ndarray) -> np.ndarray:
     """Start facing ``−θ`` from the target direction, so the first heading error is ``θ``."""
-    result = rollout_f1(StraightLinePolicy(), line_scenarios(theta_rad.size), max_cycles=25,
-                        record_trajectories=True, initial_yaw_rad=-theta_rad)
+    result = rollout("F1", StraightLinePolicy(), line_scenarios(theta_rad.size), SHORT,
+                     record_trajectories=True, initial_yaw_rad=-theta_rad)
     counts = []
     for path, yaws in zip(result.trajectories, result.extra["yaw_trajectories"]):
         moved = np.flatnonzero(np.any(path[1:] != path[:-1], axis=1))
-        assert moved.size, "the rover must drive within 25 cycles"
+        assert moved.size, f"the rover must drive within {SHORT.derived.f1_max_cycles} cycles"
         first = int(moved[0])
         assert abs(math.remainder(yaws[first], 2 * math.pi)) < TOL_RAD, "drives only when aligned"
         counts.append(first)
     return np.array(counts)
+
+
+def test_the_unicycle_plant_turns_in_place_or_drives_along_its_heading():
+    """F1's plant: a turn keeps the position bit for bit, a drive keeps the heading, a command
+    is held until the next one (as DiffDrive holds it), and yaw stays in (−π, π]."""
+    plant = UnicyclePlant(2, DEFAULT.env.dt_s)
+    rows = np.arange(2)
+    plant.reset(rows, line_scenarios(2), np.array([0.0, 3.0]))
+    plant.apply(rows, Command(None, np.zeros(2), np.array([STEP_RAD, STEP_RAD])))
+    plant.advance(rows)
+    position, yaw = plant.pose(rows)
+    assert position.tolist() == [[5.0, 12.5], [5.0, 12.5]]
+    assert yaw[0] == STEP_RAD and yaw[1] == pytest.approx(3.0 + STEP_RAD - 2 * math.pi)
+    plant.apply(rows, Command(None, np.array([0.5, 0.25]), np.zeros(2)))
+    for _ in range(2):  # held
+        plant.advance(rows)
+    position, after = plant.pose(rows)
+    assert after.tolist() == yaw.tolist()
+    expected = np.array([5.0, 12.5]) + 2 * np.array([0.5, 0.25])[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], -1)
+    np.testing.assert_allclose(position, expected, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="twist"):
+        plant.apply(rows, Command(np.zeros((2, 2)), None, None))
 
 
 def distance_to_edge(theta_rad: np.ndarray) -> np.ndarray:
@@ -87,7 +119,7 @@ def test_every_angle_on_a_fine_grid_including_the_edges():
 
 def test_it_stops_inside_the_target_and_turning_cycles_never_collide():
     scenarios = sample_scenarios(np.random.default_rng(7), 300)
-    result = rollout_f1(StraightLinePolicy(), scenarios, record_trajectories=True)
+    result = rollout("F1", StraightLinePolicy(), scenarios, NO_FILTER, record_trajectories=True)
     counts = result.counts()
     assert counts["reached_target"] > 100 and counts["collision"] > 10, counts
     for i, path in enumerate(result.trajectories):
@@ -104,28 +136,32 @@ def test_it_stops_inside_the_target_and_turning_cycles_never_collide():
 
 
 class _Stay:
+    observation_names = ASSIGNMENT_OBSERVATION
+
     def act(self, obs):
         return np.zeros((np.shape(obs)[0], 2))
 
 
-def test_the_time_limit_is_max_cycles():
+def test_the_time_limit_is_the_derived_f1_max_cycles():
     scenarios = sample_scenarios(np.random.default_rng(1), 20)
-    result = rollout_f1(_Stay(), scenarios, max_cycles=37)
-    assert np.all(result.event == Event.TIMEOUT) and np.all(result.steps == 37)
+    short = NO_FILTER.replace(**{"env.max_steps": 7})
+    assert short.derived.f1_max_cycles == 7 * (1 + 2) + 18
+    result = rollout("F1", _Stay(), scenarios, short)
+    assert np.all(result.event == Event.TIMEOUT) and np.all(result.steps == 39)
     assert np.all(result.extra["turn_cycles"] == 0) and np.all(result.path_length_m == 0)
-    assert DEFAULT_F1_MAX_CYCLES > DEFAULT_CONFIG.max_steps
+    assert DEFAULT.derived.f1_max_cycles == 618 > DEFAULT.env.max_steps
 
 
 def test_same_scenarios_same_result_and_batch_equals_singles():
     scenarios = sample_scenarios(np.random.default_rng(3), 40)
-    a = rollout_f1(StraightLinePolicy(), scenarios)
-    b = rollout_f1(StraightLinePolicy(), sample_scenarios(np.random.default_rng(3), 40))
+    a = rollout("F1", StraightLinePolicy(), scenarios, NO_FILTER)
+    b = rollout("F1", StraightLinePolicy(), sample_scenarios(np.random.default_rng(3), 40), NO_FILTER)
     for name in ("event", "steps", "min_clearance_m", "min_segment_clearance_m", "path_length_m"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     for key in ("turn_cycles", "drive_cycles", "final_yaw_rad"):
         assert np.array_equal(a.extra[key], b.extra[key]), key
     for i in range(0, 40, 7):
-        single = rollout_f1(StraightLinePolicy(), ScenarioBatch.stack([scenarios[i]]))
+        single = rollout("F1", StraightLinePolicy(), ScenarioBatch.stack([scenarios[i]]), NO_FILTER)
         assert single.event[0] == a.event[i] and single.steps[0] == a.steps[i]
         assert single.min_clearance_m[0] == a.min_clearance_m[i]
         assert single.extra["final_yaw_rad"][0] == a.extra["final_yaw_rad"][i]
@@ -137,8 +173,8 @@ def test_turning_costs_time_but_the_route_is_f0s():
     yaw 0), plus at most one correction where that turn stopped early (``|θ| mod 10° < 1°``),
     leaving a residual heading error that grows past 1° as the rover nears the target."""
     scenarios = sample_scenarios(np.random.default_rng(11), 200)
-    f0 = rollout_f0(StraightLinePolicy(), scenarios)
-    f1 = rollout_f1(StraightLinePolicy(), scenarios)
+    f0 = rollout("F0", StraightLinePolicy(), scenarios, NO_FILTER)
+    f1 = rollout("F1", StraightLinePolicy(), scenarios, NO_FILTER)
     assert np.array_equal(f0.event, f1.event)
     assert np.array_equal(f1.extra["drive_cycles"], f0.steps)
     bearing = np.arctan2(*(scenarios.target - scenarios.rover)[:, ::-1].T)
@@ -152,26 +188,34 @@ def test_turning_costs_time_but_the_route_is_f0s():
 
 def test_bad_arguments_are_reported():
     scenarios = sample_scenarios(np.random.default_rng(0), 3)
+    env = NO_FILTER.env
+    half_period = ControlStack(speed_m_s=env.speed_m_s, target_half_size_m=env.target_half_size_m,
+                               safety_filter=None, controller=controller(**{"env.dt_s": 0.5}))
     with pytest.raises(ValueError, match="dt_s"):
-        rollout_f1(StraightLinePolicy(), scenarios, controller=HeadingController(dt_s=0.5))
+        rollout("F1", StraightLinePolicy(), scenarios, NO_FILTER, stack=half_period)
     with pytest.raises(ValueError, match="initial_yaw_rad"):
-        rollout_f1(StraightLinePolicy(), scenarios, initial_yaw_rad=math.nan)
+        rollout("F1", StraightLinePolicy(), scenarios, NO_FILTER, initial_yaw_rad=math.nan)
     with pytest.raises(ValueError, match="initial_yaw_rad"):
-        rollout_f1(StraightLinePolicy(), scenarios, initial_yaw_rad=np.zeros(2))
+        rollout("F1", StraightLinePolicy(), scenarios, NO_FILTER, initial_yaw_rad=np.zeros(2))
+    # The time limit derives from env.max_steps, which the configuration checks.
     for bad in (0, 2.5, True):
-        with pytest.raises(ValueError, match="max_cycles"):
-            rollout_f1(StraightLinePolicy(), scenarios, max_cycles=bad)
+        with pytest.raises(ConfigError, match="env.max_steps"):
+            NO_FILTER.replace(**{"env.max_steps": bad})
 
     class _NaN:
+        observation_names = ASSIGNMENT_OBSERVATION
+
         def act(self, obs):
             return np.full((np.shape(obs)[0], 2), np.nan)
 
     with pytest.raises(ValueError, match="policy output"):
-        rollout_f1(_NaN(), scenarios)
+        rollout("F1", _NaN(), scenarios, NO_FILTER)
 
 
 def test_random_policy_runs_and_respects_the_rules():
     scenarios = sample_scenarios(np.random.default_rng(5), 100)
-    result = rollout_f1(RandomDirectionPolicy(seed=0), scenarios, max_cycles=300)
+    limited = NO_FILTER.replace(**{"env.max_steps": 94})
+    assert limited.derived.f1_max_cycles == 300
+    result = rollout("F1", RandomDirectionPolicy(seed=0), scenarios, limited)
     assert len(result) == 100 and sum(result.counts().values()) == 100
     assert np.all(result.steps <= 300)

@@ -1,0 +1,88 @@
+"""The per-cycle decision of the deployed control law: policy output → wheel command.
+
+:meth:`ControlStack.decide` is the one function every fidelity's closed loop and the ROS
+``motion_command`` node call each cycle::
+
+    u  = unit_direction(policy output)          a zero vector means "stay"
+    w_nom = v·u
+    w* = safety_filter(position, boulders, w_nom)          (or w_nom without a filter)
+    (linear, angular) = controller(yaw, w*, certified speed along the heading)
+    zero command inside the target square                  (the assignment's §6 step 5)
+
+Without a controller (F0) the plant moves by ``w*`` itself. Build stacks with
+:func:`marsnav.system.build_stack` so that every number comes from the system configuration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from marsnav.controllers.heading import stop_in_target
+from marsnav.env import rules
+from marsnav.interfaces import Command, Controller, FloatArray, VelocityFilter
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One cycle's decision for ``n`` rovers (m/s, rad/s)."""
+
+    direction: FloatArray
+    """``(n, 2)`` the policy's output, normalised (zero means "stay")."""
+    nominal: FloatArray
+    """``(n, 2)`` ``w_nom = v·u``."""
+    command: Command
+    """What the plant executes: ``w*`` and, with a controller, the twist."""
+
+    @property
+    def velocity(self) -> FloatArray:
+        """``(n, 2)`` the filtered velocity ``w*`` (``nominal`` without a filter)."""
+        assert self.command.velocity_m_s is not None
+        return self.command.velocity_m_s
+
+    @property
+    def intervened(self) -> NDArray[np.bool_]:
+        """Where the filter changed the policy's velocity."""
+        return np.any(self.velocity != self.nominal, axis=-1)
+
+
+@dataclass(frozen=True)
+class ControlStack:
+    """Policy output → safe velocity → command, for a batch of rovers.
+
+    Args:
+        speed_m_s: the nominal speed ``v``.
+        target_half_size_m: half side of the target square (the rover stops inside it).
+        safety_filter: the filter, or None.
+        controller: the heading controller, or None for a holonomic plant (F0).
+    """
+
+    speed_m_s: float
+    target_half_size_m: float
+    safety_filter: VelocityFilter | None
+    controller: Controller | None
+
+    def decide(self, action: NDArray[np.floating], position: FloatArray, yaw: FloatArray,
+               boulders: FloatArray, target: FloatArray) -> Decision:
+        """Decide one cycle: ``action (n, 2)``, ``position (n, 2)``, ``yaw (n,)``,
+        ``boulders (n, k, 2)``, ``target (n, 2)``.
+
+        Raises:
+            ValueError: non-finite input (a NaN never reaches the wheels).
+        """
+        direction = rules.unit_direction(action, name="policy output")
+        nominal = self.speed_m_s * direction
+        velocity = nominal if self.safety_filter is None else np.asarray(
+            self.safety_filter.filter(position, boulders, nominal), dtype=np.float64)
+        if self.controller is None:
+            return Decision(direction, nominal, Command(velocity, None, None))
+        certified = None
+        if self.controller.certified:
+            heading = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)
+            certified = (np.full(len(yaw), self.speed_m_s) if self.safety_filter is None
+                         else self.safety_filter.certified_speed(position, boulders, heading))
+        linear, angular = self.controller.command_batch(yaw, velocity, certified)
+        linear, angular = stop_in_target(linear, angular, position, target, self.target_half_size_m)
+        return Decision(direction, nominal, Command(velocity, linear, angular))

@@ -1,0 +1,397 @@
+"""The SDF world in Gazebo Fortress's own physics layer: ign-physics5 with the dartsim plugin.
+
+>>> sim = load_dart_world("sdf/mars_world.sdf")   # doctest: +SKIP
+>>> sim.apply(0.5, 0.0); sim.advance(1.0)         # doctest: +SKIP
+>>> sim.pose()                                    # doctest: +SKIP
+(x_m, y_m, yaw_rad)
+
+:func:`load_dart_world_text` builds SDF text held in memory. The physics runs in
+``libmarsnav_dart.so`` (``native/dart_plant``), a small C++ library with a C ABI, loaded here
+through ctypes on first use: importing this module loads no native code of its own. The library
+reads the world with sdformat12, builds it with ``ConstructSdfWorld`` and steps it as Gazebo
+Fortress does: DiffDrive's wheel speeds (``gz::math::SpeedLimiter`` on the held command) go to
+the wheel joints through ``SetJointVelocityCommandFeature`` before every ``ForwardStep``; the
+pose is the rover's model frame (what PosePublisher publishes); rover–boulder contacts come from
+``GetContactsFromLastStepFeature``. The DiffDrive parameters are read here, by the same
+:meth:`DiffDriveParams.from_plugin` the MuJoCo back end uses, and passed to the library.
+
+The public interface is :class:`marsnav.sim.simulation.Simulation`'s (``apply``, ``advance``,
+``pose``, ``contacts``, ``contact_time_s``, ``trail``, ``time_s``, ``close``, ``scenario``),
+without ``render``. A handle is not thread-safe; separate handles run in parallel (the library
+releases the GIL while it steps).
+
+The library is ``$MARSNAV_DART_LIBRARY``, else ``native/dart_plant/build/libmarsnav_dart.so`` in
+this repository; the dartsim plugin is ``$MARSNAV_DART_PLUGIN``, else the file Gazebo Fortress
+loads (``<ign-physics engine dir>/libignition-physics-dartsim-plugin.so``). Without them,
+:class:`DartUnavailable` says what to install and build; there is no fallback to MuJoCo.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from marsnav.sdf.reader import Model, SdfError, World, parse_world, read_world
+from marsnav.sim.diff_drive import DiffDriveParams, SpeedLimits
+
+LIBRARY_ENV = "MARSNAV_DART_LIBRARY"
+PLUGIN_ENV = "MARSNAV_DART_PLUGIN"
+REPO_ROOT = Path(__file__).resolve().parents[2]
+BUILT_LIBRARY = REPO_ROOT / "native" / "dart_plant" / "build" / "libmarsnav_dart.so"
+DEBIAN_PACKAGES = ("libignition-physics-dev", "libignition-physics5-dartsim-plugin5", "libsdformat-dev")
+BUILD_COMMAND = ("cmake -S native/dart_plant -B native/dart_plant/build -DCMAKE_BUILD_TYPE=Release"
+                 " && cmake --build native/dart_plant/build -j")
+ABI_VERSION = 1
+"""Must equal ``MARSNAV_DART_ABI_VERSION`` in ``native/dart_plant/include/marsnav_dart.h``."""
+
+
+class DartUnavailable(RuntimeError):
+    """The DART back end cannot run here: library not built, or the dartsim plugin missing."""
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The start of one touch between a rover link and a boulder.
+
+    The same fields as :class:`marsnav.sim.simulation.Contact`, defined again so that this module
+    does not import MuJoCo.
+    """
+
+    time_s: float
+    boulder: str
+    """Boulder model name (``boulder_3``)."""
+    link: str
+    """Rover link that touched it (``chassis``, ``left_wheel``, ...)."""
+    position: tuple[float, float, float]
+    """Contact point in the world (m)."""
+    penetration_m: float
+
+
+# --- the C ABI (marsnav_dart.h) -------------------------------------------------------------------
+
+_OK, _EINVAL, _EWORLD, _EENGINE, _EPHYSICS = range(5)
+_ERRORS: dict[int, type[Exception]] = {_EINVAL: ValueError, _EWORLD: SdfError,
+                                      _EENGINE: DartUnavailable, _EPHYSICS: RuntimeError}
+
+
+class _Limits(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_double) for name in (
+        "min_velocity", "max_velocity", "min_acceleration", "max_acceleration", "min_jerk", "max_jerk")]
+
+    @classmethod
+    def of(cls, limits: SpeedLimits) -> _Limits:
+        return cls(*(getattr(limits, name) for name, _ in cls._fields_))
+
+
+class _Drive(ctypes.Structure):
+    _fields_ = [("wheel_separation_m", ctypes.c_double), ("wheel_radius_m", ctypes.c_double),
+                ("linear", _Limits), ("angular", _Limits)]
+
+
+class _Contact(ctypes.Structure):
+    _fields_ = [("time_s", ctypes.c_double), ("boulder", ctypes.c_char_p), ("link", ctypes.c_char_p),
+                ("position", ctypes.c_double * 3), ("depth_m", ctypes.c_double)]
+
+
+def _unavailable(reason: str) -> DartUnavailable:
+    return DartUnavailable(f"the DART physics back end is unavailable: {reason}; install the Debian "
+                           f"packages ({' '.join(DEBIAN_PACKAGES)}) and build it from the repository "
+                           f"root with `{BUILD_COMMAND}` (or point {LIBRARY_ENV} at the library)")
+
+
+def library_path() -> Path:
+    """Where the library is looked for: ``$MARSNAV_DART_LIBRARY``, else the repository's build."""
+    override = os.environ.get(LIBRARY_ENV)
+    return Path(override) if override else BUILT_LIBRARY
+
+
+_library: ctypes.CDLL | None = None
+
+
+def library() -> ctypes.CDLL:
+    """The loaded ``libmarsnav_dart.so`` (loaded and checked on the first call)."""
+    global _library
+    if _library is not None:
+        return _library
+    path = library_path()
+    where = f"{LIBRARY_ENV}={path}" if os.environ.get(LIBRARY_ENV) else str(path)
+    if not path.is_file():
+        raise _unavailable(f"{where} does not exist")
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as error:  # e.g. a runtime library of ign-physics or sdformat is missing
+        raise _unavailable(f"{where} cannot be loaded ({error})") from None
+    _declare(lib)
+    version = lib.marsnav_dart_abi_version()
+    if version != ABI_VERSION:
+        raise _unavailable(f"{where} has C ABI version {version}, this wrapper needs {ABI_VERSION} "
+                           "(rebuild it)")
+    _library = lib
+    return lib
+
+
+def _declare(lib: ctypes.CDLL) -> None:
+    handle, c_double, c_int, c_size_t, c_char_p = (ctypes.c_void_p, ctypes.c_double, ctypes.c_int,
+                                                   ctypes.c_size_t, ctypes.c_char_p)
+    doubles = ctypes.POINTER(c_double)
+    names = ctypes.POINTER(c_char_p)
+    signatures = {
+        "abi_version": (c_int, []),
+        "last_error": (c_char_p, []),
+        "last_status": (c_int, []),
+        "default_plugin": (c_char_p, []),
+        "create": (handle, [c_char_p, c_char_p, c_char_p]),
+        "create_text": (handle, [c_char_p, c_char_p, c_char_p, c_char_p]),
+        "destroy": (None, [handle]),
+        "set_drive": (c_int, [handle, names, c_size_t, names, c_size_t, ctypes.POINTER(_Drive)]),
+        "command": (c_int, [handle, c_double, c_double]),
+        "advance": (c_int, [handle, c_double]),
+        "pose": (c_int, [handle, doubles]),
+        "limited": (c_int, [handle, doubles]),
+        "time": (c_double, [handle]),
+        "step_size": (c_double, [handle]),
+        "contact_count": (c_size_t, [handle]),
+        "get_contact": (c_int, [handle, c_size_t, ctypes.POINTER(_Contact)]),
+        "contact_time": (c_double, [handle]),
+        "trail_count": (c_size_t, [handle]),
+        "trail": (c_size_t, [handle, c_size_t, doubles, c_size_t]),
+    }
+    for name, (restype, argtypes) in signatures.items():
+        function = getattr(lib, f"marsnav_dart_{name}")
+        function.restype, function.argtypes = restype, argtypes
+
+
+def _raise_last(lib: ctypes.CDLL, status: int | None = None) -> None:
+    status = lib.marsnav_dart_last_status() if status is None else status
+    message = (lib.marsnav_dart_last_error() or b"unknown error").decode("utf-8", "replace")
+    raise _ERRORS.get(status, RuntimeError)(message)
+
+
+def _names(values: tuple[str, ...]) -> ctypes.Array:
+    return (ctypes.c_char_p * len(values))(*(v.encode() for v in values))
+
+
+# --- the native world ------------------------------------------------------------------------------
+
+class DartPlant:
+    """One native world: a thin, checked wrapper of the C ABI (no SDF reading of its own).
+
+    Args:
+        path: the SDF world file (sdformat12 reads it; its errors come back as :class:`SdfError`);
+            with ``text``, only the name of the world in error messages.
+        rover: the model whose pose is reported and whose collisions count for contacts.
+        plugin: the dartsim plugin file; ``None``: ``$MARSNAV_DART_PLUGIN``, else Gazebo's default.
+        text: SDF text to build instead of reading ``path``.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], rover: str, plugin: str | None = None,
+                 text: str | None = None) -> None:
+        self._lib = lib = library()
+        plugin_b = None if plugin is None else os.fsencode(plugin)
+        if text is None:
+            handle = lib.marsnav_dart_create(os.fsencode(path), rover.encode(), plugin_b)
+        else:
+            handle = lib.marsnav_dart_create_text(text.encode(), os.fsencode(path), rover.encode(), plugin_b)
+        if not handle:
+            _raise_last(lib)
+        self._handle: int | None = handle
+        self.step_s: float = lib.marsnav_dart_step_size(handle)
+
+    def _h(self) -> int:
+        if self._handle is None:
+            raise RuntimeError("this DART world is closed")
+        return self._handle
+
+    def _check(self, status: int) -> None:
+        if status != _OK:
+            _raise_last(self._lib, status)
+
+    def set_drive(self, params: DiffDriveParams) -> None:
+        drive = _Drive(params.wheel_separation_m, params.wheel_radius_m,
+                       _Limits.of(params.linear), _Limits.of(params.angular))
+        left, right = _names(params.left_joints), _names(params.right_joints)
+        self._check(self._lib.marsnav_dart_set_drive(self._h(), left, len(params.left_joints), right,
+                                                     len(params.right_joints), ctypes.byref(drive)))
+
+    def command(self, linear_m_s: float, angular_rad_s: float) -> None:
+        self._check(self._lib.marsnav_dart_command(self._h(), float(linear_m_s), float(angular_rad_s)))
+
+    def advance(self, seconds: float) -> None:
+        self._check(self._lib.marsnav_dart_advance(self._h(), float(seconds)))
+
+    def pose(self) -> tuple[float, float, float]:
+        out = (ctypes.c_double * 3)()
+        self._check(self._lib.marsnav_dart_pose(self._h(), out))
+        return float(out[0]), float(out[1]), float(out[2])
+
+    def limited(self) -> tuple[float, float]:
+        out = (ctypes.c_double * 2)()
+        self._check(self._lib.marsnav_dart_limited(self._h(), out))
+        return float(out[0]), float(out[1])
+
+    def time_s(self) -> float:
+        return float(self._lib.marsnav_dart_time(self._h()))
+
+    def contact_time_s(self) -> float:
+        return float(self._lib.marsnav_dart_contact_time(self._h()))
+
+    def contacts_from(self, start: int) -> list[Contact]:
+        """The contacts recorded since the first ``start``."""
+        lib, handle = self._lib, self._h()
+        out, item = [], _Contact()
+        for i in range(start, lib.marsnav_dart_contact_count(handle)):
+            self._check(lib.marsnav_dart_get_contact(handle, i, ctypes.byref(item)))
+            out.append(Contact(item.time_s, item.boulder.decode(), item.link.decode(),
+                               tuple(float(v) for v in item.position), float(item.depth_m)))
+        return out
+
+    def trail_from(self, start: int) -> list[tuple[float, float]]:
+        """The trail points recorded since the first ``start``."""
+        lib, handle = self._lib, self._h()
+        count = lib.marsnav_dart_trail_count(handle) - start
+        if count <= 0:
+            return []
+        buffer = (ctypes.c_double * (2 * count))()
+        got = lib.marsnav_dart_trail(handle, start, buffer, count)
+        return [(buffer[2 * i], buffer[2 * i + 1]) for i in range(got)]
+
+    def close(self) -> None:
+        if self._handle is not None:
+            self._lib.marsnav_dart_destroy(self._handle)
+            self._handle = None
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: ctypes may already be gone
+            pass
+
+
+# --- the Simulation interface ----------------------------------------------------------------------
+
+def _driven_model(world: World) -> Model:
+    driven = [m for m in world.models.values() if m.plugin("DiffDrive") is not None]
+    if len(driven) != 1:
+        raise SdfError(f"{world.source}: expected exactly one model with a DiffDrive plugin, found "
+                       f"{len(driven)} ({', '.join(m.name for m in driven) or 'none'})")
+    return driven[0]
+
+
+class DartSimulation:
+    """A world file running in ign-physics5 + dartsim; see :func:`load_dart_world`.
+
+    Args:
+        world: the world as the SDF reader parsed it (for the DiffDrive plugin and the scenario).
+        plugin: the dartsim plugin file (``None``: ``$MARSNAV_DART_PLUGIN``, else Gazebo's).
+        text: the SDF text ``world`` was parsed from; ``None``: the library reads the file
+            ``world.source`` itself (with sdformat12, as Gazebo does).
+    """
+
+    def __init__(self, world: World, plugin: str | None = None, text: str | None = None) -> None:
+        self.world = world
+        self.rover = _driven_model(world)
+        self.drive_params = DiffDriveParams.from_plugin(self.rover.plugin("DiffDrive"))
+        self._plant = DartPlant(world.source, self.rover.name, plugin, text)
+        try:
+            self._plant.set_drive(self.drive_params)
+        except BaseException:
+            self._plant.close()
+            raise
+        self.timestep_s = self._plant.step_s
+        self._contacts: list[Contact] = []
+        self._trail: list[tuple[float, float]] = []
+        self._final: tuple[float, float, float, float, float] | None = None  # pose, time, contact time
+
+    def _sync(self) -> None:
+        if self._final is None:
+            self._contacts += self._plant.contacts_from(len(self._contacts))
+            self._trail += self._plant.trail_from(len(self._trail))
+
+    @property
+    def time_s(self) -> float:
+        """Sim time (s)."""
+        return self._final[3] if self._final else self._plant.time_s()
+
+    def apply(self, linear_m_s: float, angular_rad_s: float) -> None:
+        """Publish a Twist to DiffDrive (``linear.x`` m/s, ``angular.z`` rad/s); held until the next.
+
+        A non-finite command raises ``ValueError`` and leaves the previous command in force.
+        """
+        self._plant.command(linear_m_s, angular_rad_s)
+
+    def advance(self, seconds: float) -> None:
+        """Run the physics for ``seconds`` (a whole number of timesteps, else ``ValueError``)."""
+        self._plant.advance(seconds)
+
+    def pose(self) -> tuple[float, float, float]:
+        """``(x_m, y_m, yaw_rad)`` of the model origin (the wheel-axle midpoint on the ground)."""
+        return self._final[:3] if self._final else self._plant.pose()
+
+    @property
+    def limited(self) -> tuple[float, float]:
+        """The twist the wheels execute after DiffDrive's limiters: ``(m/s, rad/s)``."""
+        return self._plant.limited()
+
+    def contacts(self) -> tuple[Contact, ...]:
+        """Every rover–boulder touch that started so far (one entry per link–boulder onset)."""
+        self._sync()
+        return tuple(self._contacts)
+
+    @property
+    def contact_time_s(self) -> float:
+        """Total time any rover part touched any boulder (s)."""
+        return self._final[4] if self._final else self._plant.contact_time_s()
+
+    @property
+    def trail(self) -> list[tuple[float, float]]:
+        """The reference point every 0.1 s of sim time (the first at t = 0), for the video."""
+        self._sync()
+        return self._trail
+
+    def scenario(self):  # noqa: ANN201 - marsnav.env.Scenario
+        """The scenario this world describes (rover start, target, boulders)."""
+        from marsnav.sdf.world import scenario_from_world
+
+        return scenario_from_world(self.world)
+
+    def render(self, *args: object, **kwargs: object) -> None:
+        raise NotImplementedError("the DART back end does not render; render the trail with the "
+                                  "MuJoCo back end (marsnav.sim.load_world)")
+
+    def close(self) -> None:
+        """Free the native world; the pose, time, trail and contacts stay readable."""
+        if self._final is None:
+            self._sync()
+            self._final = (*self._plant.pose(), self._plant.time_s(), self._plant.contact_time_s())
+            self._plant.close()
+
+    def __enter__(self) -> DartSimulation:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def load_dart_world(path: str | os.PathLike[str], plugin: str | None = None) -> DartSimulation:
+    """Read an SDF world file and build its simulation in ign-physics5 + dartsim."""
+    return DartSimulation(read_world(Path(path)), plugin)
+
+
+def load_dart_world_text(text: str, source: str = "<world>", plugin: str | None = None) -> DartSimulation:
+    """Build the simulation of SDF text held in memory (``source`` names it in errors)."""
+    return DartSimulation(parse_world(text, source), plugin, text)
+
+
+def dart_available() -> bool:
+    """Whether :func:`load_dart_world` can run here (the library loads; the plugin is not tried)."""
+    try:
+        library()
+    except DartUnavailable:
+        return False
+    return True
+
+
+__all__ = ["BUILT_LIBRARY", "Contact", "DartPlant", "DartSimulation", "DartUnavailable",
+           "dart_available", "library", "library_path", "load_dart_world", "load_dart_world_text"]

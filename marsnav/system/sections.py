@@ -1,0 +1,121 @@
+"""The rover's and the filter's sections of the system configuration (see :mod:`marsnav.system.config`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from marsnav.env.config import ConfigError
+from marsnav.rover_spec import footprint
+from marsnav.safety.cbf_filter import SOLVERS
+
+EXECUTION_MODES = ("assignment", "certified")
+FILTER_MODES = ("none", "assignment", "deployment")
+
+
+def _positive(section: str, name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"{section}.{name}", f"must be a finite number > 0, got {value!r}")
+
+
+def _non_negative(section: str, name: str, value: float) -> None:
+    if not (math.isfinite(value) and value >= 0):
+        raise ConfigError(f"{section}.{name}", f"must be a finite number >= 0, got {value!r}")
+
+
+def _choice(section: str, name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ConfigError(f"{section}.{name}", f"must be one of {', '.join(choices)}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class RoverConfig:
+    """How the deployed rover executes a safe velocity ``w*`` (fidelities F1–F3).
+
+    The control period is the env's ``dt_s`` and the top speed the env's ``speed_m_s``: the
+    deployed rover runs the assignment's 1 Hz cycle at the assignment's speed.
+    """
+
+    execution: str = "assignment"
+    """``assignment``: the assignment's rule (§6): turn in place until the heading is within
+    ``align_tolerance_deg`` of ``w*``, then drive straight at ``‖w*‖``. ``certified``: whenever
+    the heading is within ``align_tolerance_deg`` of ``w*``, drive along the heading at the
+    largest speed every CBF row certifies for that motion; otherwise turn in place."""
+    max_turn_rate_deg_s: float = 10.0
+    """Largest commanded angular velocity (the assignment's 10°/s), also DiffDrive's limit."""
+    align_tolerance_deg: float = 1.0
+    """The rover drives only when ``|heading error| <`` this (the assignment's 1°)."""
+    min_speed_fraction: float = 0.5
+    """``certified`` only: drive only if the certified speed along the heading is at least this
+    fraction of ``‖w*‖``; below it, turning towards ``w*`` is the faster way to make progress."""
+    max_linear_acceleration_m_s2: float = 1.0
+    """DiffDrive's linear acceleration limit: full speed in 0.5 s. The wheels carry about 65 % of
+    the 4.14 kg rover's weight under Mars gravity, so with a tyre friction coefficient of 1 they
+    push at most ``0.65·3.73 ≈ 2.4 m/s²`` before slipping; 1 m/s² leaves a factor 2.4 of grip.
+    The start-up ramp costs ``v²/(2a)`` of travel, which the braking ramp returns."""
+    max_angular_acceleration_deg_s2: float = 100.0
+    """DiffDrive's angular acceleration limit: 10°/s is reached in 0.1 s, the wheels then
+    accelerate tangentially at about 1 m/s², the same grip budget as the linear limit."""
+
+    def __post_init__(self) -> None:
+        _choice("rover", "execution", self.execution, EXECUTION_MODES)
+        for name in ("max_turn_rate_deg_s", "align_tolerance_deg", "max_linear_acceleration_m_s2",
+                     "max_angular_acceleration_deg_s2"):
+            _positive("rover", name, getattr(self, name))
+        if self.align_tolerance_deg >= 90.0:
+            raise ConfigError("rover.align_tolerance_deg", f"must be below 90 (degrees), got "
+                              f"{self.align_tolerance_deg!r}; driving more than 90° off the "
+                              "commanded direction moves away from it")
+        if not 0.0 <= self.min_speed_fraction <= 1.0:
+            raise ConfigError("rover.min_speed_fraction",
+                              f"must lie in [0, 1], got {self.min_speed_fraction!r}")
+
+    @property
+    def max_turn_rate_rad_s(self) -> float:
+        return math.radians(self.max_turn_rate_deg_s)
+
+    @property
+    def align_tolerance_rad(self) -> float:
+        return math.radians(self.align_tolerance_deg)
+
+    @property
+    def max_angular_acceleration_rad_s2(self) -> float:
+        return math.radians(self.max_angular_acceleration_deg_s2)
+
+
+def _footprint_circumradius_m() -> float:
+    return footprint().circumradius_m
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """The CBF safety filter and the error budget of what it guards."""
+
+    mode: str = "deployment"
+    """``none``: no filter. ``assignment``: guard the env's rule exactly (boulder radius +
+    clearance around the reference point, no wall margin). ``deployment``: guard the physical
+    rover: boulder radius + footprint circumradius + the margin for execution and pose errors."""
+    gamma: float = 0.5
+    """CBF rate ``γ`` in ``(0, 1]`` of ``h(x') ≥ (1 − γ)·h(x)``. Why 0.5 and not the least
+    conservative 1: with 1 the wall row lets the rover land exactly on the wall, where one
+    rounding of ``x + wΔt`` reads as out of bounds; 0.5 removes at most half the remaining
+    barrier per step, so the filter starts braking about 1.2 m before a 2 m guarded circle and
+    the rover slides round a boulder instead of meeting it head on, while the gaps between
+    guarded disks stay passable. Smaller values brake far from obstacles for no safety gain."""
+    pose_error_m: float = 0.05
+    """``δ``: how far the pose the filter acts on may be from the true one (wheel slip while
+    turning in place, contact jitter): a tenth of a 0.5 m step."""
+    footprint_m: float = field(default_factory=_footprint_circumradius_m)
+    """Largest distance from the reference point to any part of the rover (default: the lecture
+    rover's chassis nose corners, :func:`marsnav.rover_spec.footprint`)."""
+    solver: str = "exact"
+    """QP back end: ``exact`` (batched active-set enumeration), ``osqp`` or ``cvxpy``."""
+
+    def __post_init__(self) -> None:
+        _choice("filter", "mode", self.mode, FILTER_MODES)
+        _choice("filter", "solver", self.solver, SOLVERS)
+        if not (math.isfinite(self.gamma) and 0.0 < self.gamma <= 1.0):
+            raise ConfigError("filter.gamma", f"must lie in (0, 1] (the discrete CBF condition "
+                              f"h' >= (1 - gamma) h), got {self.gamma!r}")
+        _non_negative("filter", "pose_error_m", self.pose_error_m)
+        _non_negative("filter", "footprint_m", self.footprint_m)

@@ -1,0 +1,110 @@
+/*
+ * marsnav_dart: one SDF world in Gazebo Fortress's physics layer (ign-physics5 + dartsim),
+ * with Gazebo's DiffDrive and PosePublisher emulated, behind a C ABI for ctypes.
+ *
+ * Every function that can fail returns a status (or NULL); the one-line message of the last
+ * failure in the calling thread is marsnav_dart_last_error(). Nothing throws across the ABI.
+ */
+#ifndef MARSNAV_DART_H
+#define MARSNAV_DART_H
+
+#include <stddef.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#if defined(__GNUC__)
+#define MARSNAV_DART_API __attribute__((visibility("default")))
+#else
+#define MARSNAV_DART_API
+#endif
+
+/* Bumped whenever a signature or struct below changes; the Python wrapper checks it. */
+#define MARSNAV_DART_ABI_VERSION 1
+
+enum marsnav_dart_status {
+  MARSNAV_DART_OK = 0,
+  MARSNAV_DART_EINVAL = 1,   /* a bad argument: non-finite command, bad duration, NULL */
+  MARSNAV_DART_EWORLD = 2,   /* the world file, or a model/link/joint it should contain */
+  MARSNAV_DART_EENGINE = 3,  /* the dartsim plugin: missing, unloadable, lacking a feature */
+  MARSNAV_DART_EPHYSICS = 4  /* the simulation itself failed (non-finite state, exception) */
+};
+
+typedef struct marsnav_dart marsnav_dart; /* opaque */
+
+/* One gz::math::SpeedLimiter's bounds; -INFINITY / +INFINITY mean "no limit". */
+typedef struct {
+  double min_velocity, max_velocity;
+  double min_acceleration, max_acceleration;
+  double min_jerk, max_jerk;
+} marsnav_dart_limits;
+
+/* The DiffDrive plugin's numbers (metres, seconds, radians). */
+typedef struct {
+  double wheel_separation_m;
+  double wheel_radius_m;
+  marsnav_dart_limits linear;  /* m/s, m/s^2, m/s^3 */
+  marsnav_dart_limits angular; /* rad/s, rad/s^2, rad/s^3 */
+} marsnav_dart_drive;
+
+/* The start of one touch between a rover link and a boulder model. */
+typedef struct {
+  double time_s;
+  const char *boulder; /* boulder model name; owned by the handle, valid until destroy */
+  const char *link;    /* rover link name; owned by the handle */
+  double position[3];  /* contact point, world frame (m) */
+  double depth_m;      /* penetration depth (m, >= 0) */
+} marsnav_dart_contact;
+
+MARSNAV_DART_API int marsnav_dart_abi_version(void);
+MARSNAV_DART_API const char *marsnav_dart_last_error(void);
+MARSNAV_DART_API int marsnav_dart_last_status(void);
+/* The plugin file used when neither the argument nor MARSNAV_DART_PLUGIN names one. */
+MARSNAV_DART_API const char *marsnav_dart_default_plugin(void);
+
+/* Load world_path with sdformat12 and build it in dartsim. rover_model is the model whose
+ * model-frame pose is reported and whose collisions count for boulder contacts. plugin_path
+ * NULL or "" means: $MARSNAV_DART_PLUGIN, else marsnav_dart_default_plugin(). NULL on error. */
+MARSNAV_DART_API marsnav_dart *marsnav_dart_create(const char *world_path, const char *rover_model,
+                                                   const char *plugin_path);
+/* The same from SDF text held in memory; source_name names it in error messages. */
+MARSNAV_DART_API marsnav_dart *marsnav_dart_create_text(const char *sdf_text,
+                                                        const char *source_name,
+                                                        const char *rover_model,
+                                                        const char *plugin_path);
+MARSNAV_DART_API void marsnav_dart_destroy(marsnav_dart *sim);
+
+/* Attach DiffDrive to the rover's wheel joints; until then the wheels are passive. */
+MARSNAV_DART_API int marsnav_dart_set_drive(marsnav_dart *sim, const char *const *left_joints,
+                                            size_t n_left, const char *const *right_joints,
+                                            size_t n_right, const marsnav_dart_drive *drive);
+/* A cmd_vel Twist (linear.x, angular.z), held until the next; non-finite is EINVAL. */
+MARSNAV_DART_API int marsnav_dart_command(marsnav_dart *sim, double linear_m_s, double angular_rad_s);
+/* Run `seconds` of sim time: a non-negative whole number of physics steps. */
+MARSNAV_DART_API int marsnav_dart_advance(marsnav_dart *sim, double seconds);
+
+/* Model-frame pose (x m, y m, yaw rad), as PosePublisher reports it. */
+MARSNAV_DART_API int marsnav_dart_pose(const marsnav_dart *sim, double out_x_y_yaw[3]);
+/* The twist the wheels execute after the limiters (m/s, rad/s). */
+MARSNAV_DART_API int marsnav_dart_limited(const marsnav_dart *sim, double out_linear_angular[2]);
+MARSNAV_DART_API double marsnav_dart_time(const marsnav_dart *sim);      /* sim time, s */
+MARSNAV_DART_API double marsnav_dart_step_size(const marsnav_dart *sim); /* physics step, s */
+
+MARSNAV_DART_API size_t marsnav_dart_contact_count(const marsnav_dart *sim);
+MARSNAV_DART_API int marsnav_dart_get_contact(const marsnav_dart *sim, size_t index,
+                                          marsnav_dart_contact *out);
+/* Total sim time during which any rover collision touched any boulder (s). */
+MARSNAV_DART_API double marsnav_dart_contact_time(const marsnav_dart *sim);
+
+/* The reference point at 10 Hz (the first at t = 0): copies points [start, start + max) into
+ * xy (x0, y0, x1, y1, ...) and returns how many it copied. */
+MARSNAV_DART_API size_t marsnav_dart_trail_count(const marsnav_dart *sim);
+MARSNAV_DART_API size_t marsnav_dart_trail(const marsnav_dart *sim, size_t start, double *xy,
+                                           size_t max_points);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* MARSNAV_DART_H */

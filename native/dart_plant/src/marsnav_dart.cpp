@@ -1,0 +1,730 @@
+// marsnav_dart: an SDF world run by ign-physics5's dartsim plugin, stepped the way Gazebo
+// Fortress steps it for this project's rover (gz-sim ign-gazebo6: systems/physics/Physics.cc,
+// systems/diff_drive/DiffDrive.cc, systems/pose_publisher), behind the C ABI of marsnav_dart.h.
+//
+// One physics step, in Gazebo's system order:
+//   PreUpdate   DiffDrive writes the wheel speeds it computed last PostUpdate as joint
+//               velocity commands (SetJointVelocityCommandFeature: a DART servo per wheel);
+//   Update      Physics steps the world by <max_step_size> (ForwardStep);
+//   PostUpdate  DiffDrive passes the held cmd_vel through gz::math::SpeedLimiter (linear and
+//               angular) into new wheel speeds; rover-boulder contacts of the step are read
+//               (GetContactsFromLastStepFeature); the 10 Hz trail point is recorded.
+
+#include "marsnav_dart.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include <cxxabi.h>
+#include <dlfcn.h>
+
+#include <Eigen/Geometry>
+
+#include <ignition/math/Pose3.hh>
+#include <ignition/math/SpeedLimiter.hh>
+#include <ignition/math/eigen3/Conversions.hh>
+#include <ignition/physics/FindFeatures.hh>
+#include <ignition/physics/ForwardStep.hh>
+#include <ignition/physics/FrameSemantics.hh>
+#include <ignition/physics/GetContacts.hh>
+#include <ignition/physics/GetEntities.hh>
+#include <ignition/physics/Joint.hh>
+#include <ignition/physics/RequestEngine.hh>
+#include <ignition/physics/config.hh>
+#include <ignition/physics/sdf/ConstructWorld.hh>
+#include <ignition/plugin/Loader.hh>
+#include <ignition/plugin/PluginPtr.hh>
+
+#include <sdf/Console.hh>
+#include <sdf/Joint.hh>
+#include <sdf/Link.hh>
+#include <sdf/Model.hh>
+#include <sdf/Physics.hh>
+#include <sdf/Root.hh>
+#include <sdf/World.hh>
+
+namespace {
+
+namespace gp = ignition::physics;
+
+// Exactly what this file uses; RequestEngine names the ones a plugin lacks.
+using Features = gp::FeatureList<
+    gp::sdf::ConstructSdfWorld,
+    gp::GetModelFromWorld,
+    gp::GetLinkFromModel,
+    gp::GetJointFromModel,
+    gp::GetShapeFromLink,
+    gp::GetBasicJointProperties,
+    gp::LinkFrameSemantics,
+    gp::SetJointVelocityCommandFeature,
+    gp::ForwardStep,
+    gp::GetContactsFromLastStepFeature>;
+using Policy = gp::FeaturePolicy3d;
+using EnginePtr = gp::EnginePtr<Policy, Features>;
+using WorldPtr = gp::WorldPtr<Policy, Features>;
+using ModelPtr = gp::ModelPtr<Policy, Features>;
+using LinkPtr = gp::LinkPtr<Policy, Features>;
+using JointPtr = gp::JointPtr<Policy, Features>;
+using ContactPoint = gp::World<Policy, Features>::ContactPoint;
+using ExtraContactData = gp::GetContactsFromLastStepFeature::ExtraContactDataT<Policy>;
+
+constexpr double kTrailPeriodS = 0.1;  // the video's trail, as Simulation.TRAIL_PERIOD_S
+constexpr double kContactGapS = 0.5;   // as Simulation.CONTACT_GAP_S: a pushing rover makes and
+                                       // breaks contact points every few steps
+constexpr const char *kBoulderPrefix = "boulder_";
+constexpr const char *kPluginEnv = "MARSNAV_DART_PLUGIN";
+
+// A failure with its status; caught at the ABI boundary and turned into the thread's error.
+struct Failure : std::runtime_error {
+  int status;
+  Failure(int s, const std::string &message) : std::runtime_error(message), status(s) {}
+};
+
+thread_local std::string g_error;
+thread_local int g_status = MARSNAV_DART_OK;
+
+int record(int status, const std::string &message) {
+  g_status = status;
+  g_error = message;
+  return status;
+}
+
+// Runs body, converting every exception into a status so that nothing unwinds into C/Python.
+template <typename Body>
+int guarded(Body &&body) {
+  try {
+    body();
+    return MARSNAV_DART_OK;  // the last failure's message stays readable
+  } catch (const Failure &failure) {
+    return record(failure.status, failure.what());
+  } catch (const std::exception &error) {
+    return record(MARSNAV_DART_EPHYSICS, std::string("internal error: ") + error.what());
+  } catch (...) {
+    return record(MARSNAV_DART_EPHYSICS, "internal error: unknown exception");
+  }
+}
+
+// The ABI promises one line of reasonable length; sdformat can quote a whole world in one error.
+std::string oneLine(std::string text, std::size_t limit = 300) {
+  std::replace(text.begin(), text.end(), '\n', ' ');
+  while (!text.empty() && text.back() == ' ') text.pop_back();
+  if (text.size() > limit) text = text.substr(0, limit) + "...";
+  return text;
+}
+
+// sdformat prints the detail of an XML error (tinyxml2's code and line) on its console, not in
+// the Errors it returns; capture its console while it loads, to put the detail in the message.
+class SdfConsoleCapture {
+ public:
+  SdfConsoleCapture() : lock_(mutex()), stream_(sdf::Console::Instance()->GetMsgStream()) {
+    previous_ = stream_.GetStream();
+    stream_.SetStream(&buffer_);
+  }
+  ~SdfConsoleCapture() { stream_.SetStream(previous_); }
+
+  // Warnings of a load that succeeded go where sdformat would have printed them.
+  void replay() {
+    if (previous_ && !buffer_.str().empty()) *previous_ << buffer_.str() << std::flush;
+  }
+
+  // The first message, without the colour codes and the "Error [parser.cc:719]" prefix.
+  std::string firstMessage() const {
+    std::string text = buffer_.str(), plain;
+    for (std::size_t i = 0; i < text.size(); ++i) {
+      if (text[i] == '\033') {
+        while (i < text.size() && text[i] != 'm') ++i;
+      } else {
+        plain += text[i];
+      }
+    }
+    plain = plain.substr(0, plain.find('\n'));
+    const std::size_t bracket = plain.find("] ");
+    if (bracket != std::string::npos && plain.find('[') < bracket) plain = plain.substr(bracket + 2);
+    return oneLine(plain);
+  }
+
+ private:
+  static std::mutex &mutex() {
+    static std::mutex m;  // the console is process-wide
+    return m;
+  }
+  std::lock_guard<std::mutex> lock_;
+  sdf::Console::ConsoleStream &stream_;
+  std::ostream *previous_ = nullptr;
+  std::ostringstream buffer_;
+};
+
+std::string describe(const std::string &path, const sdf::Errors &errors,
+                     const std::string &detail = "") {
+  std::ostringstream out;
+  const sdf::Error &first = errors.front();
+  std::string message = first.Message();
+  // "Unable to read SDF string: <the whole text>" says nothing the caller does not know.
+  if (message.rfind("Unable to read", 0) == 0) message = message.substr(0, message.find(':'));
+  out << path;
+  if (first.LineNumber()) out << ":" << *first.LineNumber();
+  out << ": sdformat" << SDF_MAJOR_VERSION << ": " << oneLine(message);
+  if (!detail.empty()) out << " (" << detail << ")";
+  if (errors.size() > 1) out << " (and " << errors.size() - 1 << " more)";
+  return out.str();
+}
+
+std::string demangled(const std::string &name) {
+  int status = 0;
+  char *plain = abi::__cxa_demangle(name.c_str(), nullptr, nullptr, &status);
+  std::string out = status == 0 && plain ? plain : name;
+  std::free(plain);
+  return out;
+}
+
+std::string defaultPlugin() {
+  // The file Gazebo Fortress's Physics system loads when the world names no <engine>, from
+  // the directory ign-physics was built to install engines in (its config.hh).
+  return std::string(IGNITION_PHYSICS_ENGINE_INSTALL_DIR) + "/libignition-physics-dartsim-plugin.so";
+}
+
+std::string pluginPath(const char *argument) {
+  if (argument && *argument) return argument;
+  if (const char *env = std::getenv(kPluginEnv); env && *env) return env;
+  return defaultPlugin();
+}
+
+std::string joined(const std::vector<std::string> &names) {
+  std::string out;
+  for (const auto &name : names) out += (out.empty() ? "" : ", ") + name;
+  return out.empty() ? "none" : out;
+}
+
+void checkLimits(const char *kind, const marsnav_dart_limits &l) {
+  const double pairs[3][2] = {{l.min_velocity, l.max_velocity},
+                              {l.min_acceleration, l.max_acceleration},
+                              {l.min_jerk, l.max_jerk}};
+  const char *names[3] = {"velocity", "acceleration", "jerk"};
+  for (int i = 0; i < 3; ++i) {
+    if (std::isnan(pairs[i][0]) || std::isnan(pairs[i][1]) || pairs[i][0] > pairs[i][1]) {
+      std::ostringstream out;
+      out << "DiffDrive " << kind << " " << names[i] << " limits [" << pairs[i][0] << ", "
+          << pairs[i][1] << "] are not an interval (min <= max, no NaN)";
+      throw Failure(MARSNAV_DART_EINVAL, out.str());
+    }
+  }
+}
+
+void configure(ignition::math::SpeedLimiter &limiter, const marsnav_dart_limits &l) {
+  limiter.SetMinVelocity(l.min_velocity);
+  limiter.SetMaxVelocity(l.max_velocity);
+  limiter.SetMinAcceleration(l.min_acceleration);
+  limiter.SetMaxAcceleration(l.max_acceleration);
+  limiter.SetMinJerk(l.min_jerk);
+  limiter.SetMaxJerk(l.max_jerk);
+}
+
+// Previous limited commands, as DiffDrivePrivate::last0Cmd / last1Cmd.
+struct Twist {
+  double lin = 0.0;
+  double ang = 0.0;
+};
+
+}  // namespace
+
+struct marsnav_dart {
+  // Members are destroyed bottom-up: the world before the engine, the engine before the plugin
+  // instance, the plugin before the loader that holds its shared library.
+  ignition::plugin::Loader loader;
+  ignition::plugin::PluginPtr plugin;
+  EnginePtr engine;
+  WorldPtr world;
+  gp::ForwardStep::Output output;
+  gp::ForwardStep::State state;
+  gp::ForwardStep::Input input;
+
+  std::string source;
+  std::string roverName;
+  std::vector<std::string> sdfJointNames;  // for error messages (dartsim adds a free joint)
+  LinkPtr canonical;
+  Eigen::Isometry3d modelInCanonical = Eigen::Isometry3d::Identity();
+  std::chrono::steady_clock::duration step{};
+  double stepS = 0.0;
+  int64_t steps = 0;
+
+  // DiffDrive
+  bool driven = false;
+  std::vector<JointPtr> leftJoints, rightJoints;
+  double separation = 1.0, radius = 0.2;
+  ignition::math::SpeedLimiter limiterLin, limiterAng;
+  Twist target, last0, last1;
+  double leftSpeed = 0.0, rightSpeed = 0.0;
+
+  // Contacts: collision shapes by engine entity id. The name vectors are filled once in
+  // create and never grow, so the c_str() pointers handed out in contacts stay valid.
+  std::unordered_map<std::size_t, std::size_t> roverLinkOfShape, boulderOfShape;
+  std::vector<std::string> linkNames, boulderNames;
+  std::vector<int64_t> lastTouch;  // step of the last touch per (link, boulder); -1: never
+  int64_t gapSteps = 1, contactSteps = 0;
+  std::vector<marsnav_dart_contact> contacts;
+
+  int64_t trailEvery = 1;
+  std::vector<double> trail;  // x0, y0, x1, y1, ...
+
+  // text == nullptr: read the file `path`; else parse text, naming it `path` in errors.
+  void load(const std::string &path, const char *text, const std::string &rover,
+            const std::string &pluginFile);
+  void loadEngine(const std::string &pluginFile);
+  void indexShapes(const ModelPtr &model, bool isRover, std::size_t boulder);
+  void setDrive(const std::vector<std::string> &left, const std::vector<std::string> &right,
+                const marsnav_dart_drive &drive);
+  std::vector<JointPtr> findJoints(const std::vector<std::string> &names, const char *side);
+  void command(double linear, double angular);
+  void advance(double seconds);
+  void stepOnce();
+  void updateDrive();
+  void checkContacts();
+  Eigen::Isometry3d modelPose() const;
+  void pose(double out[3]) const;
+};
+
+void marsnav_dart::loadEngine(const std::string &pluginFile) {
+  if (!std::filesystem::exists(pluginFile)) {
+    throw Failure(MARSNAV_DART_EENGINE,
+                  "dartsim plugin not found: " + pluginFile +
+                      " (install libignition-physics5-dartsim-plugin5, or set " + kPluginEnv + ")");
+  }
+  if (loader.LoadLib(pluginFile).empty()) {
+    // The Loader only prints why; dlopen says it again, for the message.
+    std::string why = "it exports no ignition plugins";
+    if (void *library = dlopen(pluginFile.c_str(), RTLD_LAZY | RTLD_LOCAL)) {
+      dlclose(library);
+    } else if (const char *error = dlerror()) {
+      why = error;
+    }
+    throw Failure(MARSNAV_DART_EENGINE, "could not load the physics plugin " + pluginFile + ": " + why);
+  }
+  const auto names = gp::FindFeatures3d<Features>::From(loader);
+  for (const std::string &name : names) {
+    plugin = loader.Instantiate(name);
+    if (!plugin) continue;
+    engine = gp::RequestEngine3d<Features>::From(plugin);
+    if (engine) return;
+  }
+  // Name what is missing, as Gazebo's Physics system does.
+  std::string missing;
+  for (const std::string &name : loader.AllPlugins()) {
+    auto candidate = loader.Instantiate(name);
+    if (!candidate) continue;
+    std::vector<std::string> features;
+    for (const auto &f : gp::RequestEngine3d<Features>::MissingFeatureNames(candidate))
+      features.push_back(demangled(f));
+    missing += (missing.empty() ? "" : "; ") + name + " lacks " + joined(features);
+  }
+  throw Failure(MARSNAV_DART_EENGINE,
+                "no physics engine in " + pluginFile + " offers the features marsnav_dart needs: " +
+                    (missing.empty() ? std::string("it holds no physics plugin") : missing));
+}
+
+void marsnav_dart::load(const std::string &path, const char *text, const std::string &rover,
+                        const std::string &pluginFile) {
+  source = path;
+  roverName = rover;
+  if (!text && !std::filesystem::is_regular_file(path))
+    throw Failure(MARSNAV_DART_EWORLD, "world file not found: " + path);
+
+  // 1. The world, as Gazebo reads it: sdformat DOM with its frame semantics.
+  sdf::Root root;
+  sdf::Errors errors;
+  std::string detail;
+  {
+    SdfConsoleCapture console;
+    errors = text ? root.LoadSdfString(text) : root.Load(path);
+    detail = console.firstMessage();
+    if (errors.empty()) console.replay();
+  }
+  if (!errors.empty()) throw Failure(MARSNAV_DART_EWORLD, describe(path, errors, detail));
+  if (root.WorldCount() != 1) {
+    throw Failure(MARSNAV_DART_EWORLD, path + ": expected exactly one <world>, found " +
+                                           std::to_string(root.WorldCount()));
+  }
+  const sdf::World *sdfWorld = root.WorldByIndex(0);
+  const sdf::Physics *physics = sdfWorld->PhysicsDefault();
+  const double maxStep = physics ? physics->MaxStepSize() : 0.001;
+  if (!(maxStep > 0.0) || !std::isfinite(maxStep))
+    throw Failure(MARSNAV_DART_EWORLD, path + ": <physics><max_step_size> must be > 0");
+  // gz-sim keeps the step as a steady_clock duration (integer nanoseconds); so do we.
+  step = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+      std::chrono::duration<double>(maxStep));
+  stepS = std::chrono::duration<double>(step).count();
+  input.Get<std::chrono::steady_clock::duration>() = step;
+
+  const sdf::Model *sdfRover = sdfWorld->ModelByName(rover);
+  if (!sdfRover) {
+    std::vector<std::string> models;
+    for (uint64_t i = 0; i < sdfWorld->ModelCount(); ++i)
+      models.push_back(sdfWorld->ModelByIndex(i)->Name());
+    throw Failure(MARSNAV_DART_EWORLD, path + ": no model named '" + rover + "' (models: " +
+                                           joined(models) + ")");
+  }
+  for (uint64_t j = 0; j < sdfRover->JointCount(); ++j)
+    sdfJointNames.push_back(sdfRover->JointByIndex(j)->Name());
+  if (sdfRover->Static())
+    throw Failure(MARSNAV_DART_EWORLD, path + ": model '" + rover + "' is static; it cannot drive");
+  const sdf::Link *sdfCanonical = sdfRover->CanonicalLink();
+  if (!sdfCanonical)
+    throw Failure(MARSNAV_DART_EWORLD, path + ": model '" + rover + "' has no links");
+  // PosePublisher reports the model frame, which is rigidly attached to the canonical link;
+  // sdformat resolves where the link sits in the model frame (relative_to chains included).
+  ignition::math::Pose3d linkInModel;
+  const sdf::Errors poseErrors = sdfCanonical->SemanticPose().Resolve(linkInModel, "__model__");
+  if (!poseErrors.empty()) throw Failure(MARSNAV_DART_EWORLD, describe(path, poseErrors));
+  modelInCanonical = ignition::math::eigen3::convert(linkInModel).inverse();
+
+  // 2. The engine, then the world built in it.
+  loadEngine(pluginFile);
+  world = engine->ConstructWorld(*sdfWorld);
+  if (!world) throw Failure(MARSNAV_DART_EWORLD, path + ": dartsim could not construct the world");
+
+  ModelPtr model = world->GetModel(rover);
+  if (!model) throw Failure(MARSNAV_DART_EWORLD, path + ": dartsim built no model '" + rover + "'");
+  canonical = model->GetLink(sdfCanonical->Name());
+  if (!canonical) {
+    throw Failure(MARSNAV_DART_EWORLD,
+                  path + ": dartsim built no canonical link '" + sdfCanonical->Name() + "'");
+  }
+
+  // 3. Which collision shapes are the rover's links and which are boulders.
+  for (std::size_t i = 0; i < world->GetModelCount(); ++i) {
+    ModelPtr m = world->GetModel(i);
+    const std::string &name = m->GetName();
+    if (name == rover) {
+      indexShapes(m, true, 0);
+    } else if (name.rfind(kBoulderPrefix, 0) == 0) {
+      boulderNames.push_back(name);
+      indexShapes(m, false, boulderNames.size() - 1);
+    }
+  }
+  lastTouch.assign(linkNames.size() * boulderNames.size(), -1);
+  gapSteps = std::max<int64_t>(1, std::llround(kContactGapS / stepS));
+  trailEvery = std::max<int64_t>(1, std::llround(kTrailPeriodS / stepS));
+
+  double p[3];
+  pose(p);
+  trail = {p[0], p[1]};
+}
+
+void marsnav_dart::indexShapes(const ModelPtr &model, bool isRover, std::size_t boulder) {
+  for (std::size_t l = 0; l < model->GetLinkCount(); ++l) {
+    LinkPtr link = model->GetLink(l);
+    if (isRover) linkNames.push_back(link->GetName());
+    for (std::size_t s = 0; s < link->GetShapeCount(); ++s) {
+      const std::size_t id = link->GetShape(s)->EntityID();
+      if (isRover)
+        roverLinkOfShape[id] = linkNames.size() - 1;
+      else
+        boulderOfShape[id] = boulder;
+    }
+  }
+}
+
+std::vector<JointPtr> marsnav_dart::findJoints(const std::vector<std::string> &names,
+                                               const char *side) {
+  ModelPtr model = world->GetModel(roverName);
+  if (names.empty())
+    throw Failure(MARSNAV_DART_EWORLD, source + ": DiffDrive needs at least one <" + side + ">");
+  std::vector<JointPtr> joints;
+  for (const std::string &name : names) {
+    JointPtr joint = model->GetJoint(name);
+    if (!joint) {
+      throw Failure(MARSNAV_DART_EWORLD, source + ": DiffDrive <" + side + "> '" + name +
+                                             "' is not a joint of model '" + roverName +
+                                             "' (joints: " + joined(sdfJointNames) + ")");
+    }
+    if (joint->GetDegreesOfFreedom() != 1) {
+      throw Failure(MARSNAV_DART_EWORLD,
+                    source + ": DiffDrive <" + side + "> '" + name + "' has " +
+                        std::to_string(joint->GetDegreesOfFreedom()) +
+                        " degrees of freedom; a wheel joint needs exactly one");
+    }
+    joints.push_back(joint);
+  }
+  return joints;
+}
+
+void marsnav_dart::setDrive(const std::vector<std::string> &left,
+                            const std::vector<std::string> &right,
+                            const marsnav_dart_drive &drive) {
+  if (!(drive.wheel_separation_m > 0.0) || !std::isfinite(drive.wheel_separation_m) ||
+      !(drive.wheel_radius_m > 0.0) || !std::isfinite(drive.wheel_radius_m)) {
+    throw Failure(MARSNAV_DART_EINVAL, "DiffDrive wheel_separation and wheel_radius must be "
+                                       "finite and > 0");
+  }
+  checkLimits("linear", drive.linear);
+  checkLimits("angular", drive.angular);
+  // Look every joint up before changing anything, so a failure leaves the old drive intact.
+  auto l = findJoints(left, "left_joint");
+  auto r = findJoints(right, "right_joint");
+  leftJoints = std::move(l);
+  rightJoints = std::move(r);
+  separation = drive.wheel_separation_m;
+  radius = drive.wheel_radius_m;
+  configure(limiterLin, drive.linear);
+  configure(limiterAng, drive.angular);
+  driven = true;
+}
+
+void marsnav_dart::command(double linear, double angular) {
+  if (!std::isfinite(linear) || !std::isfinite(angular)) {
+    std::ostringstream out;
+    out << "DiffDrive command must be finite, got linear=" << linear << ", angular=" << angular
+        << "; the previous command stays in force";
+    throw Failure(MARSNAV_DART_EINVAL, out.str());
+  }
+  target = {linear, angular};
+}
+
+void marsnav_dart::updateDrive() {
+  // DiffDrivePrivate::UpdateVelocity, verbatim in substance.
+  double lin = target.lin, ang = target.ang;
+  limiterLin.Limit(lin, last0.lin, last1.lin, step);
+  limiterAng.Limit(ang, last0.ang, last1.ang, step);
+  last1 = last0;
+  last0 = {lin, ang};
+  rightSpeed = (lin + ang * separation / 2.0) / radius;
+  leftSpeed = (lin - ang * separation / 2.0) / radius;
+}
+
+void marsnav_dart::stepOnce() {
+  if (driven) {
+    // DART clears servo commands after every step, so they are written every step, as
+    // Gazebo's Physics system does from the JointVelocityCmd components.
+    for (auto &joint : leftJoints) joint->SetVelocityCommand(0, leftSpeed);
+    for (auto &joint : rightJoints) joint->SetVelocityCommand(0, rightSpeed);
+  }
+  world->Step(output, state, input);
+  ++steps;
+  if (driven) updateDrive();
+  if (!boulderOfShape.empty()) checkContacts();
+  if (steps % trailEvery == 0) {
+    double p[3];
+    pose(p);
+    trail.push_back(p[0]);
+    trail.push_back(p[1]);
+  }
+}
+
+void marsnav_dart::checkContacts() {
+  const auto all = world->GetContactsFromLastStep();
+  const std::size_t firstNew = contacts.size();
+  bool touching = false;
+  for (const auto &contact : all) {
+    const ContactPoint &point = contact.Get<ContactPoint>();
+    const std::size_t a = point.collision1->EntityID(), b = point.collision2->EntityID();
+    auto link = roverLinkOfShape.find(a);
+    auto boulder = boulderOfShape.find(b);
+    if (link == roverLinkOfShape.end() || boulder == boulderOfShape.end()) {
+      link = roverLinkOfShape.find(b);
+      boulder = boulderOfShape.find(a);
+      if (link == roverLinkOfShape.end() || boulder == boulderOfShape.end()) continue;
+    }
+    touching = true;
+    int64_t &last = lastTouch[link->second * boulderNames.size() + boulder->second];
+    const bool onset = last < 0 || steps - last > gapSteps;
+    last = steps;
+    if (!onset) continue;
+    marsnav_dart_contact out{};
+    out.time_s = static_cast<double>(steps) * stepS;
+    out.boulder = boulderNames[boulder->second].c_str();
+    out.link = linkNames[link->second].c_str();
+    for (int i = 0; i < 3; ++i) out.position[i] = point.point[i];
+    // dartsim always fills ExtraContactData; other engines may not.
+    const auto *extra = contact.Query<ExtraContactData>();
+    out.depth_m = extra ? std::max(0.0, extra->depth) : 0.0;
+    contacts.push_back(out);
+  }
+  // The engine's contact order follows memory layout, which differs from run to run; sort one
+  // step's onsets by name so that the same run reports the same list.
+  std::sort(contacts.begin() + firstNew, contacts.end(), [](const auto &a, const auto &b) {
+    const int byLink = std::strcmp(a.link, b.link);
+    return byLink != 0 ? byLink < 0 : std::strcmp(a.boulder, b.boulder) < 0;
+  });
+  if (touching) ++contactSteps;
+}
+
+void marsnav_dart::advance(double seconds) {
+  const double exact = seconds / stepS;
+  const double whole = std::round(exact);
+  if (!std::isfinite(exact) || exact < 0 || std::abs(exact - whole) > 1e-6) {
+    std::ostringstream out;
+    out << "advance(" << seconds << ") must be a non-negative multiple of the " << stepS
+        << " s timestep";
+    throw Failure(MARSNAV_DART_EINVAL, out.str());
+  }
+  for (int64_t i = 0, n = static_cast<int64_t>(whole); i < n; ++i) stepOnce();
+  double p[3];
+  pose(p);
+  if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
+    std::ostringstream out;
+    out << "the simulation diverged (non-finite rover pose) by t = " << steps * stepS << " s";
+    throw Failure(MARSNAV_DART_EPHYSICS, out.str());
+  }
+}
+
+Eigen::Isometry3d marsnav_dart::modelPose() const {
+  return canonical->FrameDataRelativeToWorld().pose * modelInCanonical;
+}
+
+void marsnav_dart::pose(double out[3]) const {
+  const Eigen::Isometry3d t = modelPose();
+  const Eigen::Matrix3d r = t.rotation();
+  out[0] = t.translation().x();
+  out[1] = t.translation().y();
+  out[2] = std::atan2(r(1, 0), r(0, 0));
+}
+
+// --- the C ABI ----------------------------------------------------------------------------
+
+namespace {
+
+int nullHandle() { return record(MARSNAV_DART_EINVAL, "marsnav_dart: NULL handle"); }
+
+std::vector<std::string> names(const char *const *items, size_t n, const char *what) {
+  if (n && !items) throw Failure(MARSNAV_DART_EINVAL, std::string("NULL ") + what + " array");
+  std::vector<std::string> out;
+  for (size_t i = 0; i < n; ++i) {
+    if (!items[i]) throw Failure(MARSNAV_DART_EINVAL, std::string("NULL name in ") + what);
+    out.emplace_back(items[i]);
+  }
+  return out;
+}
+
+marsnav_dart *create(const char *source, const char *text, const char *rover,
+                     const char *plugin) {
+  std::unique_ptr<marsnav_dart> sim;
+  const int status = guarded([&] {
+    sim = std::make_unique<marsnav_dart>();
+    sim->load(source, text, rover, pluginPath(plugin));
+  });
+  return status == MARSNAV_DART_OK ? sim.release() : nullptr;
+}
+
+}  // namespace
+
+extern "C" {
+
+int marsnav_dart_abi_version(void) { return MARSNAV_DART_ABI_VERSION; }
+
+const char *marsnav_dart_last_error(void) { return g_error.c_str(); }
+
+int marsnav_dart_last_status(void) { return g_status; }
+
+const char *marsnav_dart_default_plugin(void) {
+  static const std::string path = defaultPlugin();
+  return path.c_str();
+}
+
+marsnav_dart *marsnav_dart_create(const char *world_path, const char *rover_model,
+                                  const char *plugin_path) {
+  if (!world_path || !rover_model) {
+    record(MARSNAV_DART_EINVAL, "marsnav_dart_create: world_path and rover_model are required");
+    return nullptr;
+  }
+  return create(world_path, nullptr, rover_model, plugin_path);
+}
+
+marsnav_dart *marsnav_dart_create_text(const char *sdf_text, const char *source_name,
+                                       const char *rover_model, const char *plugin_path) {
+  if (!sdf_text || !rover_model) {
+    record(MARSNAV_DART_EINVAL, "marsnav_dart_create_text: sdf_text and rover_model are required");
+    return nullptr;
+  }
+  return create(source_name && *source_name ? source_name : "<world>", sdf_text, rover_model,
+                plugin_path);
+}
+
+void marsnav_dart_destroy(marsnav_dart *sim) {
+  try {
+    delete sim;
+  } catch (...) {  // a destructor that throws must still not cross the ABI
+  }
+}
+
+int marsnav_dart_set_drive(marsnav_dart *sim, const char *const *left_joints, size_t n_left,
+                           const char *const *right_joints, size_t n_right,
+                           const marsnav_dart_drive *drive) {
+  if (!sim) return nullHandle();
+  return guarded([&] {
+    if (!drive) throw Failure(MARSNAV_DART_EINVAL, "marsnav_dart_set_drive: NULL drive");
+    sim->setDrive(names(left_joints, n_left, "left_joints"),
+                  names(right_joints, n_right, "right_joints"), *drive);
+  });
+}
+
+int marsnav_dart_command(marsnav_dart *sim, double linear_m_s, double angular_rad_s) {
+  if (!sim) return nullHandle();
+  return guarded([&] { sim->command(linear_m_s, angular_rad_s); });
+}
+
+int marsnav_dart_advance(marsnav_dart *sim, double seconds) {
+  if (!sim) return nullHandle();
+  return guarded([&] { sim->advance(seconds); });
+}
+
+int marsnav_dart_pose(const marsnav_dart *sim, double out_x_y_yaw[3]) {
+  if (!sim) return nullHandle();
+  if (!out_x_y_yaw) return record(MARSNAV_DART_EINVAL, "marsnav_dart_pose: NULL output");
+  return guarded([&] { sim->pose(out_x_y_yaw); });
+}
+
+int marsnav_dart_limited(const marsnav_dart *sim, double out_linear_angular[2]) {
+  if (!sim) return nullHandle();
+  if (!out_linear_angular) return record(MARSNAV_DART_EINVAL, "marsnav_dart_limited: NULL output");
+  out_linear_angular[0] = sim->last0.lin;
+  out_linear_angular[1] = sim->last0.ang;
+  return MARSNAV_DART_OK;
+}
+
+double marsnav_dart_time(const marsnav_dart *sim) {
+  return sim ? static_cast<double>(sim->steps) * sim->stepS : NAN;
+}
+
+double marsnav_dart_step_size(const marsnav_dart *sim) { return sim ? sim->stepS : NAN; }
+
+size_t marsnav_dart_contact_count(const marsnav_dart *sim) { return sim ? sim->contacts.size() : 0; }
+
+int marsnav_dart_get_contact(const marsnav_dart *sim, size_t index, marsnav_dart_contact *out) {
+  if (!sim) return nullHandle();
+  if (!out) return record(MARSNAV_DART_EINVAL, "marsnav_dart_get_contact: NULL output");
+  if (index >= sim->contacts.size()) {
+    return record(MARSNAV_DART_EINVAL, "contact index " + std::to_string(index) +
+                                           " out of range (" +
+                                           std::to_string(sim->contacts.size()) + " contacts)");
+  }
+  *out = sim->contacts[index];
+  return MARSNAV_DART_OK;
+}
+
+double marsnav_dart_contact_time(const marsnav_dart *sim) {
+  return sim ? static_cast<double>(sim->contactSteps) * sim->stepS : NAN;
+}
+
+size_t marsnav_dart_trail_count(const marsnav_dart *sim) { return sim ? sim->trail.size() / 2 : 0; }
+
+size_t marsnav_dart_trail(const marsnav_dart *sim, size_t start, double *xy, size_t max_points) {
+  if (!sim || !xy) return 0;
+  const size_t count = sim->trail.size() / 2;
+  if (start >= count) return 0;
+  const size_t n = std::min(max_points, count - start);
+  std::copy_n(sim->trail.data() + 2 * start, 2 * n, xy);
+  return n;
+}
+
+}  // extern "C"

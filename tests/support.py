@@ -1,0 +1,38 @@
+"""Shared test helpers: components built from the system configuration, as the code builds them."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from marsnav.controllers import HeadingController
+from marsnav.safety import CBFFilter
+from marsnav.system import SystemConfig, build_controller, build_filter
+
+DEFAULT = SystemConfig()
+"""The defaults: the deployment filter and the assignment's execution rule."""
+ASSIGNMENT = DEFAULT.replace(**{"filter.mode": "assignment"})
+"""The assignment's filter: the env's 2 m rule exactly."""
+
+
+def config(**settings: Any) -> SystemConfig:
+    """``SystemConfig()`` with dotted settings changed: ``config(**{"filter.gamma": 1.0})``."""
+    return DEFAULT.replace(**settings)
+
+
+def assignment_filter(**settings: Any) -> CBFFilter:
+    """The filter guarding the env's rule (``filter.mode: assignment``), other settings changed."""
+    built = build_filter(ASSIGNMENT.replace(**settings))
+    assert built is not None
+    return built
+
+
+def deployment_filter(**settings: Any) -> CBFFilter:
+    """The deployment filter (footprint + margins), other settings changed."""
+    built = build_filter(DEFAULT.replace(**settings))
+    assert built is not None
+    return built
+
+
+def controller(**settings: Any) -> HeadingController:
+    """The heading controller of ``SystemConfig()`` with settings changed."""
+    return build_controller(DEFAULT.replace(**settings))
