@@ -1,19 +1,47 @@
-"""The ``marsnav`` command.
+"""The ``marsnav`` command, and its one error path.
 
 Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
 ``run(args) -> int``; modules are imported only when their subcommand runs, so ``marsnav --help``
 is instant and a subcommand's heavy dependencies (torch, MuJoCo, rclpy, Ray) load only when used.
 Every subcommand takes ``--config FILE``: the system configuration (YAML or JSON) it runs with.
+
+**Errors.** Every error a user sees is one line on stderr, ``marsnav CMD: ...``, naming what to
+fix; never a traceback (``MARSNAV_DEBUG=1`` re-raises unexpected exceptions for one). Exit codes:
+
+* 0: the command did its job (``sim``: the rover reached the target; ``evaluate``: no episode
+  collided or left the map);
+* 1: a run that ended badly (a collision, leaving the map or a timeout in ``sim``; a collision or
+  leaving the map in ``evaluate``), an input file that is missing, unreadable or refused (a
+  policy that is not a plain export, a corrupt shard), or an unexpected failure;
+* 2: a usage or configuration error: a bad command line (``marsnav`` alone, an unknown flag, a
+  value out of range such as ``--seed -1``), a configuration that cannot run
+  (:class:`~marsnav.env.config.ConfigError`), a world that does not match the configuration, an
+  ``--out`` that cannot be written, an optional dependency the install lacks (the line names the
+  module and the extra that brings it, :data:`OPTIONAL_MODULES`);
+* 128 + signal number (130, 143): interrupted by SIGINT or SIGTERM; whatever was finished is
+  kept (``verify --resume`` continues a campaign).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import math
+import os
+import signal
 import sys
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
+from typing import Any, NoReturn
 
 from marsnav.env.config import ConfigError
+
+DEBUG_ENV = "MARSNAV_DEBUG"
+"""Set to 1 to get the traceback of an unexpected exception instead of its one-line summary."""
+USAGE_EXIT = 2
+FAILURE_EXIT = 1
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -32,9 +60,145 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("marsnav.demo", "the main job on the embedded defaults (what `make demo` runs)"),
 }
 
+OPTIONAL_MODULES: dict[str, tuple[str, ...]] = {
+    "plots": ("matplotlib",),
+    "train": ("torch", "stable_baselines3", "gymnasium", "tensorboard"),
+    "verify": ("scipy", "osqp", "cvxpy", "z3", "control", "ray", "tqdm"),
+    "sim": ("mujoco", "imageio", "imageio_ffmpeg"),
+    "ros": ("rclpy", "std_msgs", "geometry_msgs", "rosgraph_msgs", "rmw_fastrtps_cpp", "ament_package",
+            "colcon_core", "colcon_ros", "colcon_python_setup_py"),
+}
+"""extra of pyproject.toml -> the top-level modules of its own requirements (not of the extras
+it includes). The slim install (numpy, PyYAML) lacks them all; a command that imports one of
+them says which extra to install instead of failing with a traceback. tests/test_faults.py
+keeps this table equal to pyproject.toml's."""
 
+
+def optional_extra(error: BaseException) -> tuple[str, str] | None:
+    """``(module, extra)`` when ``error`` is the import of a module of an extra failing
+    (:data:`OPTIONAL_MODULES`), else None."""
+    if not isinstance(error, ModuleNotFoundError) or not error.name:
+        return None
+    top = error.name.partition(".")[0]
+    for extra, modules in OPTIONAL_MODULES.items():
+        if top in modules:
+            return top, extra
+    return None
+
+
+class UsageError(ValueError):
+    """A command-line value that cannot be used (exit 2); the message names the flag."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived (a ``KeyboardInterrupt``, so every ``finally`` and every
+    ``except KeyboardInterrupt`` clean-up runs for both). ``hint`` says what was kept."""
+
+    def __init__(self, signum: int, hint: str = "") -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+        self.hint = hint
+
+
+# -- checked flag values ---------------------------------------------------------------------
+def _converted(text: str, convert: Callable[[str], Any], kind: str) -> Any:
+    """``convert(text)``, or the argparse error ``must be KIND, got 'TEXT'``."""
+    try:
+        return convert(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be {kind}, got {text!r}") from None
+
+
+def _integer(minimum: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        value = _converted(text, int, "an integer")
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def _number(minimum: float, strict: bool) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        value = _converted(text, float, "a number")
+        if not math.isfinite(value) or value < minimum or (strict and value == minimum):
+            relation = ">" if strict else ">="
+            raise argparse.ArgumentTypeError(f"must be a finite number {relation} {minimum:g}, got {text}")
+        return value
+
+    return parse
+
+
+positive_int = _integer(1)
+"""argparse ``type=``: an integer ≥ 1 (counts: episodes, workers, shard sizes)."""
+non_negative_int = _integer(0)
+"""argparse ``type=``: an integer ≥ 0 (seeds: ``numpy.random.default_rng`` refuses negatives)."""
+positive_float = _number(0.0, strict=True)
+"""argparse ``type=``: a finite number > 0 (durations, rates, radii)."""
+
+FLAG_RULES: dict[str, Callable[[str], Any]] = {
+    "seed": non_negative_int,
+    "episodes": positive_int,
+    "timeout": positive_float,
+}
+"""Flags every subcommand shares by meaning, checked by name wherever they appear (so a
+subcommand cannot forget): a seed is ≥ 0, a number of episodes ≥ 1, a timeout > 0 s."""
+
+
+def _check_shared_flags(parser: argparse.ArgumentParser) -> None:
+    for action in parser._actions:  # noqa: SLF001 - argparse has no public walk over its actions
+        if isinstance(action, argparse._SubParsersAction):  # noqa: SLF001
+            for sub in action.choices.values():
+                _check_shared_flags(sub)
+        elif action.option_strings and action.dest in FLAG_RULES and action.type in (None, int, float):
+            action.type = FLAG_RULES[action.dest]
+
+
+def output_dir(path: Path, flag: str = "--out") -> Path:
+    """``path`` as an output folder that exists and can be written, or :class:`UsageError`
+    naming ``flag`` (checked before any work, so that no result is computed and then lost)."""
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{flag} {path} is a file, not a folder; give a folder (it is created if missing)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        # Try a real write: permission bits alone say nothing for root or on a read-only mount.
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as error:
+        raise UsageError(f"{flag} {path} cannot be written ({error.strerror or error}); choose a "
+                         "writable folder") from None
+    return path
+
+
+def output_file(path: Path, flag: str = "--out", suffix: str | None = None) -> Path:
+    """``path`` as a file that can be written (its folder is created), or :class:`UsageError`
+    naming ``flag``; with ``suffix`` (``".sdf"``) the name must end in it."""
+    if path.is_dir():
+        raise UsageError(f"{flag} {path} is a folder; give a file name"
+                         + (f" ending in {suffix}" if suffix else ""))
+    if suffix is not None and path.suffix.lower() != suffix:
+        raise UsageError(f"{flag} {path} must end in {suffix}")
+    output_dir(path.parent if str(path.parent) else Path("."), flag=f"the folder of {flag}")
+    return path
+
+
+class CommandParser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``marsnav CMD: error: ... (see marsnav CMD --help)``, exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(USAGE_EXIT, f"{self.prog}: error: {one_line(message)} (see `{self.prog} --help`)\n")
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line (a multi-line message's lines joined with ``; ``)."""
+    lines = [line.strip() for line in str(text).splitlines() if line.strip()]
+    return "; ".join(lines) if lines else ""
+
+
+# -- the command -----------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = CommandParser(
         prog="marsnav",
         description="Safe rover navigation on a 25 x 25 m Mars map: PPO policy, CBF-QP safety "
         "filter, heading controller, Monte Carlo verification, physics and ROS 2 nodes.",
@@ -48,31 +212,100 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    if not argv or argv[0] not in COMMANDS:
-        parser.parse_args(argv or ["--help"])
-        return 2
-    name, rest = argv[0], argv[1:]
+def command_parser(name: str) -> tuple[argparse.ArgumentParser, Any]:
+    """The parser of subcommand ``name`` and its module."""
     module_name, help_text = COMMANDS[name]
     module = importlib.import_module(module_name)
-    command = argparse.ArgumentParser(prog=f"marsnav {name}", description=help_text)
+    command = CommandParser(prog=f"marsnav {name}", description=help_text)
     command.add_argument("--config", type=Path, default=None, metavar="FILE",
                          help="system configuration (YAML or JSON: sections env, rover, filter); "
                               "default: the policy's own where there is one, else the defaults "
                               "(`marsnav config show` prints them)")
     module.add_arguments(command)
-    args = command.parse_args(rest)
+    _check_shared_flags(command)
+    return command, module
+
+
+def _raise_interrupted(signum: int, _frame: FrameType | None) -> None:
+    raise Interrupted(signum)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``marsnav ARGV``; returns the exit code (see the module docstring)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if not argv or argv[0] not in COMMANDS:
+            parser = build_parser()
+            if not argv:
+                parser.print_help(sys.stderr)
+                return USAGE_EXIT
+            parser.parse_args(argv)  # --help, --version or an unknown command: exits
+            return USAGE_EXIT
+        name = argv[0]
+        try:
+            # Importing the subcommand's module can already need an optional dependency.
+            command, module = command_parser(name)
+            args = command.parse_args(argv[1:])
+        except (Exception, KeyboardInterrupt) as error:
+            return failure_exit(f"marsnav {name}", error)
+    except SystemExit as done:  # argparse: --help (0) or a usage error (2, already printed)
+        return done.code if isinstance(done.code, int) else USAGE_EXIT
+    return run_command(name, module, args)
+
+
+def run_command(name: str, module: Any, args: argparse.Namespace) -> int:
+    """``module.run(args)`` behind the one error path."""
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_interrupted)
+    except ValueError:  # not the main thread (a test driving main() from a thread): leave it
+        pass
     try:
         return int(module.run(args) or 0)
-    except ConfigError as error:
-        print(f"marsnav {name}: configuration error: {error}", file=sys.stderr)
-        return 2
-    except (ValueError, FileNotFoundError) as error:
-        print(f"marsnav {name}: error: {error}", file=sys.stderr)
-        return 1
+    except (Exception, KeyboardInterrupt) as error:
+        return failure_exit(f"marsnav {name}", error)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def failure_exit(prefix: str, error: Exception | KeyboardInterrupt) -> int:
+    """The one error path: ``error`` as one line on stderr (after ``prefix``) and its exit code
+    (module docstring). With :data:`DEBUG_ENV` set an unexpected exception is re-raised."""
+    if isinstance(error, ConfigError):
+        _say(f"{prefix}: configuration error: {error}")
+        return USAGE_EXIT
+    if isinstance(error, UsageError):
+        _say(f"{prefix}: error: {error}")
+        return USAGE_EXIT
+    if isinstance(error, KeyboardInterrupt):
+        signum = getattr(error, "signum", signal.SIGINT)
+        hint = getattr(error, "hint", "")
+        _say(f"{prefix}: interrupted by {signal.Signals(signum).name}" + (f"; {hint}" if hint else ""))
+        return 128 + int(signum)
+    missing = optional_extra(error)
+    if missing is not None:
+        module, extra = missing
+        _say(f"{prefix}: needs {module}, which the slim install leaves out; install it with "
+             f"pip install 'marsnav[{extra}]'")
+        return USAGE_EXIT
+    if isinstance(error, (ValueError, OSError)):
+        _say(f"{prefix}: error: {error}")
+        return FAILURE_EXIT
+    if os.environ.get(DEBUG_ENV, "") not in ("", "0"):
+        raise error
+    _say(f"{prefix}: unexpected {type(error).__name__}: {error} (rerun with {DEBUG_ENV}=1 "
+         "for the traceback, and please report it)")
+    return FAILURE_EXIT
+
+
+def _say(message: str) -> None:
+    print(one_line(message), file=sys.stderr, flush=True)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # `python -m marsnav.cli`: this file runs as __main__, a second copy of the module whose
+    # UsageError is not the one the subcommands raise; run the imported module's main.
+    from marsnav.cli import main as imported_main
+
+    sys.exit(imported_main())

@@ -2,18 +2,18 @@
 
 Stages, each writing into ``--out`` (default ``demo_output/``):
 
-1. ``episodes.png`` — the shipped policy ``ppo_cbf`` with its safety filter beside the
+1. ``episodes.png`` — the assignment's policy ``ppo_cbf`` with its safety filter beside the
    straight-line baseline on the same seeded scenarios (F0).
-2. ``campaign/`` — a Monte Carlo campaign: straight line, ``ppo_nofilter`` and ``ppo_cbf``, filter
-   off and on, at F0 and F1, with confidence bounds (``marsnav verify``).
-3. ``physics/`` — one closed-loop episode in the MuJoCo physics built from the shipped SDF world
-   (F2, no ROS): per-step log, plots, video.
+2. ``campaign/`` — a Monte Carlo campaign: the baselines and every shipped policy, filter off and
+   on, at F0 and F1, with confidence bounds (``marsnav verify`` with its default policies).
+3. ``physics/`` — one closed-loop episode of the deployed policy ``ppo_cbf_f1`` in the MuJoCo
+   physics built from the shipped SDF world (F2, no ROS): per-step log, plots, video.
 4. ``deploy/`` — the same world through the real ROS 2 graph (three processes over DDS, lockstep):
    the assignment's deliverables (``rover_log.txt``, the three plots, ``rover.mp4``).
 5. ``REPORT.md`` — the report, generated from the models, the campaign and the deployment.
 
 The shipped models, world and full-scale results are in ``models/``, ``sdf/`` and ``results/``;
-the demo recomputes everything but the training (``marsnav train`` takes ~10 minutes).
+the demo recomputes everything but the training (``marsnav train`` takes a few minutes per policy).
 """
 
 from __future__ import annotations
@@ -33,8 +33,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("demo_output"), help="output folder")
     parser.add_argument("--seed", type=int, default=2026, help="scenario seed of the campaign and pictures")
     parser.add_argument("--episodes", type=int, default=2000, help="campaign episodes per row")
-    parser.add_argument("--policy", type=Path, default=ROOT / "models" / "ppo_cbf.npz",
-                        help="the exported policy to deploy")
+    parser.add_argument("--policy", type=Path, default=ROOT / "models" / "ppo_cbf_f1.npz",
+                        help="the exported policy to deploy (default: the one trained for deployment)")
+    parser.add_argument("--f0-policy", type=Path, default=ROOT / "models" / "ppo_cbf.npz",
+                        help="the exported policy of the F0 pictures (default: the assignment's)")
     parser.add_argument("--world", type=Path, default=ROOT / "sdf" / "mars_world.sdf",
                         help="the SDF world of the physics episode and the ROS deployment")
 
@@ -75,8 +77,7 @@ def campaign_stage(out: Path, seed: int, episodes: int) -> dict[str, Any]:
     from marsnav.cli import main as marsnav
 
     campaign = out / "campaign"
-    code = marsnav(["verify", "--policies", "straight_line", "ppo_nofilter", "ppo_cbf",
-                    "--fidelity", "F0", "F1", "--filter", "off", "on", "--episodes", str(episodes),
+    code = marsnav(["verify", "--fidelity", "F0", "F1", "--filter", "off", "on", "--episodes", str(episodes),
                     "--seed", str(seed), "--out", str(campaign), "--resume"])
     if code:
         raise RuntimeError(f"marsnav verify exited with {code}")
@@ -113,11 +114,11 @@ def report_stage(out: Path) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     out: Path = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
-    for required in (args.policy, args.world):
+    for required in (args.policy, args.f0_policy, args.world):
         if not required.is_file():
             raise FileNotFoundError(f"{required} is missing; it ships with the repository")
     stages = [
-        ("episodes", lambda: episodes_stage(out, args.policy, args.seed)),
+        ("episodes", lambda: episodes_stage(out, args.f0_policy, args.seed)),
         ("campaign", lambda: campaign_stage(out, args.seed, args.episodes)),
         ("physics", lambda: physics_stage(out, args.world, args.policy)),
         ("deploy", lambda: deploy_stage(out, args.world, args.policy)),

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-from support import config
+from support import ASSIGNMENT_EXECUTION, config, prove
 
 from marsnav.env import sample_scenarios
 from marsnav.env.observation import ASSIGNMENT_OBSERVATION
@@ -33,14 +33,6 @@ z3 = pytest.importorskip("z3")
 CERTIFIED = config(**{"rover.execution": "certified", "rover.align_tolerance_deg": 15.0})
 
 
-def _check(hypotheses, claim, timeout_ms: int = 30_000):
-    solver = z3.Solver()
-    solver.set("timeout", timeout_ms)
-    solver.add(*hypotheses)
-    solver.add(z3.Not(claim))
-    return solver.check()
-
-
 # -- z3: the speed bound and the executed step ---------------------------------------------------
 
 def test_speed_bound_of_one_row_satisfies_the_row():
@@ -49,9 +41,9 @@ def test_speed_bound_of_one_row_satisfies_the_row():
     ``s ≥ 0`` does. Together: the smallest upper bound over the rows satisfies all of them."""
     ah, b, s = z3.Reals("ah b s")
     bounded = [ah < 0, b <= 0, s >= 0, s * ah >= b]  # s ≤ b/ah, written without division
-    assert _check(bounded, ah * s >= b) == z3.unsat
-    assert _check([ah >= 0, b <= 0, s >= 0], ah * s >= b) == z3.unsat
-    assert _check([ah < 0, b <= 0, s >= 0], ah * s >= b) == z3.sat  # the bound is needed
+    assert prove(bounded, ah * s >= b) == z3.unsat
+    assert prove([ah >= 0, b <= 0, s >= 0], ah * s >= b) == z3.unsat
+    assert prove([ah < 0, b <= 0, s >= 0], ah * s >= b) == z3.sat  # the bound is needed
 
 
 def test_executed_step_along_the_heading_keeps_the_discrete_cbf_condition():
@@ -63,9 +55,12 @@ def test_executed_step_along_the_heading_keeps_the_discrete_cbf_condition():
     h_next = (px + s * hx * dt) ** 2 + (py + s * hy * dt) ** 2 - r * r
     base = [dt > 0, gamma > 0, gamma <= 1, r >= 0, hx * hx + hy * hy == 1, s >= 0]
     row = 2 * dt * (px * s * hx + py * s * hy) >= -gamma * h
-    assert _check(base + [row], h_next >= (1 - gamma) * h) == z3.unsat
-    assert _check(base + [row, h >= 0], h_next >= 0) == z3.unsat
-    assert _check(base, h_next >= (1 - gamma) * h) == z3.sat  # without the row it fails
+    assert prove(base + [row], h_next >= (1 - gamma) * h, timeout_ms=120_000) == z3.unsat
+    assert prove(base, h_next >= (1 - gamma) * h, timeout_ms=120_000) == z3.sat  # without the row it fails
+    # Invariance follows linearly: h' ≥ (1 − γ)h and h ≥ 0 with γ ≤ 1 give h' ≥ 0.
+    big_h, big_h_next = z3.Reals("H H_next")
+    assert prove([gamma > 0, gamma <= 1, big_h >= 0, big_h_next >= (1 - gamma) * big_h],
+                 big_h_next >= 0) == z3.unsat
 
 
 def test_certified_margin_needs_no_heading_term():
@@ -77,11 +72,11 @@ def test_certified_margin_needs_no_heading_term():
     true_end_sq = (mx + ex + dx) ** 2 + (my + ey + dy) ** 2
     base = [rho >= 0, delta >= 0, ex * ex + ey * ey <= delta * delta,
             measured_end_sq >= (rho + delta) ** 2]
-    assert _check(base, true_end_sq >= rho * rho) == z3.unsat
+    assert prove(base, true_end_sq >= rho * rho) == z3.unsat
 
 
 def test_derived_margin_of_certified_execution_is_pose_error_and_sag():
-    assignment = config()
+    assignment = ASSIGNMENT_EXECUTION
     certified = CERTIFIED
     m_a, m_c = assignment.derived.margin, certified.derived.margin
     assert m_c.heading_error_rad == 0.0 and m_c.heading_drift_m == 0.0

@@ -85,5 +85,5 @@ def test_analyze_f1_cost_cli_without_filter(tmp_path):
 
 
 def test_analyze_rejects_bad_arguments(tmp_path, capsys):
-    assert main(["analyze", "f1-cost", "--episodes", "0", "--out", str(tmp_path)]) == 1
+    assert main(["analyze", "f1-cost", "--episodes", "0", "--out", str(tmp_path)]) == 2
     assert "--episodes" in capsys.readouterr().err

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 import pytest
-from support import ASSIGNMENT, DEFAULT, config
+from support import ASSIGNMENT_EXECUTION
 
 from marsnav.controllers import StraightLinePolicy
 from marsnav.controllers.fidelity_cost import summarize
@@ -34,9 +34,10 @@ HEADING_ERROR_BOUND_M = DEFAULT_CONFIG.step_length_m * 2 * math.sin(math.radians
 within 1° of it does, in one step (chord of a 1° arc of radius 0.5 m)."""
 
 CONFIGS = {
-    "cbf": ASSIGNMENT,
-    "heading-margin": config(**{"filter.footprint_m": DEFAULT_CONFIG.clearance_m, "filter.pose_error_m": 0.0}),
-    "deployment": DEFAULT,
+    "cbf": ASSIGNMENT_EXECUTION.replace(**{"filter.mode": "assignment"}),
+    "heading-margin": ASSIGNMENT_EXECUTION.replace(**{"filter.footprint_m": DEFAULT_CONFIG.clearance_m,
+                                                      "filter.pose_error_m": 0.0}),
+    "deployment": ASSIGNMENT_EXECUTION,
 }
 """The filters under test, all with the assignment's execution rule (1°, 10°/s)."""
 
@@ -74,7 +75,7 @@ def test_f1_with_the_margin_for_heading_error_is_collision_free(kind, episodes, 
     turn_budget = math.ceil(180 / 10) + 2 * result.extra["drive_cycles"]
     progressing = result.event != Event.TIMEOUT
     assert np.all(result.extra["turn_cycles"][progressing] <= turn_budget[progressing])
-    assert summary["counts"]["timeout"] == int(np.sum(result.steps == DEFAULT.derived.f1_max_cycles))
+    assert summary["counts"]["timeout"] == int(np.sum(result.steps == ASSIGNMENT_EXECUTION.derived.f1_max_cycles))
 
 
 @pytest.mark.parametrize("episodes", [10_000, pytest.param(100_000, marks=pytest.mark.slow)])

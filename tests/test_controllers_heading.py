@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
+from support import ASSIGNMENT_RULE
 from support import controller as default_controller
 
 from marsnav.controllers import (
@@ -21,8 +22,8 @@ from marsnav.controllers import (
 
 TOL = math.radians(1.0)
 RATE = math.radians(10.0)
-ASSIGNMENT_CONTROLLER = default_controller()
-"""The controller of ``SystemConfig()``: the assignment's rule and limits (1°, 10°/s, 0.5 m/s, 1 s)."""
+ASSIGNMENT_CONTROLLER = default_controller(**ASSIGNMENT_RULE)
+"""The controller of the assignment's rule and limits (1°, 10°/s, 0.5 m/s, 1 s)."""
 
 yaws = st.floats(-50.0, 50.0, allow_nan=False)
 components = st.floats(-1e3, 1e3, allow_nan=False, allow_subnormal=False)

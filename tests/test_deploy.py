@@ -11,6 +11,7 @@ pytest.importorskip("rclpy")
 
 from marsnav.cli import main  # noqa: E402
 from marsnav.deploy import run_deployment  # noqa: E402
+from marsnav.deploy.core import load_deployed_policy  # noqa: E402
 from marsnav.deploy.graph import build_workspace  # noqa: E402
 from marsnav.deploy.orchestrator import DEFAULT_POLICY, DEFAULT_WORLD, deployment_config  # noqa: E402
 from marsnav.deploy.parity import f3_vs_f2  # noqa: E402
@@ -18,6 +19,26 @@ from marsnav.system import SystemConfig  # noqa: E402
 from marsnav.telemetry import read_log  # noqa: E402
 
 pytestmark = pytest.mark.ros
+
+DEPLOY_RUNS: dict[str, tuple[str, ...]] = {
+    "kinematic": ("--world", "WORLD", "--policy", "POLICY", "--backend", "kinematic", "--no-video"),
+    "missing_world": ("--world", "MISSING"),
+    "missing_policy": ("--policy", "MISSING"),
+    "bad_rtf": ("--free-running", "--rtf", "0"),
+    "bad_latency": ("--command-latency-ms", "-5"),
+    "parity": ("--parity", "100", "--policy", "POLICY"),
+    "parity_free_running": ("--parity", "2", "--free-running", "--rtf", "10", "--command-latency-ms", "300",
+                            "--policy", "POLICY"),
+}
+"""The ``marsnav deploy`` flags of every run here, besides ``--out`` and ``--workspace``;
+docs/ROS.md lists them (tests/test_ros_package.py checks)."""
+
+
+def deploy(run: str, out: Path, workspace: Path | None = None, **paths: str) -> int:
+    """``marsnav deploy`` with the flags of ``DEPLOY_RUNS[run]``, its placeholders (``WORLD``,
+    ``POLICY``, ``MISSING``) replaced; its exit status."""
+    flags = [paths.get(flag, flag) for flag in DEPLOY_RUNS[run]]
+    return main(["deploy", *flags, "--out", str(out), *(["--workspace", str(workspace)] if workspace else [])])
 
 
 def deployment_policy() -> str:
@@ -41,19 +62,22 @@ def test_workspace_is_reused_until_the_sources_change(workspace) -> None:
 
 
 def test_deploy_command_writes_log_plots_and_summary(workspace, tmp_path) -> None:
+    # The slim install (make test-jazzy) has neither: deploy would write no plots there.
+    pytest.importorskip("matplotlib", reason="deploy's plots need Matplotlib (pip install '.[plots]'); the slim "
+                                             "install has none")
     out = tmp_path / "run"
-    code = main(["deploy", "--world", str(DEFAULT_WORLD), "--policy", deployment_policy(), "--out", str(out),
-                 "--backend", "kinematic", "--no-video", "--workspace", str(workspace)])
+    code = deploy("kinematic", out, workspace, WORLD=str(DEFAULT_WORLD), POLICY=deployment_policy())
     summary = json.loads((out / "summary.json").read_text())
     assert code == 0 and summary["event"] == "reached_target"
     for name in ("rover_log.txt", "trajectory.png", "orientation.png", "obstacle_distance.png"):
         assert (out / name).stat().st_size > 0
     assert summary["log_rows"] == len(read_log(out / "rover_log.txt")) == summary["cycles"] + 1
     assert summary["filter"]["guarded_radius_m"] > 2.0 and summary["min_clearance_m"] >= 1.0
-    # The policy's own configuration (the shipped ppo_cbf: SystemConfig()) ran the graph.
-    assert summary["config"] == SystemConfig().to_dict()
-    assert summary["filter"] == {"mode": "deployment", "guarded_radius_m": SystemConfig().derived.guarded_radius_m,
-                                 "wall_margin_m": SystemConfig().derived.wall_margin_m}
+    # The policy's own configuration (from its metadata) ran the graph.
+    own = deployment_config(deployment_policy())
+    assert summary["config"] == own.to_dict()
+    assert summary["filter"] == {"mode": own.filter.mode, "guarded_radius_m": own.derived.guarded_radius_m,
+                                 "wall_margin_m": own.derived.wall_margin_m}
     assert set(summary["node_exit_codes"].values()) == {0}
     # `marsnav plot` redraws from the log alone (boulders from the world file).
     again = tmp_path / "again"
@@ -63,16 +87,17 @@ def test_deploy_command_writes_log_plots_and_summary(workspace, tmp_path) -> Non
 
 def test_deploy_missing_inputs_name_the_path(tmp_path, capsys) -> None:
     missing = tmp_path / "no_world.sdf"
-    assert main(["deploy", "--world", str(missing), "--out", str(tmp_path / "o")]) == 1
+    assert deploy("missing_world", tmp_path / "o", MISSING=str(missing)) == 1
     assert f"world file not found: {missing}" in capsys.readouterr().err
     policy = tmp_path / "no_policy.npz"
-    assert main(["deploy", "--policy", str(policy), "--out", str(tmp_path / "o")]) == 1
+    assert deploy("missing_policy", tmp_path / "o", MISSING=str(policy)) == 1
     assert f"policy weights {policy} do not exist" in capsys.readouterr().err
 
 
 def test_deployment_config_is_the_policys_own_unless_overridden(tmp_path) -> None:
     if DEFAULT_POLICY.is_file():
-        assert deployment_config(DEFAULT_POLICY) == SystemConfig()  # ppo_cbf's metadata
+        own = load_deployed_policy(str(DEFAULT_POLICY)).config  # from its metadata
+        assert own is not None and deployment_config(DEFAULT_POLICY) == own
     assert deployment_config("straight_line") == SystemConfig()
     assert deployment_config("straight_line", filter_mode="assignment").filter.mode == "assignment"
     file = tmp_path / "c.yaml"
@@ -99,3 +124,36 @@ def test_f3_gives_the_events_of_f2_on_20_scenarios(workspace, tmp_path) -> None:
     assert summary["same_events"], summary["event_mismatches"]
     assert summary["f3_contacts"] == 0
     assert summary["f3_speedup_vs_real_time"]["median"] >= 30.0
+
+
+@pytest.mark.parametrize(("run", "words"), [
+    ("bad_rtf", "--rtf must be > 0, got 0.0"),
+    ("bad_latency", "--command-latency-ms must be >= 0, got -5.0"),
+])
+def test_bad_free_running_flags_are_usage_errors(tmp_path, capsys, run, words) -> None:
+    assert deploy(run, tmp_path / "o") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"marsnav deploy: {words}"]
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_parity_free_running_command_writes_its_comparison(workspace, tmp_path) -> None:
+    pytest.importorskip("mujoco", reason="the parity runs the physics backend (pip install '.[sim]')")
+    code = deploy("parity_free_running", tmp_path, workspace, POLICY=deployment_policy())
+    summary = json.loads((tmp_path / "parity_free_running.json").read_text())
+    assert code == 0 and summary["same_events"] and summary["free_running_contacts"] == 0
+    assert [r["command_latency_ms"] for r in summary["rows"]] == [0.0, 300.0]
+    assert {"cycle_difference", "achieved_real_time_factor", "safety_stops"} <= set(summary)
+
+
+@pytest.mark.slow
+def test_parity_command_gives_the_events_of_f2_on_100_scenarios(workspace, tmp_path) -> None:
+    """``marsnav deploy --parity 100`` (docs/deploy/parity.json is its output for the shipped policy)."""
+    pytest.importorskip("mujoco", reason="the parity runs the physics backend (pip install '.[sim]')")
+    code = deploy("parity", tmp_path, workspace, POLICY=deployment_policy())
+    summary = json.loads((tmp_path / "parity.json").read_text())
+    assert summary["episodes"] == summary["requested"] == 100 and summary["interrupted"] is None
+    assert summary["same_events"], summary["event_mismatches"]
+    assert summary["f3_contacts"] == 0 and summary["f3_faults"] == 0
+    assert code == 0

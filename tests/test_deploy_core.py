@@ -1,9 +1,11 @@
-"""The nodes' logic without ROS: obstacle detection, one control cycle, the watchdog, the sim's
-backends, judge and faults, and the parameter validation."""
+"""The nodes' logic without ROS: obstacle detection, one control cycle, the watchdogs, the
+stale-row bookkeeping, the sim's backends, judge, latency, stale-command rule and faults, the
+parameter validation (and refusal of undeclared parameters) and the ROS domain leases."""
 
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -13,24 +15,39 @@ from support import DEFAULT, config
 
 from marsnav.controllers import StraightLinePolicy
 from marsnav.deploy.core import (
+    ZERO_REPEAT_S,
+    CommandWatchdog,
     MotionCore,
     ObstacleDetector,
+    StaleRows,
     Watchdog,
     load_deployed_policy,
     quaternion_from_yaw,
     yaw_from_quaternion,
 )
+from marsnav.deploy.graph import domain_id_for, reserve_domain
 from marsnav.deploy.params import (
+    COMMAND_GRACE_S,
     CONFIG_DEFAULTS,
     MOTION_COMMAND_DEFAULTS,
+    NODE_EXECUTABLES,
     SIM_DEFAULTS,
+    check_declared,
+    command_timeout_s,
     config_of,
     graph_parameters,
     to_ros_args,
     validate_motion_command,
     validate_sim,
 )
-from marsnav.deploy.simcore import BACKENDS, PoseFaults, SimCore, make_backend
+from marsnav.deploy.simcore import (
+    BACKENDS,
+    KINEMATIC_TICK_S,
+    Pacer,
+    PoseFaults,
+    SimCore,
+    make_backend,
+)
 from marsnav.env import ScenarioBatch, nearest_obstacle, sample_scenario
 from marsnav.env.rules import Event
 from marsnav.interfaces import Command
@@ -146,7 +163,9 @@ def test_filter_and_controller_come_from_the_configuration() -> None:
     assigned = core(system=config(**{"filter.mode": "assignment"})).stack.safety_filter
     assert assigned.guarded_radius_m == DEFAULT.env.guarded_radius_m == 2.0
     certified = core(system=config(**{"rover.execution": "certified"})).stack.controller
-    assert certified.certified and not deployed.controller.certified
+    assigned_rule = core(system=config(**{"rover.execution": "assignment"})).stack.controller
+    assert certified.certified and not assigned_rule.certified
+    assert deployed.controller.certified == (DEFAULT.rover.execution == "certified")
 
 
 def test_watchdog_goes_stale_after_two_missed_cycles() -> None:
@@ -251,7 +270,10 @@ def test_graph_parameters_share_world_sim_time_and_the_configuration() -> None:
     assert params["obstacle_detector"]["world_file"] == params["motion_command"]["world_file"] == "/w.sdf"
     assert params["obstacle_detector"]["use_sim_time"] and params["motion_command"]["use_sim_time"]
     assert params["sim"]["use_sim_time"] is False
-    for node in ("obstacle_detector", "motion_command", "sim"):
+    assert set(params) == set(NODE_EXECUTABLES)
+    assert params["command_watchdog"]["use_sim_time"]
+    assert params["command_watchdog"]["command_grace_s"] == params["sim"]["command_grace_s"] == COMMAND_GRACE_S
+    for node in NODE_EXECUTABLES:
         assert config_of(params[node]) == system, node
 
 
@@ -356,3 +378,214 @@ def test_filter_guards_every_known_boulder_not_only_the_nearest():
     nearest_only = MotionCore(StraightLinePolicy(), (10.0, 24.0), boulders[:1], DEFAULT)
     seen = nearest_only.step(*position, np.pi / 2, float(distance), tuple(direction))
     assert seen.decision.velocity[0, 1] > command.decision.velocity[0, 1]  # blind to the upper one
+
+
+# --- the stale-command rule, latency and stepping of the sim ------------------------------------
+
+def kinematic_sim(**kwargs) -> SimCore:
+    scenario = sample_scenario(np.random.default_rng(0))
+    return SimCore(make_backend("kinematic", None, DEFAULT), scenario, DEFAULT, **kwargs)
+
+
+def test_the_default_timeout_is_one_period_plus_the_grace_at_most_1_2_s() -> None:
+    params = {**CONFIG_DEFAULTS, **SIM_DEFAULTS}
+    assert command_timeout_s(params) == DEFAULT.env.dt_s + COMMAND_GRACE_S <= 1.2
+    for grace in (-0.1, 1.0, math.nan):
+        with pytest.raises(ValueError, match="command_grace_s must be (a finite number|>= 0 and below one control period)"):
+            validate_sim(dict(params, world_file="w.sdf", command_grace_s=grace))
+
+
+def test_a_command_older_than_the_timeout_counts_as_zero() -> None:
+    """DiffDrive would hold it forever; the sim stops the rover 1.2 s after the last command."""
+    sim = kinematic_sim(command_timeout_s=1.2)
+    x0, y0, _ = sim.pose()
+    sim.step((0.5, 0.0))
+    sim.step(None)  # the controller is silent: 0.2 s more, then zero
+    sim.step(None)
+    assert sim.held == (0.0, 0.0)
+    assert sim.pose()[:2] == pytest.approx((x0 + 0.5 * 1.2, y0), abs=1e-9)
+    (stop,) = sim.stops
+    assert (stop.time_s, stop.reason, stop.command_age_s, stop.at_rest_s) == (1.2, "stale_command", 1.2, 1.2)
+    fresh = kinematic_sim(command_timeout_s=1.2)
+    for _ in range(5):
+        fresh.step((0.5, 0.0))  # a command every period is never stale
+    assert fresh.stops == [] and fresh.pose()[0] == pytest.approx(x0 + 2.5)
+
+
+def test_a_command_takes_effect_after_the_latency() -> None:
+    sim = kinematic_sim(latency_s=0.3)
+    x0 = sim.pose()[0]
+    sim.step((0.5, 0.0))
+    assert sim.pose()[0] == pytest.approx(x0 + 0.5 * 0.7)
+    sim.step((0.0, 0.0))  # the stop, too, arrives 0.3 s late
+    assert sim.pose()[0] == pytest.approx(x0 + 0.5 * 1.0)
+    assert [(s.time_s, s.reason) for s in sim.stops] == [(1.3, "controller")]
+
+
+def test_the_watchdog_s_zero_is_a_stop_of_its_own() -> None:
+    sim = kinematic_sim(command_timeout_s=1.2)
+    sim.step((0.5, 0.0))
+    sim.receive((0.0, 0.0), "watchdog")
+    sim.run_period()
+    assert [(s.time_s, s.reason) for s in sim.stops] == [(1.0, "watchdog")]
+    with pytest.raises(ValueError, match="unknown command source"):
+        sim.receive((0.0, 0.0), "someone")
+
+
+def test_tick_by_tick_is_the_same_episode_as_period_by_period() -> None:
+    """Free-running steps the physics one step at a time; lockstep a period at once."""
+    commands = [(0.0, 0.17), (0.0, 0.1), (0.5, 0.0), (0.5, 0.0), (0.0, -0.17), (0.3, 0.0)]
+    whole, ticked = kinematic_sim(command_timeout_s=1.2), kinematic_sim(command_timeout_s=1.2)
+    assert ticked.ticks_per_period == round(DEFAULT.env.dt_s / KINEMATIC_TICK_S)
+    for command in commands:
+        expected = whole.step(command)
+        ticked.receive(command)
+        events = [ticked.advance_tick() for _ in range(ticked.ticks_per_period)]
+        assert events[:-1] == [None] * (ticked.ticks_per_period - 1) and events[-1] == expected
+        assert ticked.pose() == pytest.approx(whole.pose(), abs=1e-12)
+    assert ticked.time_s == whole.time_s == len(commands) * DEFAULT.env.dt_s
+
+
+def test_physics_tick_by_tick_is_the_same_as_a_period_at_once() -> None:
+    pytest.importorskip("mujoco", reason="the physics backend needs MuJoCo (pip install '.[sim]')")
+    from marsnav.deploy.orchestrator import DEFAULT_WORLD
+    from marsnav.sdf import read_scenario
+
+    scenario = read_scenario(DEFAULT_WORLD)
+    sims = [SimCore(make_backend("physics", str(DEFAULT_WORLD), DEFAULT), scenario, DEFAULT,
+                    command_timeout_s=1.2) for _ in range(2)]
+    assert sims[0].tick_s == 0.002
+    for command in [(0.5, 0.0), (0.5, 0.0), None]:
+        sims[0].step(command)
+        if command is not None:
+            sims[1].receive(command)
+        while sims[1].advance_tick() is None:
+            pass
+        assert sims[1].pose() == sims[0].pose()
+    (stop,) = sims[0].stops
+    assert (stop.reason, stop.time_s) == ("stale_command", 1.0 + 1.2)
+    # DiffDrive's deceleration limit (1 m/s²): at rest about v/a after the stop, not at once.
+    decelerate_s = DEFAULT.env.speed_m_s / DEFAULT.rover.max_linear_acceleration_m_s2
+    assert stop.time_s + 0.8 * decelerate_s < stop.at_rest_s <= stop.time_s + decelerate_s + 0.1
+    for sim in sims:
+        sim.close()
+
+
+def test_pacer_runs_sim_time_at_the_real_time_factor() -> None:
+    wall = [100.0]
+    pacer = Pacer(10.0, wall=lambda: wall[0])
+    pacer.start(5.0)
+    assert pacer.ahead_s(6.0) == pytest.approx(0.1)
+    wall[0] = 100.2
+    assert pacer.ahead_s(6.0) == pytest.approx(-0.1) and pacer.achieved(7.0) == pytest.approx(10.0)
+    with pytest.raises(ValueError, match="real-time factor"):
+        Pacer(0.0)
+
+
+# --- the command watchdog and the stale rows --------------------------------------------------
+
+def test_command_watchdog_stops_after_one_period_plus_the_grace_and_repeats() -> None:
+    w = CommandWatchdog(1.0, 0.2)
+    assert not w.zero_due(50.0)  # nothing commanded yet: nothing to stop
+    w.fresh(10.0)
+    assert not w.zero_due(11.0) and not w.zero_due(11.19)
+    assert w.zero_due(11.2) and w.stops == 1
+    assert not w.zero_due(11.25)  # repeated, not flooded
+    assert w.zero_due(11.2 + ZERO_REPEAT_S) and w.stops == 1
+    w.fresh(11.4)
+    assert not w.zero_due(12.0) and w.zero_due(12.6) and w.stops == 2
+    assert not w.zero_due(3.0) and w.last_fresh_s is None  # the clock went back: a reset
+    with pytest.raises(ValueError, match="grace"):
+        CommandWatchdog(1.0, 1.0)
+
+
+def test_missed_cycles_are_the_same_rows_from_the_timer_or_the_next_cycle() -> None:
+    """A dropped pose at t=11: its row is found at 11.5 or later, whichever path looks first."""
+    for looks in ([12.0], [11.6, 12.0], [11.4, 12.0], [12.0, 12.0]):
+        rows = StaleRows(1.0)
+        assert rows.missed(12.0) == []  # before any cycle nothing is missing
+        rows.row(10.0)
+        found = [t for now in looks for t in rows.missed(now)]
+        assert found == [11.0], looks
+        rows.row(12.0)
+    rows = StaleRows(1.0)
+    rows.row(3.0)
+    assert rows.missed(7.2) == [4.0, 5.0, 6.0] and rows.missed(7.6) == [7.0]
+
+
+# --- parameters a node does not declare -------------------------------------------------------
+
+@pytest.mark.parametrize(("node", "name", "message"), [
+    ("motion_command", "speed_m_s", "parameter speed_m_s is not a parameter of motion_command .*use env.speed_m_s"),
+    ("obstacle_detector", "filter", "parameter filter is not a parameter of obstacle_detector .*use filter.mode"),
+    ("sim", "max_cycles", "parameter max_cycles .*use env.max_steps"),
+    ("motion_command", "period_s", "parameter period_s .*use env.dt_s"),
+    ("motion_command", "gamma", "use filter.gamma"),
+    ("sim", "stale_cycles", "it is a parameter of motion_command"),
+    ("command_watchdog", "banana", "command_watchdog takes the system settings .*: command_grace_s"),
+])
+def test_an_undeclared_parameter_is_refused_with_its_replacement(node, name, message) -> None:
+    check_declared(node, ["env.dt_s", "use_sim_time"], ["env.dt_s", "use_sim_time"])
+    with pytest.raises(ValueError, match=message) as raised:
+        check_declared(node, ["env.dt_s", name], ["env.dt_s"])
+    assert "\n" not in str(raised.value) and "silently ignore" in str(raised.value)
+
+
+# --- ROS domains ------------------------------------------------------------------------------
+
+def test_two_deployments_never_share_a_domain(monkeypatch, tmp_path) -> None:
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
+    with reserve_domain(environ={}) as first, reserve_domain(environ={}) as second:
+        assert first.chosen and second.chosen
+        assert first.domain_id == domain_id_for()  # the old rule's domain, while it is free
+        assert second.domain_id != first.domain_id and 1 <= second.domain_id <= 100
+    with reserve_domain(environ={}) as again:
+        assert again.domain_id == first.domain_id  # released
+
+
+def test_a_domain_the_user_set_is_honoured(monkeypatch, tmp_path) -> None:
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
+    with reserve_domain(environ={"ROS_DOMAIN_ID": "42"}) as lease, \
+            reserve_domain(environ={"ROS_DOMAIN_ID": "42"}) as shared:
+        assert (lease.domain_id, lease.chosen, lease.shared_with) == (42, False, None)
+        assert shared.domain_id == 42 and shared.shared_with == f"pid {os.getpid()}"
+    with pytest.raises(ValueError, match="ROS_DOMAIN_ID='many' is not a ROS domain"):
+        reserve_domain(environ={"ROS_DOMAIN_ID": "many"})
+
+
+# --- the video's trail: thinned without moving it -------------------------------------------------
+
+def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance (m) of each of ``points (n, 2)`` to the polyline ``line (k, 2)``."""
+    best = np.full(len(points), np.inf)
+    for a, b in zip(line[:-1], line[1:]):
+        chord = b - a
+        length2 = float(chord @ chord)
+        t = np.zeros(len(points)) if length2 == 0 else np.clip((points - a) @ chord / length2, 0.0, 1.0)
+        best = np.minimum(best, np.hypot(*(points - (a + t[:, None] * chord)).T))
+    return best
+
+
+@given(st.lists(st.tuples(st.floats(-12.5, 12.5), st.floats(-12.5, 12.5)), min_size=0, max_size=40),
+       st.floats(0.001, 1.0))
+def test_the_video_trail_is_thinned_within_its_tolerance(raw, tolerance_m) -> None:
+    """``marsnav.sim.render.simplify`` (Ramer-Douglas-Peucker): the ends kept, the points kept in
+    order, and every point dropped within ``tolerance_m`` of the drawn polyline."""
+    from marsnav.sim.render import simplify
+
+    points = np.array(raw, dtype=np.float64).reshape(-1, 2)
+    kept = simplify(points, tolerance_m)
+    if len(points) < 3:
+        assert np.array_equal(kept, points)
+        return
+    assert np.array_equal(kept[0], points[0]) and np.array_equal(kept[-1], points[-1])
+    rest = iter(points.tolist())
+    assert all(k in rest for k in kept.tolist())  # a subsequence, in order
+    assert np.all(_distance_to_polyline(points, kept) <= tolerance_m + 1e-9)
+
+
+def test_a_straight_leg_of_the_trail_is_two_points() -> None:
+    from marsnav.sim.render import simplify
+
+    leg = np.column_stack([np.linspace(0.0, 10.0, 101), np.full(101, 3.0)])
+    assert np.array_equal(simplify(leg, 0.02), leg[[0, -1]])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
-from support import DEFAULT, config, controller
+from support import ASSIGNMENT_EXECUTION, ASSIGNMENT_RULE, DEFAULT, controller
 
 from marsnav.controllers import RandomDirectionPolicy, StraightLinePolicy
 from marsnav.controllers import cycles_to_align as cycles_to_align_with
@@ -25,7 +25,7 @@ STEP_RAD = math.radians(10.0)
 TOL_RAD = math.radians(1.0)
 # Far from the straight line y = 12.5 from the start to the target.
 FAR_BOULDERS = [(3.0, 3.0), (12.0, 3.0), (21.0, 3.0), (3.0, 22.0), (12.0, 22.0), (21.0, 22.0)]
-NO_FILTER = config(**{"filter.mode": "none"})
+NO_FILTER = ASSIGNMENT_EXECUTION.replace(**{"filter.mode": "none"})
 """The assignment's execution rule (1°, 10°/s) without a safety filter."""
 SHORT = NO_FILTER.replace(**{"env.max_steps": 3})
 """F1's time limit derives from ``env.max_steps``: 3 steps give ``3·(1 + 2) + 18 = 27`` cycles,
@@ -190,7 +190,7 @@ def test_bad_arguments_are_reported():
     scenarios = sample_scenarios(np.random.default_rng(0), 3)
     env = NO_FILTER.env
     half_period = ControlStack(speed_m_s=env.speed_m_s, target_half_size_m=env.target_half_size_m,
-                               safety_filter=None, controller=controller(**{"env.dt_s": 0.5}))
+                               safety_filter=None, controller=controller(**ASSIGNMENT_RULE, **{"env.dt_s": 0.5}))
     with pytest.raises(ValueError, match="dt_s"):
         rollout("F1", StraightLinePolicy(), scenarios, NO_FILTER, stack=half_period)
     with pytest.raises(ValueError, match="initial_yaw_rad"):

@@ -21,6 +21,7 @@ from marsnav.cli import main
 from marsnav.env import RewardConfig, Scenario, ScenarioBatch
 from marsnav.env.observation import ASSIGNMENT_OBSERVATION
 from marsnav.policy.evaluation import straight_line_lower_bound_steps, summarize
+from marsnav.policy.export import random_observations
 from marsnav.policy.loading import PolicyFileError, load_policy, weights_sha256
 from marsnav.policy.preprocessing import affine_scaling, features
 from marsnav.system import ConfigError, SystemConfig, build_filter, rollout
@@ -29,7 +30,8 @@ NO_FILTER = config(**{"filter.mode": "none"})
 """What ``marsnav train --no-filter`` trains under: the defaults with ``filter.mode: none``."""
 
 TINY = ["--total-timesteps", "4096", "--n-envs", "8", "--n-steps", "128", "--batch-size", "256",
-        "--n-epochs", "2", "--eval-freq", "2048", "--eval-episodes", "40", "--no-progress-bar"]
+        "--n-epochs", "2", "--eval-freq", "2048", "--eval-episodes", "40", "--imitation-steps", "20",
+        "--imitation-epochs", "2", "--no-progress-bar"]
 
 
 def _train(tmp: Path, *extra: str) -> Path:
@@ -50,8 +52,6 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def random_obs(n: int, seed: int = 0) -> np.ndarray:
-    from marsnav.policy.export import random_observations
-
     return random_observations(np.random.default_rng(seed), n, DEFAULT.env.map_size_m)
 
 
@@ -104,7 +104,8 @@ def test_metadata_records_what_deployment_needs(trained: dict[str, Path]) -> Non
     assert policy.config == NO_FILTER and build_filter(policy.config) is None
     assert meta["architecture"]["hidden"] == [64, 64] and meta["architecture"]["activation"] == "tanh"
     assert meta["observation_scaling"]["features"] and len(meta["observation_scaling"]["matrix"]) == 7
-    assert meta["action_postprocessing"]["clip"] == [-1.0, 1.0]
+    bound = meta["training"]["settings"]["action_bound"]
+    assert meta["action_postprocessing"]["clip"] == [-bound, bound] and bound > 1  # wide: the box only clips
     assert meta["training"]["seed"] == 3 and meta["training"]["eval_seed"] != 3
     assert meta["training"]["settings"]["reward"]["success_bonus"] > 0
     with np.load(trained["npz"], allow_pickle=False) as archive:
@@ -125,9 +126,11 @@ def test_trained_policy_runs_in_the_batched_rollout(trained: dict[str, Path]) ->
 def test_evaluate_prints_a_json_summary(trained: dict[str, Path], capsys: pytest.CaptureFixture[str],
                                         tmp_path: Path) -> None:
     out = tmp_path / "eval.json"
-    assert main(["evaluate", "--policy", str(trained["npz"]), "--episodes", "60", "--seed", "11",
-                 "--filter", "off", "--out", str(out)]) == 0
+    code = main(["evaluate", "--policy", str(trained["npz"]), "--episodes", "60", "--seed", "11",
+                 "--filter", "off", "--out", str(out)])
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    # Exit 1 exactly when an episode collided or left the map (the summary is written either way).
+    assert code == (1 if summary["counts"]["collision"] + summary["counts"]["out_of_bounds"] else 0)
     assert summary == json.loads(out.read_text())
     assert summary["episodes"] == 60 and sum(summary["counts"].values()) == 60
     assert set(summary["counts"]) == {"collision", "out_of_bounds", "reached_target", "timeout"}
@@ -139,10 +142,10 @@ def test_evaluate_prints_a_json_summary(trained: dict[str, Path], capsys: pytest
 def test_evaluate_refuses_training_seed_and_missing_filter(trained: dict[str, Path],
                                                           capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["evaluate", "--policy", str(trained["npz"]), "--episodes", "5", "--seed", "3",
-                 "--filter", "off"]) == 1
+                 "--filter", "off"]) == 2  # usage errors: exit 2
     assert "trained with" in capsys.readouterr().err
     assert main(["evaluate", "--policy", str(trained["npz"]), "--episodes", "5", "--seed", "4",
-                 "--filter", "on"]) == 1
+                 "--filter", "on"]) == 2
     assert "without a safety filter" in capsys.readouterr().err
 
 
@@ -360,49 +363,46 @@ def test_ship_copies_a_run_into_models_with_its_evaluation(trained: dict[str, Pa
 MODELS = Path(__file__).resolve().parents[1] / "models"
 
 
-@pytest.mark.parametrize("name, filtered", [("ppo_cbf", True), ("ppo_nofilter", False)])
-def test_shipped_models_are_consistent(name: str, filtered: bool) -> None:
-    """The committed policies: the .npz is the .zip, trained as documented, evaluated held out."""
+SHIPPED_TRAINING = {
+    "ppo_cbf": [],
+    "ppo_cbf_f1": ["--fidelity", "F1", "--observation", "heading", "--exp-name", "ppo_cbf_f1"],
+    "ppo_nofilter": ["--no-filter", "--exp-name", "ppo_nofilter"],
+}
+"""The ``marsnav train`` arguments that reproduce each shipped policy (models/README.md)."""
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED_TRAINING))
+def test_shipped_models_are_consistent(name: str) -> None:
+    """The committed policies: the .npz is the .zip, trained by the documented command with
+    today's defaults, evaluated held out."""
+    import argparse
+
     from stable_baselines3 import PPO
 
+    from marsnav.policy import train_cli
+
     policy = load_policy(MODELS / f"{name}.npz")
-    obs = random_obs(10_000, seed=11)
+    obs = random_observations(np.random.default_rng(11), 10_000, DEFAULT.env.map_size_m,
+                              heading=len(policy.observation_names) > len(ASSIGNMENT_OBSERVATION))
     expected = PPO.load(MODELS / f"{name}.zip", device="cpu").predict(obs, deterministic=True)[0]
     np.testing.assert_allclose(policy.act(obs), expected, atol=1e-5, rtol=0)
     train_json = json.loads((MODELS / f"{name}.train.json").read_text())
-    # The training run recorded the filter as CBFFilter arguments; the policy's configuration
-    # builds that very filter.
-    shipped_filter = build_filter(policy.config)
-    assert (None if shipped_filter is None else shipped_filter.to_dict()) == train_json["filter"]
-    assert policy.config.env.to_dict() == train_json["env"]
-    if filtered:
-        assert policy.config == DEFAULT and shipped_filter == deployment_filter()
-        # `marsnav train` with its defaults retrains this very policy. The run predates the
-        # settings' new form: its reward weights times reward_scale are RewardConfig's (the
-        # shipped design, already scaled), its filter is the configuration's filter.mode, the
-        # removed turn penalty was off and every other setting is today's default.
-        from marsnav.policy.train import TrainSettings
-
-        old = dict(train_json["settings"])
-        scale = old.pop("reward_scale")
-        assert old.pop("turn_penalty") == 0.0
-        assert old.pop("filter") == policy.config.filter.mode == "deployment"
-        reward = {k: old.pop(k) * scale for k in RewardConfig().to_dict()}
-        assert reward == pytest.approx(RewardConfig().to_dict(), rel=1e-12)
-        assert train_json["reward"] == pytest.approx(RewardConfig().to_dict(), rel=1e-12)
-        # (progress_bar only changes what the terminal shows, not what is learned)
-        defaults = {k: v for k, v in TrainSettings().to_dict().items() if k not in ("progress_bar", "reward")}
-        assert defaults.pop("fidelity") == "F0" and defaults.pop("observation") == "assignment"
-        assert defaults.pop("init_from") == ""  # trained from scratch
-        assert {k: v for k, v in old.items() if k != "progress_bar"} == defaults
-        assert policy.observation_names == ASSIGNMENT_OBSERVATION
-    else:
-        assert policy.config == NO_FILTER and train_json["settings"]["filter"] == "none"
+    assert SystemConfig.from_dict(train_json["config"]) == policy.config
+    arguments = SHIPPED_TRAINING[name]
+    assert policy.config == (NO_FILTER if "--no-filter" in arguments else DEFAULT)
+    # `marsnav train ARGUMENTS` with today's defaults trains this very policy (where the runs go
+    # and the progress bar change nothing that is learned).
+    parser = argparse.ArgumentParser()
+    train_cli.add_arguments(parser)
+    documented = train_cli.settings_from_args(parser.parse_args(arguments)).to_dict()
+    recorded = dict(train_json["settings"])
+    for unlearned in ("runs_dir", "progress_bar"):
+        documented.pop(unlearned), recorded.pop(unlearned)
+    assert recorded == documented
     evaluations = json.loads((MODELS / f"{name}.eval.json").read_text())["evaluations"]
     for entry in evaluations.values():
         assert entry["episodes"] == 10_000 and entry["seed"] != policy.metadata["training"]["seed"]
-    for png in ("curve.png",):
-        assert (MODELS / f"{name}.{png}").stat().st_size > 10_000
+    assert (MODELS / f"{name}.curve.png").stat().st_size > 10_000
 
 
 def test_runs_started_in_the_same_second_get_their_own_directories(tmp_path: Path, monkeypatch) -> None:

@@ -1,13 +1,14 @@
 """The ROS 2 nodes for real: colcon-built into a temporary workspace, started from its install
-space as separate processes, talking over DDS (rclpy, Fast DDS) on a ROS_DOMAIN_ID of this run.
+space as separate processes, talking over DDS (rclpy, Fast DDS) on a ROS domain of their own
+(leased: no other deployment or test on the machine holds it).
 
-Black-box tests publish and read topics from a test node; episode tests run the three nodes
-with the sim node in lockstep and read the sim's result and motion_command's TXT log.
+Black-box tests publish and read topics from a test node; episode tests run the four nodes
+with the sim node in lockstep and read the sim's result and motion_command's TXT log. Tests of
+the physics backend skip where MuJoCo is not installed (a slim install).
 """
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import os
@@ -25,7 +26,13 @@ from std_msgs.msg import Float32  # noqa: E402
 
 from marsnav.controllers import StraightLinePolicy  # noqa: E402
 from marsnav.deploy.core import MotionCore, ObstacleDetector, quaternion_from_yaw  # noqa: E402
-from marsnav.deploy.graph import Graph, NodeProcess, build_workspace, domain_id_for, ros_environment  # noqa: E402
+from marsnav.deploy.graph import (  # noqa: E402
+    Graph,
+    NodeProcess,
+    build_workspace,
+    reserve_domain,
+    ros_environment,
+)
 from marsnav.deploy.orchestrator import (  # noqa: E402
     DEFAULT_POLICY,
     DEFAULT_WORLD,
@@ -40,12 +47,19 @@ from marsnav.telemetry import read_log  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-_domains = itertools.count()
+_leases = []
 
 
 def next_domain() -> int:
-    """A fresh ROS_DOMAIN_ID per test (derived from the pid), so tests cannot hear each other."""
-    return (domain_id_for() + next(_domains) * 7) % 100 + 1
+    """A ROS domain of this test's own (leased until the session ends), so that tests, and
+    deployments of other users of the machine, cannot hear each other."""
+    _leases.append(reserve_domain(environ={}))
+    return _leases[-1].domain_id
+
+
+def needs_mujoco() -> None:
+    pytest.importorskip("mujoco", reason="the physics backend needs MuJoCo (pip install '.[sim]'); "
+                                         "a slim install runs the kinematic backend only")
 
 
 def deployment_policy() -> str:
@@ -227,7 +241,7 @@ def test_a_ros_parameter_sets_the_system_configuration(install, tmp_path) -> Non
     assert expected[0] != pytest.approx(expected_twist(params, SystemConfig(), FACING_IT)[0], abs=0.1)
     (twist,), output = first_twists(install, tmp_path, params, [FACING_IT])
     assert twist == pytest.approx(expected, abs=1e-12)
-    assert "filter assignment, execution assignment" in output
+    assert f"filter assignment, execution {assignment.rover.execution}" in output
 
 
 def test_a_params_file_sets_the_system_configuration(install, tmp_path) -> None:
@@ -243,7 +257,7 @@ def test_a_params_file_sets_the_system_configuration(install, tmp_path) -> None:
     assert twists == [pytest.approx(expected_twist(params, config, p), abs=1e-12) for p in (FACING_IT, turning)]
     assert twists[0][0] == pytest.approx(0.41667, abs=1e-4)  # the assignment filter's braking
     assert twists[1] == (0.0, pytest.approx(-math.radians(5.0)))
-    assert "filter assignment, execution assignment" in output
+    assert f"filter assignment, execution {config.rover.execution}" in output
 
 
 def scenario_file(tmp_path: Path, seed: int) -> Path:
@@ -253,6 +267,7 @@ def scenario_file(tmp_path: Path, seed: int) -> Path:
 
 
 def test_full_episode_reaches_target_without_contact(install, tmp_path) -> None:
+    needs_mujoco()
     result = run_episode(tmp_path, deployment_config(deployment_policy()), world=DEFAULT_WORLD, policy=deployment_policy(), backend="physics",
                          workspace=install.parent, domain_id=next_domain())
     assert result["event"] == "reached_target", result["event"]
@@ -265,15 +280,25 @@ def test_full_episode_reaches_target_without_contact(install, tmp_path) -> None:
     assert (rows[-1].linear_m_s, rows[-1].angular_rad_s) == (0.0, 0.0)
     assert result["commands"][-1][1:3] == [0.0, 0.0]  # the zero Twist of the arrival reached the sim
     assert result["speedup_vs_real_time"] > 1.0
+    assert not any(r.stale for r in rows) and result["faults"] == []
+    assert all(s["reason"] == "controller" for s in result["stops"])  # no safety stop was needed
+    # The watchdog's stops come on a topic of their own: none here, only the controller's commands.
+    assert {r[3] for r in result["received"]} == {"controller"}
 
 
 def test_twenty_percent_of_poses_dropped_still_no_contact(install, tmp_path) -> None:
+    needs_mujoco()
     result = run_episode(tmp_path, deployment_config(deployment_policy()), world=DEFAULT_WORLD, policy=deployment_policy(), backend="physics",
                          workspace=install.parent, domain_id=next_domain(), drop_fraction=0.2,
                          fault_seed=7)
     assert result["poses_dropped"] >= 5
     assert result["contacts"] == [] and result["min_clearance_m"] >= 1.0
     assert result["event"] == "reached_target"
+    # Every cycle is a row, the missed ones flagged: no gaps in the log.
+    rows = read_log(result["log_path"])
+    times = [r.time_s for r in rows]
+    assert np.allclose(np.diff(times), 1.0), times
+    assert result["poses_dropped"] - 1 <= sum(r.stale for r in rows) <= result["poses_dropped"]
 
 
 SHORT_EPISODES = SystemConfig().replace(**{"env.max_steps": 21})
@@ -313,14 +338,23 @@ def test_obstacle_data_stopped_means_stop_within_two_cycles(install, tmp_path) -
         graph.wait_sim(120)
         motion_output = graph.nodes["motion_command"].output()
     result = json.loads((tmp_path / "result.json").read_text())
-    last = read_log(log)[-1].time_s  # the last cycle with obstacle data
+    rows = read_log(log)
+    last = max(r.time_s for r in rows if not r.stale)  # the last cycle with obstacle data
     assert "stale input: no fresh obstacle distance, obstacle direction" in motion_output
+    # motion_command commands nothing; the command watchdog and the sim's rule stop the rover.
+    stop = next(s for s in result["stops"] if s["time_s"] > last - 1)
+    assert stop["reason"] in ("stale_command", "watchdog") and stop["time_s"] <= last + 1.2 + 0.1
     after = [c for c in result["commands"] if c[0] >= last + 2]
     assert after and all(c[1:3] == [0.0, 0.0] for c in after)
     poses = [tuple(p[1:]) for p in result["trajectory"] if p[0] >= last + 2]
     assert len(poses) >= 3 and len(set(poses)) == 1, "the rover kept moving"
     moved = [p for p in result["trajectory"] if last - 3 <= p[0] <= last]
     assert len({tuple(p[1:3]) for p in moved}) > 1, "the rover was not driving when the data stopped"
+    # The missed cycles are flagged rows, one a period, not a gap. (Real time: a pose answered half
+    # a period late on a busy machine is flagged too, earlier in the episode.)
+    stale = [r.time_s for r in rows if r.stale and r.time_s > last]
+    assert len(stale) >= 2
+    assert np.allclose(np.diff([last, *stale]), 1.0, atol=0.2), stale
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
@@ -335,8 +369,8 @@ def test_shutdown_sends_a_zero_twist_that_reaches_the_sim(install, tmp_path, sig
         graph.wait_sim(120)
         output = motion.output()
     result = json.loads((tmp_path / "result.json").read_text())
-    received = result["received"]
-    assert received[-1][1:] == [0.0, 0.0], received[-3:]
+    received = [r for r in result["received"] if r[3] == "controller"]
+    assert received[-1][1:3] == [0.0, 0.0], received[-3:]
     assert any(r[1] > 0 for r in received[-5:-1]), "the rover was not driving at the signal"
     assert f"shutting down (signal {int(signum)}): zero Twist sent" in output
     assert result["event"] == "stalled"  # the controller is gone; the sim ends the episode
@@ -354,7 +388,9 @@ def test_f3_lockstep_equals_f1_kinematics(install, tmp_path) -> None:
         assert result["event"] == Event(int(f1.event[0])).label
         assert result["cycles"] == int(f1.steps[0])
         np.testing.assert_allclose(result["final_pose"][:2], f1.trajectories[0][-1], atol=1e-4)
-        assert result["speedup_vs_real_time"] >= 30.0 or os.environ.get("CI_SLOW_MACHINE")
+        # Wall time: the bound holds on an idle machine; a shared one more loaded than its cores says nothing.
+        load = os.getloadavg()[0] / os.cpu_count()
+        assert result["speedup_vs_real_time"] >= 30.0 or load > 1.0 or os.environ.get("CI_SLOW_MACHINE"), load
         if seed == 1:  # lockstep is deterministic: the same run again, bit for bit
             again = run_episode(tmp_path / "again", config, scenario_json=path, policy="straight_line",
                                 backend="kinematic", workspace=install.parent, domain_id=next_domain())

@@ -7,15 +7,15 @@ import math
 
 import numpy as np
 import pytest
-from support import DEFAULT, config, deployment_filter
+from support import ASSIGNMENT_EXECUTION, ASSIGNMENT_RULE, config, deployment_filter
 
 from marsnav.env import sample_scenarios
 from marsnav.rover_spec import footprint
 from marsnav.safety import CBFFilter, DeploymentMargin
 from marsnav.system import ConfigError
 
-MARGIN = DEFAULT.derived.margin
-"""The deployment margin of ``SystemConfig()``: the assignment's execution rule (ε = 1°)."""
+MARGIN = ASSIGNMENT_EXECUTION.derived.margin
+"""The deployment margin under the assignment's execution rule (ε = 1°)."""
 
 
 def test_margin_terms_follow_the_stated_bounds():
@@ -40,7 +40,7 @@ def test_heading_bound_is_the_true_chord_error_bound():
 
 
 def test_deployment_filter_guards_the_footprint_plus_margin():
-    flt = deployment_filter()
+    flt = deployment_filter(**ASSIGNMENT_RULE)
     m = MARGIN
     assert flt.guarded_radius_m == pytest.approx(1.0 + 1.5811388 + m.boulder_margin_m, abs=1e-6)
     assert 2.6 < flt.guarded_radius_m < 2.7

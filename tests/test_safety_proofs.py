@@ -14,26 +14,18 @@ import pytest
 
 z3 = pytest.importorskip("z3")
 
-from support import DEFAULT  # noqa: E402
+from support import ASSIGNMENT_EXECUTION, DEFAULT, prove  # noqa: E402
 
 from marsnav.safety.deployment import DeploymentMargin  # noqa: E402
 from marsnav.system import build_filter  # noqa: E402
 
 EXECUTION_CONFIGS = {
-    "assignment": DEFAULT,
-    "certified": DEFAULT.replace(**{"rover.execution": "certified"}),
+    "assignment": ASSIGNMENT_EXECUTION,
+    "certified": DEFAULT,
 }
 """The deployment filter under both execution rules: the assignment's drives along a heading up
 to the alignment tolerance off ``w*`` (ε = tolerance); the certified rule drives only motions
 every CBF row certifies (ε = 0)."""
-
-
-def _check(hypotheses, claim, timeout_ms: int = 30_000):
-    solver = z3.Solver()
-    solver.set("timeout", timeout_ms)
-    solver.add(*hypotheses)
-    solver.add(z3.Not(claim))
-    return solver.check()
 
 
 def _reals(names: str):
@@ -54,17 +46,17 @@ def _boulder_setup():
 def test_one_step_lemma_boulder_linear_row_implies_discrete_cbf_condition():
     """``2Δt·pᵀw ≥ −γ·h(x)`` ⇒ ``h(x + wΔt) ≥ (1 − γ)·h(x)`` for every real state and velocity."""
     base, row, h, h_next, gamma = _boulder_setup()
-    assert _check(base + [row], h_next >= (1 - gamma) * h) == z3.unsat
+    assert prove(base + [row], h_next >= (1 - gamma) * h) == z3.unsat
 
 
 def test_one_step_lemma_is_not_vacuous():
     base, row, h, h_next, gamma = _boulder_setup()
-    assert _check(base, h_next >= (1 - gamma) * h) == z3.sat  # without the row it fails
+    assert prove(base, h_next >= (1 - gamma) * h) == z3.sat  # without the row it fails
 
 
 def test_forward_invariance_boulder():
     base, row, h, h_next, gamma = _boulder_setup()
-    assert _check(base + [row, h >= 0], h_next >= 0) == z3.unsat
+    assert prove(base + [row, h >= 0], h_next >= 0) == z3.unsat
 
 
 def test_zero_velocity_is_feasible_in_the_safe_set():
@@ -72,7 +64,7 @@ def test_zero_velocity_is_feasible_in_the_safe_set():
     h = px * px + py * py - r * r
     wall_h = z3.Real("hw")
     claim = z3.And(2 * dt * (px * 0 + py * 0) >= -gamma * h, dt * 0 >= -gamma * wall_h)
-    assert _check([dt > 0, gamma > 0, gamma <= 1, h >= 0, wall_h >= 0], claim) == z3.unsat
+    assert prove([dt > 0, gamma > 0, gamma <= 1, h >= 0, wall_h >= 0], claim) == z3.unsat
 
 
 # -- walls -----------------------------------------------------------------------------------------
@@ -85,9 +77,9 @@ def test_wall_row_is_exactly_the_discrete_cbf_condition(side):
     h_next = side * (x + w * dt - wall)
     row = side * dt * w >= -gamma * h
     base = [dt > 0, gamma > 0, gamma <= 1]
-    assert _check(base, row == (h_next >= (1 - gamma) * h)) == z3.unsat  # equivalence, not only ⇒
-    assert _check(base + [row, h >= 0], h_next >= 0) == z3.unsat
-    assert _check(base + [h >= 0], h_next >= 0) == z3.sat
+    assert prove(base, row == (h_next >= (1 - gamma) * h)) == z3.unsat  # equivalence, not only ⇒
+    assert prove(base + [row, h >= 0], h_next >= 0) == z3.unsat
+    assert prove(base + [h >= 0], h_next >= 0) == z3.sat
 
 
 # -- deployment margin -----------------------------------------------------------------------------
@@ -101,7 +93,7 @@ def test_heading_error_displacement_bound():
     hyp = [ux * ux + uy * uy == 1, cx * cx + cy * cy == 1, length >= 0, eps >= 0,
            cos_eps >= 1 - eps * eps / 2, ux * cx + uy * cy >= cos_eps]
     err2 = (length * ux - length * cx) ** 2 + (length * uy - length * cy) ** 2
-    assert _check(hyp, err2 <= (length * eps) ** 2) == z3.unsat
+    assert prove(hyp, err2 <= (length * eps) ** 2) == z3.unsat
     for e in (1e-6, math.radians(1), 0.5, 1.5):
         assert math.cos(e) >= 1 - e * e / 2
 
@@ -109,7 +101,7 @@ def test_heading_error_displacement_bound():
 def test_cauchy_schwarz_in_the_plane():
     qx, qy, ex, ey = _reals("qx qy ex ey")
     dot = qx * ex + qy * ey
-    assert _check([], dot * dot <= (qx * qx + qy * qy) * (ex * ex + ey * ey)) == z3.unsat
+    assert prove([], dot * dot <= (qx * qx + qy * qy) * (ex * ex + ey * ey)) == z3.unsat
 
 
 def _norm(name: str, x, y):
@@ -124,7 +116,7 @@ def test_dot_product_bounded_by_norms():
     ne, he = _norm("ne", ex, ey)
     dot = qx * ex + qy * ey
     cauchy_schwarz = dot * dot <= (qx * qx + qy * qy) * (ex * ex + ey * ey)  # proved above
-    assert _check(hq + he + [cauchy_schwarz], dot >= -nq * ne) == z3.unsat
+    assert prove(hq + he + [cauchy_schwarz], dot >= -nq * ne) == z3.unsat
 
 
 def test_reverse_triangle_inequality():
@@ -134,7 +126,7 @@ def test_reverse_triangle_inequality():
     ne, he = _norm("ne", ex, ey)
     ns, hs = _norm("ns", qx + ex, qy + ey)
     dot_bound = qx * ex + qy * ey >= -nq * ne  # proved above
-    assert _check(hq + he + hs + [dot_bound], ns >= nq - ne) == z3.unsat
+    assert prove(hq + he + hs + [dot_bound], ns >= nq - ne) == z3.unsat
 
 
 def test_deployment_margin_keeps_the_true_position_outside_the_physical_radius():
@@ -151,9 +143,9 @@ def test_deployment_margin_keeps_the_true_position_outside_the_physical_radius()
     triangle = [dist_qp >= dist_q - norm_p, dist_true >= dist_qp - norm_f]
     bounds = [big_r >= 0, delta >= 0, e >= 0, 0 <= norm_p, norm_p <= delta, 0 <= norm_f, norm_f <= e]
     planned = dist_q >= big_r + delta + e
-    assert _check(triangle + bounds + [planned], dist_true >= big_r) == z3.unsat
+    assert prove(triangle + bounds + [planned], dist_true >= big_r) == z3.unsat
     # the margin is needed: guarding only R admits a contact as soon as there is any error
-    assert _check(triangle + bounds + [dist_q >= big_r, delta > 0], dist_true >= big_r) == z3.sat
+    assert prove(triangle + bounds + [dist_q >= big_r, delta > 0], dist_true >= big_r) == z3.sat
 
 
 def test_chord_identity():
@@ -162,7 +154,7 @@ def test_chord_identity():
     lhs = px * px + py * py
     rhs = ((1 - t) * (ax * ax + ay * ay) + t * (bx * bx + by * by)
            - t * (1 - t) * ((bx - ax) ** 2 + (by - ay) ** 2))
-    assert _check([], lhs == rhs) == z3.unsat
+    assert prove([], lhs == rhs) == z3.unsat
 
 
 def test_chord_between_points_outside_a_disk_dips_at_most_the_sagitta():
@@ -173,7 +165,7 @@ def test_chord_between_points_outside_a_disk_dips_at_most_the_sagitta():
     hyp = [r >= 0, ell >= 0, 0 <= t, t <= 1, norm_a2 >= r * r, norm_b2 >= r * r,
            0 <= chord2, chord2 <= ell * ell]
     point2 = (1 - t) * norm_a2 + t * norm_b2 - t * (1 - t) * chord2
-    assert _check(hyp, point2 >= r * r - ell * ell / 4) == z3.unsat
+    assert prove(hyp, point2 >= r * r - ell * ell / 4) == z3.unsat
 
 
 @pytest.mark.parametrize("execution", sorted(EXECUTION_CONFIGS))
@@ -207,4 +199,4 @@ def test_the_shipped_margin_satisfies_the_proved_inequality(execution):
         margin.physical_radius_m, margin.pose_error_m, e, flt.guarded_radius_m))
     triangle = [dist_qp >= dist_q - norm_p, dist_true >= dist_qp - norm_f]
     bounds = [0 <= norm_p, norm_p <= delta, 0 <= norm_f, norm_f <= drift]
-    assert _check(triangle + bounds + [dist_q >= guarded], dist_true >= big_r) == z3.unsat
+    assert prove(triangle + bounds + [dist_q >= guarded], dist_true >= big_r) == z3.unsat

@@ -22,7 +22,7 @@ from marsnav.telemetry import COLUMNS, RoverLogWriter, StepRecord, plot_all, rea
 EXPECTED_COLUMNS = (
     "time_s", "x_m", "y_m", "yaw_rad", "policy_dx", "policy_dy", "filtered_vx_m_s",
     "filtered_vy_m_s", "obstacle_dx", "obstacle_dy", "obstacle_distance_m", "target_distance_m",
-    "linear_m_s", "angular_rad_s", "filter_active",
+    "linear_m_s", "angular_rad_s", "filter_active", "stale",
 )
 
 
@@ -121,8 +121,34 @@ def test_bad_row_names_file_and_line(tmp_path) -> None:
 def test_short_row_names_file_and_line(tmp_path) -> None:
     path = tmp_path / "log.txt"
     path.write_text("# header\n1 2 3\n")
-    with pytest.raises(ValueError, match=r"log.txt:2: expected 15 columns"):
+    with pytest.raises(ValueError, match=r"log.txt:2: expected 16 columns"):
         read_log(path)
+
+
+def test_a_log_without_the_stale_column_reads_back_unflagged(tmp_path) -> None:
+    path = tmp_path / "old.txt"
+    path.write_text("# a log of 15 columns\n" + " ".join(["1.5"] * 15) + "\n")
+    (row,) = read_log(path)
+    assert row == StepRecord(*([1.5] * 15)) and row.stale == 0.0
+
+
+def test_a_stale_cycle_is_a_flagged_row_and_the_plots_draw_it(tmp_path) -> None:
+    """A cycle without fresh input is a row (last known pose, no decision, no command), not a gap."""
+    stale = StepRecord.of_stale(4.0, np.array([5.0, 6.0]), 0.25, np.array([1.0, 0.0]), 2.5, np.array([8.0, 10.0]))
+    assert (stale.stale, stale.linear_m_s, stale.angular_rad_s, stale.filter_active) == (1.0, 0.0, 0.0, 0.0)
+    assert (stale.x_m, stale.y_m, stale.yaw_rad, stale.obstacle_distance_m) == (5.0, 6.0, 0.25, 2.5)
+    assert math.isnan(stale.policy_dx) and math.isnan(stale.filtered_vx_m_s)
+    path = tmp_path / "log.txt"
+    with RoverLogWriter(path) as writer:
+        for i in range(4):
+            writer.write(record(i))
+        writer.write(stale)
+        writer.note("a line between rows")
+        writer.write(record(5))
+    rows = read_log(path)
+    assert [r.stale for r in rows] == [0.0] * 4 + [1.0, 0.0]
+    paths = plot_all(path, None, tmp_path / "plots", EnvConfig())
+    assert all(p.stat().st_size > 0 for p in paths.values())
 
 
 def test_missing_log_names_path(tmp_path) -> None:

@@ -249,7 +249,63 @@ def test_cli_writes_summary_table_and_plots(tmp_path, capsys):
     assert summary["campaign"]["shard_sizes"]["F0"] == 40
     assert (out / "table.md").read_text().startswith("| fidelity")
     assert "oracle" in capsys.readouterr().out
-    assert main(["verify", "--policies", "nonsense", "--out", str(tmp_path / "x")]) == 1
+    # A policy name that names nothing is a usage error: exit 2, one line, no folder left behind.
+    assert main(["verify", "--policies", "nonsense", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "unknown policy 'nonsense'" in err[0], err
+    assert not (tmp_path / "x").exists()
+
+
+def test_the_grid_reference_covers_the_map_of_the_rules_it_is_given():
+    """A 30 m map: the way round the disk lies beyond 25 m (the default map), so the lattice finds
+    it only when it covers the map the rules give it (and then agrees with the oracle)."""
+    from marsnav.verification.grid import grid_path_length
+    from marsnav.verification.oracle import oracle_lengths
+
+    rules = SystemConfig().env.replace(map_size_m=30.0)
+    start, target, centres = np.array([27.0, 20.0]), np.array([27.0, 28.0]), np.array([[26.5, 23.5]])
+    exact = float(oracle_lengths(start, target, centres, 2.0, rules.target_half_size_m, rules.map_size_m))
+    grid = grid_path_length(start, target, centres, 2.0, spacing=0.25, reach=5, rules=rules)
+    assert exact <= grid + 1e-9 and grid <= 1.01 * exact
+    assert grid_path_length(start, target, centres, 2.0, spacing=0.25, reach=5) == np.inf  # a 25 m map
+
+
+def _hashes(package_dir, edit=None):
+    """``source_sha256`` of the rollout's and the oracle's sources in a copy of the installed
+    package, after ``edit(copy)``; uncached (each copy is hashed afresh)."""
+    copy = package_dir / "marsnav"
+    shutil.copytree(store.PACKAGE_DIR, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    if edit is not None:
+        edit(copy)
+    return tuple(store.source_sha256.__wrapped__(sources, copy)
+                 for sources in (store.ROLLOUT_SOURCES, store.ORACLE_SOURCES))
+
+
+def _append(relative):
+    def edit(copy):
+        with open(copy / relative, "a", encoding="utf-8") as handle:
+            handle.write("\n# changed\n")
+    return edit
+
+
+@pytest.mark.parametrize("edit, rollout_changes, oracle_changes", [
+    (_append("verification/plots.py"), False, False),
+    (_append("verification/summary.py"), False, False),
+    (_append("safety/barriers.py"), True, False),
+    (_append("policy/loading.py"), True, False),
+    (_append("verification/oracle.py"), False, True),
+    (_append("env/rules.py"), True, True),
+    (_append("verification/shard.py"), True, True),
+    (lambda copy: (copy / "sim" / "new_part.py").write_text("X = 1\n"), True, False),
+])
+def test_the_code_hash_follows_exactly_the_sources_that_shape_a_shard(edit, rollout_changes, oracle_changes,
+                                                                      tmp_path):
+    installed = (store.source_sha256(store.ROLLOUT_SOURCES), store.source_sha256(store.ORACLE_SOURCES))
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    assert _hashes(tmp_path / "a") == installed  # a copy of the package hashes as the package
+    rollout, oracle = _hashes(tmp_path / "b", edit)
+    assert (rollout != installed[0], oracle != installed[1]) == (rollout_changes, oracle_changes)
 
 
 def test_cli_rejects_a_missing_model(tmp_path, capsys):
@@ -346,7 +402,7 @@ def test_learned_policy_rows_use_their_training_filter(tmp_path, monkeypatch):
     summary = run_campaign(spec, tmp_path / "run", workers=1, progress=False, plots=False)
     for row in summary["rows"]:
         assert row["counts"]["collision"] == 0
-        assert "training, R = 2.65" in row["label"]
+        assert f"training, R = {trained.derived.guarded_radius_m:.2f}" in row["label"]
         assert row["filter_config"]["clearance_m"] == pytest.approx(trained_clearance)
         assert row["filter_config"] == pytest.approx(build_filter(trained).to_dict() | {
             "guarded_radius_m": trained.derived.guarded_radius_m})

@@ -7,9 +7,9 @@ from marsnav.controllers.heading import (
     heading_error_rad,
     stop_in_target,
 )
-from marsnav.controllers.nominal import RandomDirectionPolicy, StraightLinePolicy
+from marsnav.controllers.nominal import RandomDirectionPolicy, StraightLinePolicy, TangentPolicy
 
 __all__ = [
-    "HeadingController", "RandomDirectionPolicy", "StraightLinePolicy", "cycles_to_align",
+    "HeadingController", "RandomDirectionPolicy", "StraightLinePolicy", "TangentPolicy", "cycles_to_align",
     "heading_command", "heading_error_rad", "stop_in_target",
 ]

@@ -5,7 +5,12 @@
 * :class:`MotionCore`: pose + obstacle data -> the closed loop's per-cycle decision
   (:meth:`marsnav.loop.stack.ControlStack.decide`: policy, safety filter, heading controller)
   -> ``(linear, angular)`` (``motion_command`` node).
-* :class:`Watchdog`: when input is too old to act on (the stale-input stop).
+* :class:`Watchdog`: when input is too old to act on (``motion_command``'s stale input).
+* :class:`StaleRows`: which control cycles were missed, so that the log flags them as rows.
+* :class:`CommandWatchdog`: when the velocity command is too old, the independent safety stop
+  (``command_watchdog`` node, the analogue of Nav2 collision_monitor's ``source_timeout``).
+* :func:`checked_scenario`: the scenario of a world file, once the world matches the
+  configuration the filter was built for.
 
 Everything here is deterministic and unit-testable; the nodes add topics, parameters and time.
 """
@@ -22,9 +27,12 @@ from numpy.typing import ArrayLike, NDArray
 from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.env import rules
 from marsnav.env.observation import build_observation
+from marsnav.env.scenario import Scenario
 from marsnav.interfaces import Policy
 from marsnav.loop.stack import Decision
 from marsnav.policy.loading import load_npz
+from marsnav.sdf.check import check_world
+from marsnav.sdf.reader import read_world
 from marsnav.system.config import SystemConfig
 from marsnav.system.factory import build_stack
 
@@ -168,6 +176,86 @@ class Watchdog:
             return None
         age = now_s - self.last_cycle_s
         return age if age > self.limit_s else None
+
+
+class StaleRows:
+    """The control cycles a node missed, as instants to log as flagged rows (never a gap).
+
+    Rows sit one period apart from the last row; an instant is missed once half a period has
+    passed after it without a cycle (its pose is overdue), so the instants come out the same
+    whether they are found by a timer or by the next cycle, in any order.
+    """
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self.last_row_s: float | None = None
+
+    def missed(self, now_s: float) -> list[float]:
+        """Instants up to ``now_s`` that no row covers (each returned once)."""
+        if self.last_row_s is None:
+            return []  # nothing was commanded yet: nothing is missing
+        instants = []
+        while now_s >= self.last_row_s + 1.5 * self.period_s - 1e-9:
+            self.last_row_s = round(self.last_row_s + self.period_s, 9)
+            instants.append(self.last_row_s)
+        return instants
+
+    def row(self, time_s: float) -> None:
+        """A cycle's row was written at ``time_s``."""
+        self.last_row_s = time_s
+
+
+ZERO_REPEAT_S = 0.1
+"""While the command stays stale the watchdog repeats its zero Twist this often (s, sim time): a
+lost stop (best-effort transport, a bridge restart) is made good within 0.1 s."""
+
+
+class CommandWatchdog:
+    """The safety stage independent of the controller: stale when no fresh velocity command
+    arrived within ``period_s + grace_s`` (sim time); a zero Twist is due then, and again every
+    :data:`ZERO_REPEAT_S` while it stays stale. Before the first command nothing is due (the
+    rover has never moved). A clock that goes backwards (a simulation reset) starts afresh.
+    """
+
+    def __init__(self, period_s: float, grace_s: float) -> None:
+        if not (period_s > 0 and 0 <= grace_s < period_s):
+            raise ValueError(f"command watchdog: need period > 0 and 0 <= grace < period, got {period_s}, {grace_s}")
+        self.limit_s = period_s + grace_s
+        self.last_fresh_s: float | None = None
+        self.last_zero_s: float | None = None
+        self.stops = 0
+
+    def fresh(self, now_s: float) -> None:
+        """A command from the controller arrived at ``now_s``."""
+        self.last_fresh_s, self.last_zero_s = now_s, None
+
+    def stale_for(self, now_s: float) -> float | None:
+        """Seconds since the last fresh command when that is at least the limit, else None."""
+        if self.last_fresh_s is None:
+            return None
+        if now_s < self.last_fresh_s:  # the clock went back: a reset, nothing is stale
+            self.last_fresh_s = self.last_zero_s = None
+            return None
+        age = now_s - self.last_fresh_s
+        return age if age >= self.limit_s - 1e-9 else None
+
+    def zero_due(self, now_s: float) -> bool:
+        """Whether to publish a zero Twist at ``now_s`` (recorded as published)."""
+        if self.stale_for(now_s) is None:
+            return False
+        if self.last_zero_s is not None and now_s - self.last_zero_s < ZERO_REPEAT_S - 1e-9:
+            return False
+        if self.last_zero_s is None:
+            self.stops += 1
+        self.last_zero_s = now_s
+        return True
+
+
+def checked_scenario(world_file: str, config: SystemConfig) -> Scenario:
+    """The scenario of ``world_file`` (start, target, boulders), once the world matches
+    ``config``: boulder radii, DiffDrive limits and pose rate, placement rules
+    (:func:`marsnav.sdf.check.check_world`; :class:`marsnav.sdf.SdfError` names the element)."""
+    return check_world(read_world(world_file), config)
 
 
 def load_deployed_policy(spec: str) -> Policy:

@@ -6,16 +6,17 @@ Every node declares the whole system configuration as ROS parameters under its d
 under ``ros__parameters``) and ``--ros-args -p filter.mode:=assignment`` set the same settings
 the command line's ``--config`` does. Besides those, each node has a few run parameters
 (the world file, the policy, the log). ``sim.launch.py`` and the ``marsnav deploy`` orchestrator
-both call :func:`graph_parameters`, so the processes started here get exactly the parameters
-``ros2 launch`` would give them. Validation lives here (not in the nodes) so that it is tested
-without ROS.
+both give the nodes :func:`graph_parameters`, so the processes started here get exactly the
+parameters ``ros2 launch`` would give them. A parameter a node does not declare is refused by
+name (:func:`check_declared`): rclpy would silently ignore it. Validation lives here (not in the
+nodes) so that it is tested without ROS.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,8 @@ from marsnav.deploy.simcore import BACKENDS
 from marsnav.env.scenario import Scenario
 from marsnav.system.config import SystemConfig
 
-NODE_EXECUTABLES = ("obstacle_detector", "motion_command", "sim")
+NODE_EXECUTABLES = ("obstacle_detector", "motion_command", "command_watchdog", "sim")
+"""The package's nodes (node name = executable name), in the order ``marsnav deploy`` starts them."""
 
 TOPICS = {
     "pose": rover_spec.POSE_TOPIC,
@@ -32,10 +34,24 @@ TOPICS = {
     "distance": "/distance_of_closest_obstacle",
     "direction": "/direction_of_closest_obstacle",
     "clock": "/clock",
+    "stop_cmd_vel": rover_spec.CMD_VEL_TOPIC + "_stop",
 }
+"""The graph's topics. ``stop_cmd_vel`` carries only the command watchdog's zero Twists: a topic
+of their own, so that every subscriber knows a safety stop from a controller command by the topic
+it came on (the publisher of a message is not known on every ROS distribution: Jazzy's message
+info has no publisher GID). The Gazebo bridge maps it onto the same Gazebo topic as ``cmd_vel``
+(DiffDrive's), and the sim node subscribes both."""
 
 CONFIG_DEFAULTS: dict[str, Any] = SystemConfig().flat()
 """Every setting of the system configuration, by dotted key: declared by every node."""
+
+COMMAND_GRACE_S = 0.2
+"""How late a velocity command may be beyond one control period before it counts as stale (s,
+sim time): the command watchdog publishes a zero Twist, and the sim node treats the held command
+as zero, once no fresh command came for ``env.dt_s + command_grace_s`` (1.2 s with the defaults:
+the rover is stopped within 1.2 s of a silent controller). The grace absorbs the controller's
+compute and transport jitter; a command every period is never stale. Both nodes take it as the
+run parameter ``command_grace_s`` (``graph_parameters`` gives them the same value)."""
 
 # Run parameters. Types matter: ROS parameters are typed by their default.
 OBSTACLE_DETECTOR_DEFAULTS: dict[str, Any] = {
@@ -48,8 +64,12 @@ MOTION_COMMAND_DEFAULTS: dict[str, Any] = {
     "target": [0.0],             # [x, y] when no world file (placeholder: unset)
     "obstacles": [0.0],          # flat [x1, y1, ...] for the safety filter when no world file
     "policy": "",                # exported policy .npz, or "straight_line"
-    "stale_cycles": 2,           # stop when no fresh pose and obstacle data for this many periods
+    "stale_cycles": 2,           # input older than this many periods is stale (logged, flagged)
     "log_path": "rover_log.txt",
+}
+
+COMMAND_WATCHDOG_DEFAULTS: dict[str, Any] = {
+    "command_grace_s": COMMAND_GRACE_S,  # stale after env.dt_s + this without a fresh command
 }
 
 SIM_DEFAULTS: dict[str, Any] = {
@@ -57,25 +77,78 @@ SIM_DEFAULTS: dict[str, Any] = {
     "backend": "physics",        # "physics" (MuJoCo from the SDF, F2), "dart" (Gazebo's engine), "kinematic" (F1)
     "scenario_json": "",         # the scenario when there is no world file (kinematic backend)
     "initial_yaw_rad": 0.0,
-    "lockstep": True,
+    "lockstep": True,            # false: free-running at real_time_factor, /clock every physics step
     "lockstep_timeout_s": 2.0,   # wall time to wait for a command before holding the last one
-    "dropped_wait_s": 0.3,       # wall time to wait for a watchdog command after a dropped pose
-    "real_time_factor": 1.0,     # without lockstep
+    "dropped_wait_s": 0.05,      # wall time to wait for a (late) command after a dropped pose
+    "real_time_factor": 1.0,     # free-running: sim seconds per wall second
+    "command_latency_ms": 0.0,   # every command takes effect this long after it arrived (sim time)
+    "command_grace_s": COMMAND_GRACE_S,  # a command older than env.dt_s + this counts as zero
+    "require_watchdog": True,    # do not start the episode before the command watchdog is up
     "max_missing_commands": 8,   # end the episode when the controller is gone this long
     "drop_fraction": 0.0,
     "delay_cycles": 0,
     "fault_seed": 0,
     "expected_nodes_timeout_s": 30.0,
     "result_path": "",
-    "video_path": "",
-    "video_fps": 5,
+    "states_path": "",           # recorded physics states for a video rendered by another process
+    "video_path": "",            # render the MP4 here at the end (ros2 launch; marsnav deploy renders itself)
+    "video_fps": 10,             # video frames per second of playback
+    "video_speedup": 10,         # sim seconds per video second (a state kept every speedup / fps s)
 }
+
+PER_RUN_SIM_PARAMETERS = ("world_file", "scenario_json", "result_path", "states_path", "video_path")
+"""Sim parameters that name this run's files (given by the launch file or ``marsnav deploy``)."""
+
+RENAMED_PARAMETERS: dict[str, str] = {
+    "speed_m_s": "env.speed_m_s",
+    "period_s": "env.dt_s",
+    "filter": "filter.mode",
+    "max_cycles": "env.max_steps (the deployed cycle limit is derived from it)",
+    "gamma": "filter.gamma",
+    "boulder_radius_m": "env.boulder_radius_m",
+    "target_half_size_m": "env.target_half_size_m",
+    "max_turn_rate_deg_s": "rover.max_turn_rate_deg_s",
+    "align_tolerance_deg": "rover.align_tolerance_deg",
+    "video_frames_per_s": "video_fps and video_speedup",
+}
+"""Parameters of earlier versions of the nodes, and what replaced them."""
+
+RUN_DEFAULTS: dict[str, dict[str, Any]] = {
+    "obstacle_detector": OBSTACLE_DETECTOR_DEFAULTS,
+    "motion_command": MOTION_COMMAND_DEFAULTS,
+    "command_watchdog": COMMAND_WATCHDOG_DEFAULTS,
+    "sim": SIM_DEFAULTS,
+}
+"""Each node's run parameters (besides the system configuration and ``use_sim_time``)."""
 
 
 def config_of(params: Mapping[str, Any]) -> SystemConfig:
     """The system configuration a node's parameters describe (``ConfigError`` names a bad key)."""
     return SystemConfig.from_flat({key: params[key] for key in CONFIG_DEFAULTS if key in params},
                                   "ROS parameters")
+
+
+def check_declared(node: str, given: Iterable[str], declared: Iterable[str]) -> None:
+    """Refuse, by name, a parameter given to ``node`` (``-p`` or a parameters file) that it does
+    not declare: rclpy would ignore it without a word, and the node would run on a default the
+    user thought they had changed. Raises ``ValueError`` naming the parameter and what to use."""
+    known = set(declared)
+    for name in sorted(set(given) - known):
+        raise ValueError(f"parameter {name} is not a parameter of {node} (ROS would silently ignore it): "
+                         f"{_replacement(name, node)}")
+
+
+def _replacement(name: str, node: str) -> str:
+    if name in RENAMED_PARAMETERS:
+        return f"use {RENAMED_PARAMETERS[name]}"
+    settings = [key for key in CONFIG_DEFAULTS if key.rsplit(".", 1)[-1] == name]
+    if settings:
+        return f"use {' or '.join(settings)}"
+    owners = [other for other, defaults in RUN_DEFAULTS.items() if name in defaults and other != node]
+    if owners:
+        return f"it is a parameter of {' and '.join(owners)}"
+    run = ", ".join(RUN_DEFAULTS.get(node, {})) or "none"
+    return f"{node} takes the system settings (env.*, rover.*, filter.*), use_sim_time and: {run}"
 
 
 def _number(params: Mapping[str, Any], name: str) -> float:
@@ -99,6 +172,17 @@ def _obstacles(params: Mapping[str, Any]) -> None:
                          f"least one obstacle (or set world_file), got {flat!r}")
 
 
+def command_timeout_s(params: Mapping[str, Any]) -> float:
+    """``env.dt_s + command_grace_s``: how long a command stays fresh (s); ``ValueError`` for a
+    grace that is negative or a whole period or more (a missed cycle would go unnoticed)."""
+    config = config_of(params)
+    grace = _number(params, "command_grace_s")
+    if not (0.0 <= grace < config.env.dt_s):
+        raise ValueError(f"parameter command_grace_s must be >= 0 and below one control period "
+                         f"(env.dt_s = {config.env.dt_s:g} s), got {grace!r}")
+    return config.env.dt_s + grace
+
+
 def validate_motion_command(params: Mapping[str, Any]) -> None:
     """Raise ``ValueError`` with the reason for the first invalid parameter."""
     config_of(params)
@@ -119,8 +203,12 @@ def validate_obstacle_detector(params: Mapping[str, Any]) -> None:
     _obstacles(params)
 
 
+def validate_command_watchdog(params: Mapping[str, Any]) -> None:
+    command_timeout_s(params)
+
+
 def validate_sim(params: Mapping[str, Any]) -> None:
-    config_of(params)
+    command_timeout_s(params)
     if params["backend"] not in BACKENDS:
         raise ValueError(f"parameter backend must be one of {', '.join(BACKENDS)}, got {params['backend']!r}")
     if params["backend"] != "kinematic" and not params["world_file"]:
@@ -129,50 +217,60 @@ def validate_sim(params: Mapping[str, Any]) -> None:
         raise ValueError("parameter world_file or scenario_json is required")
     for name, reason in (("lockstep_timeout_s", "a wait"), ("real_time_factor", "sim seconds per wall second")):
         _positive(params, name, reason)
-    if _number(params, "dropped_wait_s") < 0:
-        raise ValueError("parameter dropped_wait_s must be >= 0")
+    for name in ("dropped_wait_s", "command_latency_ms"):
+        if _number(params, name) < 0:
+            raise ValueError(f"parameter {name} must be >= 0, got {params[name]!r}")
     drop = _number(params, "drop_fraction")
     if not (0.0 <= drop < 1.0):
         raise ValueError(f"parameter drop_fraction must be in [0, 1), got {drop!r}")
-    for name in ("delay_cycles", "max_missing_commands", "video_fps"):
+    for name in ("delay_cycles", "max_missing_commands", "video_fps", "video_speedup"):
         value = params[name]
         if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "delay_cycles" else 1):
             raise ValueError(f"parameter {name} must be a non-negative integer (>= 1 except "
                              f"delay_cycles), got {value!r}")
 
 
+def video_state_period_s(params: Mapping[str, Any]) -> float:
+    """Sim seconds between the recorded states of the video (one frame each)."""
+    return params["video_speedup"] / params["video_fps"]
+
+
 def graph_parameters(world_file: str, policy: str, log_path: str, config: SystemConfig, *,
                      result_path: str = "", video_path: str = "", backend: str = "physics",
                      lockstep: bool = True, use_sim_time: bool = True, scenario_json: str = "",
                      **sim_overrides: Any) -> dict[str, dict[str, Any]]:
-    """Parameters of the three nodes for one deployment (what ``sim.launch.py`` passes)."""
+    """Parameters of the four nodes for one deployment (what ``sim.launch.py`` gives them). The
+    command watchdog and the sim get the same ``command_grace_s``."""
     settings = config.flat()
+    grace = sim_overrides.pop("command_grace_s", COMMAND_GRACE_S)
     detector = {"world_file": world_file, "use_sim_time": use_sim_time, **settings}
     motion = {"world_file": world_file, "policy": policy, "log_path": log_path,
               "use_sim_time": use_sim_time, **settings}
+    watchdog = {"use_sim_time": use_sim_time, "command_grace_s": grace, **settings}
     if not world_file and scenario_json:
         scenario = Scenario.from_dict(json.loads(Path(scenario_json).read_text()))
         detector["obstacles"] = motion["obstacles"] = [float(v) for v in scenario.boulders.reshape(-1)]
         motion["target"] = [float(v) for v in scenario.target]
     # The sim is the clock: it never follows /clock itself.
     sim = {"world_file": world_file, "backend": backend, "lockstep": lockstep, "use_sim_time": False,
-           "result_path": result_path, "video_path": video_path, "scenario_json": scenario_json, **settings}
+           "result_path": result_path, "video_path": video_path, "scenario_json": scenario_json,
+           "command_grace_s": grace, **settings}
     sim.update(sim_overrides)
-    return {"obstacle_detector": detector, "motion_command": motion, "sim": sim}
+    return {"obstacle_detector": detector, "motion_command": motion, "command_watchdog": watchdog, "sim": sim}
 
 
 def ros_parameters_yaml(config: SystemConfig) -> str:
     """``config/marsnav.yaml``: the system configuration for every node (``/**``), nested by
     section under ``ros__parameters`` (ROS flattens them to the dotted keys the nodes declare),
-    and the run defaults of ``motion_command`` and ``sim``. The shipped file is this text for
-    ``SystemConfig()``."""
+    and the run defaults of ``motion_command``, ``command_watchdog`` and ``sim``. The shipped
+    file is this text for ``SystemConfig()``."""
     import yaml
 
     document = {
         "/**": {"ros__parameters": config.to_dict()},
         "motion_command": {"ros__parameters": {"stale_cycles": MOTION_COMMAND_DEFAULTS["stale_cycles"]}},
-        "sim": {"ros__parameters": {k: v for k, v in SIM_DEFAULTS.items()
-                                    if k not in ("world_file", "scenario_json", "result_path", "video_path")}},
+        "command_watchdog": {"ros__parameters": dict(COMMAND_WATCHDOG_DEFAULTS)},
+        "sim": {"ros__parameters": {k: v for k, v in SIM_DEFAULTS.items() if k not in PER_RUN_SIM_PARAMETERS}},
     }
     header = ("# Parameters of the marsnav_ros nodes: the system configuration (sections env, rover,\n"
               "# filter; see marsnav/system/config.py for what each setting means) and the run defaults.\n"

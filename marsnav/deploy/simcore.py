@@ -1,100 +1,369 @@
 """The logic of the ``sim`` node (the stand-in for Gazebo + ros_gz_bridge), without ROS.
 
-:class:`SimCore` is a batch-of-one run of the closed loop's plant and bookkeeping, driven by the
-twists that arrive over ROS instead of by an in-process decision: the plant is F1's unicycle
-(``kinematic``) or the physics built from the SDF world (``physics``, MuJoCo; ``dart``, Gazebo's
-own engine), and :class:`marsnav.loop.tracker.EpisodeTracker` judges every 1 Hz sample exactly
-as at F1 and F2. :class:`PoseFaults` decides which pose messages are dropped or delayed (seeded).
+:class:`SimCore` runs one rover under the twists that arrive over ROS, one physics step (tick) at
+a time or a whole control period at once, and judges every 1 Hz sample with the closed loop's
+:class:`marsnav.loop.tracker.EpisodeTracker` exactly as at F1 and F2. The rover is F1's unicycle
+(``kinematic``) or the physics built from the SDF world (``physics``: MuJoCo; ``dart``: Gazebo's
+own engine), behind the small :class:`Rover` interface.
+
+Two things a real DiffDrive does not do, on purpose:
+
+* a command takes effect ``latency_s`` after it was received (the transport latency, injected);
+* a command older than ``command_timeout_s`` (one control period plus a grace) is treated as
+  zero: DiffDrive would hold the last command forever, and the sim must not leave the command
+  watchdog as the only safety.
+
+:class:`PoseFaults` decides which pose messages are dropped or delayed (seeded); :class:`Pacer`
+keeps a free-running clock at a real-time factor.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario, ScenarioBatch
-from marsnav.interfaces import Command, Plant
+from marsnav.interfaces import Command
 from marsnav.loop.plants import UnicyclePlant
 from marsnav.loop.tracker import EpisodeBatch, EpisodeTracker
 from marsnav.system.config import SystemConfig
 
 BACKENDS = ("physics", "dart", "kinematic")
-"""The sim node's plants: MuJoCo physics (F2), DART physics (F2), F1 kinematics."""
+"""The sim node's rovers: MuJoCo physics (F2), DART physics (F2), F1 kinematics."""
 ONE = np.array([0])
+KINEMATIC_TICK_S = 0.01
+"""The kinematic backend's step (s). F1 has no physics step; 10 ms gives a /clock of 100 Hz sim
+time when free-running and places a latency or a stale-command stop to the 10 ms."""
+REST_SPEED_M_S = 1e-3
+"""Below this planar speed (and the same in rad/s of yaw rate) a stopping rover is at rest."""
+SOURCES = ("controller", "watchdog")
+"""Who sent a command: the controller (motion_command) or the command watchdog's safety stop."""
 
 
-def make_backend(backend: str, world_file: str | None, config: SystemConfig, video_fps: float = 0.0) -> Plant:
-    """The plant of one rover for a sim-node backend; physics back ends load ``world_file``
-    itself (so a hand-edited or Gazebo world runs as written)."""
+class Rover(Protocol):
+    """One rover the sim node drives: a physics simulation of the world, or F1's unicycle."""
+
+    tick_s: float
+    """The physics step (s): the smallest advance, and the /clock period when free-running."""
+    trail: list[tuple[float, float]]
+    """Sampled path of the reference point so far (m)."""
+    contact_time_s: float
+
+    def start(self, scenario: Scenario, yaw_rad: float) -> None: ...
+    def apply(self, linear_m_s: float, angular_rad_s: float) -> None: ...
+    def advance(self, seconds: float) -> None: ...
+    def pose(self) -> tuple[float, float, float]: ...
+    def contacts(self) -> list[Any]: ...
+    def close(self) -> None: ...
+
+
+class KinematicRover:
+    """F1's unicycle (:class:`marsnav.loop.plants.UnicyclePlant`) stepped ``tick_s`` at a time."""
+
+    contact_time_s = 0.0
+
+    def __init__(self, tick_s: float = KINEMATIC_TICK_S) -> None:
+        self.tick_s = tick_s
+        self._plant = UnicyclePlant(1, tick_s)
+        self.trail: list[tuple[float, float]] = []
+        self.states: list[Any] = []
+
+    def start(self, scenario: Scenario, yaw_rad: float) -> None:
+        self._plant.reset(ONE, ScenarioBatch.stack([scenario]), np.array([yaw_rad]))
+        self.trail = [self._xy()]
+
+    def _xy(self) -> tuple[float, float]:
+        return float(self._plant.position[0, 0]), float(self._plant.position[0, 1])
+
+    def apply(self, linear_m_s: float, angular_rad_s: float) -> None:
+        self._plant.apply(ONE, Command(None, np.array([linear_m_s]), np.array([angular_rad_s])))
+
+    def advance(self, seconds: float) -> None:
+        for _ in range(_ticks(seconds, self.tick_s)):
+            self._plant.advance(ONE)
+        # Under one command the path is straight (or a turn in place): its end is enough.
+        self.trail.append(self._xy())
+
+    def pose(self) -> tuple[float, float, float]:
+        return (*self._xy(), float(self._plant.yaw[0]))
+
+    def contacts(self) -> list[Any]:
+        return []
+
+    def close(self) -> None:
+        pass
+
+
+class PhysicsRover:
+    """A physics simulation of the world file (MuJoCo or DART), advanced in whole steps."""
+
+    def __init__(self, sim: Any, tick_s: float) -> None:
+        self.sim = sim
+        self.tick_s = tick_s
+
+    @property
+    def trail(self) -> list[tuple[float, float]]:
+        return self.sim.trail
+
+    @property
+    def contact_time_s(self) -> float:
+        return float(self.sim.contact_time_s)
+
+    @property
+    def states(self) -> list[Any]:
+        """Recorded joint states for the video (MuJoCo only; empty otherwise)."""
+        return getattr(self.sim, "states", [])
+
+    def start(self, scenario: Scenario, yaw_rad: float) -> None:
+        if yaw_rad != 0.0:
+            raise ValueError("the physics backends start the rover as the SDF world spawns it, facing +x "
+                             f"(initial_yaw_rad 0); got {yaw_rad}")
+
+    def apply(self, linear_m_s: float, angular_rad_s: float) -> None:
+        self.sim.apply(linear_m_s, angular_rad_s)
+
+    def advance(self, seconds: float) -> None:
+        self.sim.advance(seconds)
+
+    def pose(self) -> tuple[float, float, float]:
+        x, y, yaw = self.sim.pose()
+        return float(x), float(y), float(yaw)
+
+    def contacts(self) -> list[Any]:
+        return list(self.sim.contacts())
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+def _ticks(seconds: float, tick_s: float) -> int:
+    count = seconds / tick_s
+    if not math.isfinite(count) or count < 0 or abs(count - round(count)) > 1e-6:
+        raise ValueError(f"{seconds!r} s is not a whole number of {tick_s} s steps")
+    return round(count)
+
+
+def make_backend(backend: str, world_file: str | None, config: SystemConfig, states_per_s: float = 0.0) -> Rover:
+    """The rover of a sim-node backend. Physics back ends load ``world_file`` itself (a
+    hand-edited or Gazebo world runs as written; check it with :func:`marsnav.sdf.check.check_world`
+    first); ``states_per_s > 0`` records that many MuJoCo states per sim second for a video."""
     if backend == "kinematic":
-        return UnicyclePlant(1, config.env.dt_s)
+        return KinematicRover()
     if backend not in BACKENDS:
         raise ValueError(f"unknown sim backend {backend!r}; choose from {', '.join(BACKENDS)}")
     if not world_file:
         raise ValueError(f"the {backend} backend needs a world file")
-    from marsnav.sim.plant import PhysicsPlant, engine_loader
+    from marsnav.sim.plant import engine_loader
 
     text = Path(world_file).read_text(encoding="utf-8")
-    states = 1.0 / video_fps if video_fps > 0 and backend == "physics" else None
-    return PhysicsPlant(1, config.env.dt_s, lambda _batch, _i: text,
-                        engine_loader("mujoco" if backend == "physics" else "dart"), state_period_s=states)
+    sim = engine_loader("mujoco" if backend == "physics" else "dart")(text, str(world_file))
+    tick_s = float(sim.options.timestep_s if backend == "physics" else sim.timestep_s)
+    if states_per_s > 0 and backend == "physics":
+        sim.record_states(1.0 / states_per_s)
+    return PhysicsRover(sim, tick_s)
+
+
+@dataclass
+class Stop:
+    """The command at the wheels became zero while the rover was moving."""
+
+    time_s: float
+    """Sim time the zero took effect (s)."""
+    reason: str
+    """``controller`` (a zero from motion_command), ``watchdog`` (the command watchdog's stop)
+    or ``stale_command`` (the sim's own rule: the last command grew too old)."""
+    command_age_s: float
+    """Age of the command that was in force (s, since it took effect)."""
+    at_rest_s: float | None = None
+    """Sim time the rover came to rest after it (None: it did not, before the next command)."""
+
+
+@dataclass
+class _Arrival:
+    tick: int
+    command: tuple[float, float]
+    source: str
 
 
 class SimCore:
-    """One rover's episode in ``plant`` under held twist commands, judged every period.
+    """One rover's episode under twist commands, judged once per control period.
 
     Args:
-        plant: a plant of one rover.
-        scenario: the episode's scenario (from the world file).
-        config: the rules and the deployed fidelities' time limit.
+        rover: the rover (see :func:`make_backend`).
+        scenario: the episode's scenario (from the checked world file).
+        config: the rules and the deployed fidelities' time limit; ``env.dt_s`` must be a whole
+            number of the rover's steps.
         initial_yaw_rad: the spawn heading.
+        command_timeout_s: treat a command as zero once it has been in force this long (one
+            control period plus a grace); ``None``: hold it forever, as DiffDrive does.
+        latency_s: every command takes effect this long after it was received (sim time).
     """
 
-    def __init__(self, plant: Plant, scenario: Scenario, config: SystemConfig, initial_yaw_rad: float = 0.0) -> None:
-        self.plant, self.scenario, self.config = plant, scenario, config
+    def __init__(self, rover: Rover, scenario: Scenario, config: SystemConfig, initial_yaw_rad: float = 0.0, *,
+                 command_timeout_s: float | None = None, latency_s: float = 0.0) -> None:
+        self.rover, self.scenario, self.config = rover, scenario, config
+        self.tick_s = rover.tick_s
+        self.ticks_per_period = _ticks(config.env.dt_s, self.tick_s)
+        if latency_s < 0 or not math.isfinite(latency_s):
+            raise ValueError(f"command latency must be finite and >= 0 s, got {latency_s}")
+        self.latency_ticks = math.ceil(latency_s / self.tick_s - 1e-9)
+        if command_timeout_s is not None and not (command_timeout_s > 0 and math.isfinite(command_timeout_s)):
+            raise ValueError(f"command timeout must be > 0 s, got {command_timeout_s}")
+        self.timeout_ticks = None if command_timeout_s is None else _ticks_ceil(command_timeout_s, self.tick_s)
+        rover.start(scenario, initial_yaw_rad)
         batch = ScenarioBatch.stack([scenario])
-        plant.reset(ONE, batch, np.array([initial_yaw_rad]))
         rules = config.env.replace(max_steps=config.derived.f1_max_cycles)
         self.tracker = EpisodeTracker(1, rules, record_trajectories=True)
-        self.tracker.start(ONE, batch, *plant.pose(ONE))
-        self.held = (0.0, 0.0)
+        position, yaw = self._pose_arrays()
+        self.tracker.start(ONE, batch, position, yaw)
+        self.tick = 0
         self.cycles = 0
+        self.held = (0.0, 0.0)
+        self._held_since = 0
+        self._arrivals: deque[_Arrival] = deque()
+        self._trail_start = len(rover.trail) - 1
+        self.stops: list[Stop] = []
+        self._resting: tuple[Stop, tuple[float, float, float]] | None = None
 
+    # --- time and pose --------------------------------------------------------------------------
     @property
     def time_s(self) -> float:
-        return round(self.cycles * self.config.env.dt_s, 9)
+        return round(self.tick * self.tick_s, 9)
 
     def pose(self) -> tuple[float, float, float]:
-        position, yaw = self.plant.pose(ONE)
-        return float(position[0, 0]), float(position[0, 1]), float(yaw[0])
+        return self.rover.pose()
+
+    def _pose_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        x, y, yaw = self.rover.pose()
+        return np.array([[x, y]]), np.array([yaw])
+
+    @property
+    def at_sample(self) -> bool:
+        """The clock is at a control-period boundary (where poses are published)."""
+        return self.tick % self.ticks_per_period == 0
+
+    # --- commands -------------------------------------------------------------------------------
+    def receive(self, command: tuple[float, float], source: str = "controller") -> None:
+        """A twist ``(linear, angular)`` arrived now; it takes effect after the latency.
+        Raises ``ValueError`` for a non-finite one (the previous command stays in force)."""
+        if not all(math.isfinite(v) for v in command):
+            raise ValueError(f"non-finite command {command}")
+        if source not in SOURCES:
+            raise ValueError(f"unknown command source {source!r}")
+        self._arrivals.append(_Arrival(self.tick + self.latency_ticks, (float(command[0]), float(command[1])),
+                                       source))
+
+    def _take_effect(self) -> None:
+        while self._arrivals and self._arrivals[0].tick <= self.tick:
+            arrival = self._arrivals.popleft()
+            self._set(arrival.command, arrival.source)
+
+    def _set(self, command: tuple[float, float], reason: str) -> None:
+        age_s = (self.tick - self._held_since) * self.tick_s
+        moving = self.held != (0.0, 0.0)
+        self.held, self._held_since = command, self.tick
+        self.rover.apply(*command)
+        if command != (0.0, 0.0):
+            self._resting = None
+        elif moving:
+            stop = Stop(self.time_s, reason, round(age_s, 9))
+            self.stops.append(stop)
+            self._resting = (stop, self.rover.pose())
+
+    def _expire(self) -> None:
+        if (self.timeout_ticks is not None and self.held != (0.0, 0.0)
+                and self.tick - self._held_since >= self.timeout_ticks):
+            self._set((0.0, 0.0), "stale_command")
+
+    def _next_break(self, target: int) -> int:
+        """The next tick at which something changes (a command takes effect, one expires), so
+        that the rover advances in one call up to it."""
+        if self._resting is not None:
+            return self.tick + 1  # watching the rover come to rest, step by step
+        nxt = target
+        if self._arrivals:
+            nxt = min(nxt, self._arrivals[0].tick)
+        if self.timeout_ticks is not None and self.held != (0.0, 0.0):
+            nxt = min(nxt, self._held_since + self.timeout_ticks)
+        return max(nxt, self.tick + 1)
+
+    def _watch_rest(self, before: tuple[float, float, float]) -> None:
+        if self._resting is None:
+            return
+        x, y, yaw = self.rover.pose()
+        speed = math.hypot(x - before[0], y - before[1]) / self.tick_s
+        turn = abs(math.remainder(yaw - before[2], 2 * math.pi)) / self.tick_s
+        if speed < REST_SPEED_M_S and turn < REST_SPEED_M_S:
+            self._resting[0].at_rest_s = round(self.time_s - self.tick_s, 9)
+            self._resting = None
+
+    # --- stepping -------------------------------------------------------------------------------
+    def advance_to(self, target_tick: int) -> Event | None:
+        """Advance to ``target_tick`` or the next period boundary, whichever comes first; the
+        sample's outcome when a boundary was reached, else ``None``."""
+        boundary = (self.tick // self.ticks_per_period + 1) * self.ticks_per_period
+        target = min(target_tick, boundary)
+        while self.tick < target:
+            self._take_effect()
+            self._expire()
+            nxt = min(self._next_break(target), target)
+            before = self.rover.pose() if self._resting is not None else None
+            self.rover.advance((nxt - self.tick) * self.tick_s)
+            self.tick = nxt
+            if before is not None:
+                self._watch_rest(before)
+        return self._sample() if self.tick == boundary else None
+
+    def advance_tick(self) -> Event | None:
+        """One physics step (free-running: the clock is published after each)."""
+        return self.advance_to(self.tick + 1)
+
+    def run_period(self) -> Event:
+        """To the next period boundary (lockstep); returns the sample's outcome."""
+        event = self.advance_to(self.tick + self.ticks_per_period)
+        assert event is not None
+        return event
 
     def step(self, command: tuple[float, float] | None) -> Event:
-        """Run one period under ``command`` (``None``: DiffDrive holds the last one); returns
-        the sample's outcome."""
+        """Receive ``command`` (``None``: none arrived, the last one is held) and run one period."""
         if command is not None:
-            if not all(math.isfinite(v) for v in command):
-                raise ValueError(f"non-finite command {command}")
-            self.held = (float(command[0]), float(command[1]))
+            self.receive(command)
+        return self.run_period()
+
+    def _sample(self) -> Event:
+        position, yaw = self._pose_arrays()
+        trace = np.asarray(self.rover.trail[self._trail_start:], dtype=np.float64)
         twist = Command(None, np.array([self.held[0]]), np.array([self.held[1]]))
-        self.plant.apply(ONE, twist)
-        self.plant.advance(ONE)
+        outcome = self.tracker.step(ONE, position, yaw, twist, None, [trace])
+        self._trail_start = len(self.rover.trail) - 1
         self.cycles += 1
-        position, yaw = self.plant.pose(ONE)
-        outcome = self.tracker.step(ONE, position, yaw, twist, None, self.plant.trace(ONE))
         return Event(int(outcome[0]))
 
     def result(self) -> EpisodeBatch:
         """The episode so far, as every fidelity reports it (interventions are motion_command's
         to count: the sim sees only twists)."""
-        return self.tracker.result(ONE, extra=self.plant.extras(ONE))
+        contacts = self.rover.contacts()
+        extra = {"contacts": np.array([len(contacts)]), "contact_time_s": np.array([self.rover.contact_time_s]),
+                 "contact_events": [contacts]}
+        return self.tracker.result(ONE, extra=extra)
+
+    def stop_records(self) -> list[dict[str, Any]]:
+        return [asdict(s) for s in self.stops]
 
     def close(self) -> None:
-        self.plant.close()
+        self.rover.close()
+
+
+def _ticks_ceil(seconds: float, tick_s: float) -> int:
+    return max(1, math.ceil(seconds / tick_s - 1e-9))
 
 
 class PoseFaults:
@@ -122,6 +391,35 @@ class PoseFaults:
             self.dropped += 1
             return None
         return out
+
+
+class Pacer:
+    """A free-running sim clock against the wall clock: sim time runs ``real_time_factor`` times
+    as fast as wall time from :meth:`start` on (a sim that falls behind runs flat out)."""
+
+    def __init__(self, real_time_factor: float, wall: Callable[[], float] = time.monotonic) -> None:
+        if not (real_time_factor > 0 and math.isfinite(real_time_factor)):
+            raise ValueError(f"real-time factor must be a finite number > 0, got {real_time_factor}")
+        self.real_time_factor = real_time_factor
+        self._wall = wall
+        self._wall0 = 0.0
+        self._sim0 = 0.0
+
+    def start(self, sim_s: float) -> None:
+        self._wall0, self._sim0 = self._wall(), sim_s
+
+    def due_s(self, lead_s: float = 0.0) -> float:
+        """The sim time due ``lead_s`` wall seconds from now (s)."""
+        return self._sim0 + (self._wall() + lead_s - self._wall0) * self.real_time_factor
+
+    def ahead_s(self, sim_s: float) -> float:
+        """Wall seconds until sim time ``sim_s`` is due (<= 0: it is due or late)."""
+        return self._wall0 + (sim_s - self._sim0) / self.real_time_factor - self._wall()
+
+    def achieved(self, sim_s: float) -> float | None:
+        """Sim seconds per wall second since :meth:`start`."""
+        wall = self._wall() - self._wall0
+        return (sim_s - self._sim0) / wall if wall > 0 else None
 
 
 def contact_dict(contact: Any) -> dict[str, Any]:

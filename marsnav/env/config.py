@@ -113,19 +113,21 @@ class RewardConfig:
     progress: float = 0.1
     """Per full step of distance gained towards the target square: the dense signal that teaches
     "go to the target"; potential-based, so it does not change which route is best."""
-    step_penalty: float = 0.005
+    step_penalty: float = 0.05
     """Paid every control cycle: progress alone pays a detour as much as the straight route once
-    the target is reached; this makes every extra cycle (a turn in place included) cost."""
+    the target is reached; this makes every extra cycle (a turn in place included) cost. Half a
+    step's progress: the assignment asks for the target "as quickly as possible", and a smaller
+    penalty leaves the time a route costs lost in the noise of PPO's advantages."""
     success_bonus: float = 1.0
     """Paid on reaching the target: worth far more than any detour costs."""
     collision_penalty: float = 1.0
     """Paid on a hit (only reachable without a filter, or with one smaller than the rule)."""
     out_of_bounds_penalty: float = 1.0
     """Paid on leaving the map: as bad as a hit."""
-    correction_penalty: float = 0.2
-    """Per unit of filter correction ``‖w* − w_nom‖ / v`` (0 without a filter). Two steps'
+    correction_penalty: float = 0.1
+    """Per unit of filter correction ``‖w* − w_nom‖ / v`` (0 without a filter). One step's
     progress for a full correction, so the policy plans its own clearance and the filter is a
-    backstop rather than a wall to slide along."""
+    backstop rather than a wall to slide along, without paying for clearance with detours."""
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -13,6 +14,9 @@ from marsnav.env.config import EnvConfig, RewardConfig
 from marsnav.env.observation import ASSIGNMENT_OBSERVATION, layout_name
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario, sample_scenario
+
+RESET_OPTIONS = frozenset({"scenario"})
+"""The keys ``reset(options=...)`` understands."""
 
 
 def observation_space(config: EnvConfig, names: tuple[str, ...] = ASSIGNMENT_OBSERVATION) -> gym.spaces.Box:
@@ -30,9 +34,10 @@ def observation_space(config: EnvConfig, names: tuple[str, ...] = ASSIGNMENT_OBS
                           np.array(high + [1] * extra, dtype=np.float32), dtype=np.float32)
 
 
-def action_space() -> gym.spaces.Box:
-    """A 2-vector; only its direction matters (it is normalised to a unit vector)."""
-    return gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+def action_space(bound: float = 1.0) -> gym.spaces.Box:
+    """A 2-vector in ``[-bound, bound]²``; only its direction matters (it is normalised to a unit
+    vector), so the box only clips: a policy whose outputs leave it has their directions bent."""
+    return gym.spaces.Box(-bound, bound, shape=(2,), dtype=np.float32)
 
 
 class MarsRoverEnv(gym.Env):
@@ -93,6 +98,13 @@ class MarsRoverEnv(gym.Env):
 
     # -- Gymnasium API -------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(f"reset(options=...) must be a dict such as {{'scenario': Scenario(...)}} "
+                            f"or None, got {type(options).__name__}")
+        unknown = sorted(map(str, set(options or {}) - RESET_OPTIONS))
+        if unknown:
+            raise ValueError(f"reset(options=...) has unknown key(s) {unknown}; the env reads "
+                             f"{sorted(RESET_OPTIONS)}")
         super().reset(seed=seed)
         scenario = (options or {}).get("scenario")
         if scenario is None:

@@ -5,6 +5,7 @@
 
     u  = unit_direction(policy output)          a zero vector means "stay"
     w_nom = v·u
+    w_nom ← pocket_rule(position, boulders, w_nom)         (with a filter: out of wall–disk pockets)
     w* = safety_filter(position, boulders, w_nom)          (or w_nom without a filter)
     (linear, angular) = controller(yaw, w*, certified speed along the heading)
     zero command inside the target square                  (the assignment's §6 step 5)
@@ -23,6 +24,7 @@ from numpy.typing import NDArray
 from marsnav.controllers.heading import stop_in_target
 from marsnav.env import rules
 from marsnav.interfaces import Command, Controller, FloatArray, VelocityFilter
+from marsnav.safety.pockets import PocketRule
 
 
 @dataclass(frozen=True)
@@ -44,7 +46,7 @@ class Decision:
 
     @property
     def intervened(self) -> NDArray[np.bool_]:
-        """Where the filter changed the policy's velocity."""
+        """Where the safety layer (the pocket rule or the filter) changed the policy's velocity."""
         return np.any(self.velocity != self.nominal, axis=-1)
 
 
@@ -57,12 +59,16 @@ class ControlStack:
         target_half_size_m: half side of the target square (the rover stops inside it).
         safety_filter: the filter, or None.
         controller: the heading controller, or None for a holonomic plant (F0).
+        pocket_rule: rewrites the nominal velocity of a rover caught between a guarded disk and
+            the wall margin (:mod:`marsnav.safety.pockets`), or None. It acts before the filter,
+            whose guarantees hold for every nominal.
     """
 
     speed_m_s: float
     target_half_size_m: float
     safety_filter: VelocityFilter | None
     controller: Controller | None
+    pocket_rule: PocketRule | None = None
 
     def decide(self, action: NDArray[np.floating], position: FloatArray, yaw: FloatArray,
                boulders: FloatArray, target: FloatArray) -> Decision:
@@ -74,8 +80,10 @@ class ControlStack:
         """
         direction = rules.unit_direction(action, name="policy output")
         nominal = self.speed_m_s * direction
-        velocity = nominal if self.safety_filter is None else np.asarray(
-            self.safety_filter.filter(position, boulders, nominal), dtype=np.float64)
+        velocity = nominal
+        if self.safety_filter is not None:
+            asked = nominal if self.pocket_rule is None else self.pocket_rule.apply(position, boulders, nominal)
+            velocity = np.asarray(self.safety_filter.filter(position, boulders, asked), dtype=np.float64)
         if self.controller is None:
             return Decision(direction, nominal, Command(velocity, None, None))
         certified = None

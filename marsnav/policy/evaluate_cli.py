@@ -6,14 +6,21 @@ lower bound ``ceil(distance to the target square / v·Δt)``, filter interventio
 The system configuration is ``--config``, else the one the policy was trained with (filter,
 execution rule, rules); ``--filter off`` runs it without its filter. ``S`` must differ from the
 policy's training seed so that the scenarios are held out.
+
+Exit code 1 when any episode collided or left the map (the summary is printed and written all
+the same); timeouts are a figure of the summary, not a failure: a policy that is slow in some
+scenarios is not unsafe. Exit code 2 for a command line that cannot evaluate the policy: ``S``
+equal to its training seed, ``--filter on`` for a configuration without a filter.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
+from marsnav.cli import UsageError, non_negative_int, output_file, positive_int
 from marsnav.policy.evaluation import held_out
 from marsnav.policy.loading import load_policy
 from marsnav.system.factory import FIDELITIES
@@ -23,8 +30,8 @@ from marsnav.system.io import resolve_config
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", type=Path, required=True,
                         help="exported .npz (or its .json), or an SB3 .zip")
-    parser.add_argument("--episodes", type=int, default=10_000, help="number of scenarios")
-    parser.add_argument("--seed", type=int, default=12_345,
+    parser.add_argument("--episodes", type=positive_int, default=10_000, help="number of scenarios")
+    parser.add_argument("--seed", type=non_negative_int, default=12_345,
                         help="scenario seed: default_rng(seed); must differ from the training seed")
     parser.add_argument("--filter", choices=("on", "off"), default="on",
                         help="on: the configuration's safety filter (the policy's own unless --config); "
@@ -35,24 +42,35 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON summary here")
 
 
+UNSAFE_EVENTS = ("collision", "out_of_bounds")
+"""Outcomes that make ``marsnav evaluate`` exit 1."""
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.episodes < 1:
-        raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
+    if args.out is not None:
+        output_file(args.out)
     policy = load_policy(args.policy)
-    training = policy.metadata.get("training", {})
-    if args.seed == training.get("seed"):
-        raise ValueError(f"--seed {args.seed} is the seed {args.policy} was trained with; pick another "
+    training = policy.metadata.get("training")
+    if isinstance(training, dict) and args.seed == training.get("seed"):
+        raise UsageError(f"--seed {args.seed} is the seed {args.policy} was trained with; pick another "
                          "so that the evaluation scenarios are held out")
     config = resolve_config(args.config, policy.config)
     if args.filter == "off":
         config = config.replace(**{"filter.mode": "none"})
     elif config.filter.mode == "none":
-        raise ValueError(f"{args.policy} runs without a safety filter in its configuration; evaluate "
+        raise UsageError(f"{args.policy} runs without a safety filter in its configuration; evaluate "
                          "it with --filter off, or give a --config with a filter")
     result = {"policy": str(args.policy), "name": policy.metadata.get("name"), "filter_mode": args.filter,
               **held_out(policy, config, args.episodes, args.seed, args.fidelity)}
+    if sum(result["counts"].values()) != result["episodes"]:  # every episode ends in exactly one event
+        raise RuntimeError(f"the outcome counts {result['counts']} do not add up to {result['episodes']} "
+                           "episodes")
     print(json.dumps(result, indent=None, allow_nan=True))
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=2) + "\n")
+    unsafe = {event: result["counts"][event] for event in UNSAFE_EVENTS if result["counts"][event]}
+    if unsafe:
+        print(f"marsnav evaluate: {', '.join(f'{n} {e}' for e, n in unsafe.items())} in "
+              f"{result['episodes']} episodes", file=sys.stderr)
+        return 1
     return 0

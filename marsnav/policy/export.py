@@ -27,23 +27,58 @@ from marsnav.policy.loading import (
     read_zip_state,
     seal,
 )
+from marsnav.policy.train import TrainSettings, policy_kwargs
 from marsnav.system.config import SystemConfig
 
+EXPORTABLE_ADVICE = "export a .zip written by `marsnav train`"
+"""What a refusal of :func:`training_settings` tells the user to do."""
 
-def sb3_predictor(metadata: dict[str, Any], state: dict[str, Any]):  # noqa: ANN201 - an SB3 ActorCriticPolicy
+
+def training_settings(metadata: dict[str, Any], where: str) -> TrainSettings:
+    """The :class:`~marsnav.policy.train.TrainSettings` a policy was trained with
+    (``metadata["training"]["settings"]``: what SB3's policy is rebuilt from), or a one-line
+    :class:`PolicyFileError` naming the key that is missing or cannot be used (``where`` names
+    the file)."""
+    training = metadata.get("training")
+    if not isinstance(training, dict):
+        raise PolicyFileError(f"{where}: the metadata's 'training' section must be an object holding "
+                              f"'settings', got {type(training).__name__}; {EXPORTABLE_ADVICE}")
+    if "settings" not in training:
+        raise PolicyFileError(f"{where}: the metadata lacks the key 'training.settings' (the training "
+                              f"settings SB3's policy is rebuilt from to check the export); {EXPORTABLE_ADVICE}")
+    settings = training["settings"]
+    if not isinstance(settings, dict):
+        raise PolicyFileError(f"{where}: the metadata's 'training.settings' must be an object, got "
+                              f"{type(settings).__name__}; {EXPORTABLE_ADVICE}")
+    try:
+        return TrainSettings.from_dict(settings)
+    except (TypeError, ValueError) as error:
+        raise PolicyFileError(f"{where}: the metadata's 'training.settings' cannot be used ({error}); "
+                              f"{EXPORTABLE_ADVICE}") from None
+
+
+def sb3_predictor(metadata: dict[str, Any], state: dict[str, Any],  # noqa: ANN201 - an SB3 ActorCriticPolicy
+                  where: str = "policy"):
     """SB3's own policy object, built afresh from the training settings in ``metadata`` and
-    loaded with ``state``: ``predict(obs, deterministic=True)`` without unpickling any class."""
+    loaded with ``state``: ``predict(obs, deterministic=True)`` without unpickling any class.
+    Metadata that cannot rebuild the network of ``state`` is a :class:`PolicyFileError`."""
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     from marsnav.env.rover_env import action_space, observation_space
-    from marsnav.policy.train import TrainSettings, policy_kwargs
+    from marsnav.policy.features import SkipActorCriticPolicy
 
-    settings = TrainSettings.from_dict(metadata["training"]["settings"])
+    settings = training_settings(metadata, where)
     config = SystemConfig.from_dict(metadata["config"])
     names = observation_names(metadata)
-    policy = ActorCriticPolicy(observation_space(config.env, names), action_space(), lambda _: 0.0,
-                               **policy_kwargs(settings, config.env.map_size_m))
-    policy.load_state_dict(state)
+    kind = SkipActorCriticPolicy if settings.actor_skip else ActorCriticPolicy
+    policy = kind(observation_space(config.env, names), action_space(settings.action_bound), lambda _: 0.0,
+                  **policy_kwargs(settings, config.env.map_size_m))
+    try:
+        policy.load_state_dict(state)
+    except RuntimeError as error:  # torch: missing, unexpected or differently shaped tensors
+        detail = "; ".join(line.strip() for line in str(error).splitlines() if line.strip())
+        raise PolicyFileError(f"{where}: the metadata's 'training.settings' describe another network "
+                              f"than policy.pth holds ({detail}); {EXPORTABLE_ADVICE}") from None
     policy.set_training_mode(False)
     return policy
 
@@ -65,6 +100,7 @@ def export_policy(model_path: str | Path, out: str | Path | None = None, check_s
     if out.suffix != ".npz":
         raise ValueError(f"export target {out} must end in .npz (the metadata goes beside it as .json)")
     trained = load_zip(model_path)  # refuses a zip without marsnav metadata, checks its integrity
+    training_settings(trained.metadata, str(model_path))  # what the check rebuilds SB3's policy from
     state = read_zip_state(model_path)
     arrays = actor_arrays(state, trained.metadata, str(model_path))
     names = trained.observation_names
@@ -74,7 +110,7 @@ def export_policy(model_path: str | Path, out: str | Path | None = None, check_s
     obs = random_observations(rng, check_samples, map_size, heading=names == HEADING_OBSERVATION)
     error = 0.0
     if check_samples:
-        theirs = sb3_predictor(trained.metadata, state).predict(obs, deterministic=True)[0]
+        theirs = sb3_predictor(trained.metadata, state, str(model_path)).predict(obs, deterministic=True)[0]
         error = float(np.max(np.abs(trained.act(obs) - theirs)))
     if error > 1e-5:
         raise PolicyFileError(f"exported network differs from SB3 by {error:.3g} (> 1e-5) on random "

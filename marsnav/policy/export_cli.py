@@ -12,19 +12,24 @@ import argparse
 import json
 from pathlib import Path
 
+from marsnav.cli import non_negative_int, output_file
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", type=Path, help="SB3 .zip written by `marsnav train`")
     parser.add_argument("--out", type=Path, default=None,
                         help="the .npz to write (default: beside the model, same name)")
-    parser.add_argument("--check-samples", type=int, default=10_000,
+    parser.add_argument("--check-samples", type=non_negative_int, default=10_000,
                         help="random observations on which numpy must match SB3 within 1e-5")
 
 
 def run(args: argparse.Namespace) -> int:
     from marsnav.policy.export import export_policy
 
-    out = args.out if args.out is not None else args.model.with_suffix(".npz")
+    if not args.model.is_file():
+        raise FileNotFoundError(f"SB3 model {args.model} does not exist; train one with `marsnav train`")
+    out = output_file(args.out if args.out is not None else args.model.with_suffix(".npz"),
+                      suffix=".npz")
     metadata = export_policy(args.model, out, check_samples=args.check_samples)
     print(json.dumps({"weights": str(out), "metadata": str(out.with_suffix(".json")),
                       "weights_sha256": metadata["integrity"]["weights_sha256"],

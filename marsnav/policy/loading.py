@@ -48,6 +48,26 @@ class PolicyFileError(ValueError):
     """A policy file is missing a part, corrupt, or does not match its metadata."""
 
 
+MAX_MEMBER_BYTES = 64 * 2**20
+"""Largest uncompressed member of a policy archive read (a marsnav policy's are well under 1 MB):
+a hostile archive can declare gigabytes that compress to kilobytes."""
+
+
+def _member(archive: zipfile.ZipFile, name: str, where: str | Path) -> bytes:
+    """``archive``'s member ``name``, refusing one that would unpack to more than
+    :data:`MAX_MEMBER_BYTES` (``KeyError`` when absent)."""
+    size = archive.getinfo(name).file_size
+    if size > MAX_MEMBER_BYTES:
+        raise PolicyFileError(f"{where}: {name} would unpack to {size / 2**20:.0f} MiB, more than any "
+                              f"policy ({MAX_MEMBER_BYTES // 2**20} MiB); it is not a marsnav policy")
+    return archive.read(name)
+
+
+TRUSTED_ZIP_ADVICE = ("use a .zip written by `marsnav train`, or run `marsnav export` on a trusted "
+                      "one and use the .npz it writes")
+"""What a refused ``.zip``'s message tells the user to do."""
+
+
 def weights_sha256(arrays: dict[str, NDArray[Any]]) -> str:
     """SHA-256 over the arrays in name order: name, dtype, shape and raw bytes of each.
 
@@ -82,15 +102,21 @@ def policy_sha256(metadata: dict[str, Any]) -> str:
     return section_sha256(metadata[INTEGRITY])
 
 
+def check_format(metadata: Any, where: str) -> None:
+    """:class:`PolicyFileError` unless ``metadata`` is a JSON object of this format (checked
+    before any other part of a file is read)."""
+    if not isinstance(metadata, dict) or metadata.get("format") != METADATA_FORMAT:
+        found = metadata.get("format") if isinstance(metadata, dict) else type(metadata).__name__
+        raise PolicyFileError(f"{where} is not marsnav policy metadata (format {found!r}, expected "
+                              f"{METADATA_FORMAT!r}); export the policy again with `marsnav export`")
+
+
 def check_metadata(metadata: Any, arrays: dict[str, NDArray[Any]], where: str,
                    weights_where: str | None = None) -> dict[str, Any]:
     """``metadata`` (from ``where``) if it is this format's, knows every key and matches its
     integrity record and ``arrays`` (from ``weights_where``); :class:`PolicyFileError` naming
     the first problem otherwise."""
-    if not isinstance(metadata, dict) or metadata.get("format") != METADATA_FORMAT:
-        found = metadata.get("format") if isinstance(metadata, dict) else type(metadata).__name__
-        raise PolicyFileError(f"{where} is not marsnav policy metadata (format {found!r}, expected "
-                              f"{METADATA_FORMAT!r}); export the policy again with `marsnav export`")
+    check_format(metadata, where)
     unknown = sorted(set(metadata) - REQUIRED_KEYS - OPTIONAL_KEYS)
     if unknown:
         raise PolicyFileError(f"{where}: unknown key {unknown[0]!r}; policy metadata has "
@@ -119,7 +145,11 @@ def check_metadata(metadata: Any, arrays: dict[str, NDArray[Any]], where: str,
 
 def observation_names(metadata: dict[str, Any]) -> tuple[str, ...]:
     """The observation layout a policy's metadata names (the assignment's when it names none)."""
-    names = tuple(metadata.get("observation", {}).get("names", ASSIGNMENT_OBSERVATION))
+    section = metadata.get("observation", {})
+    names = section.get("names", ASSIGNMENT_OBSERVATION) if isinstance(section, dict) else None
+    if not isinstance(names, (list, tuple)) or not all(isinstance(name, str) for name in names):
+        raise ValueError(f"the 'observation' section must name the layout as a list of strings, got {section!r}")
+    names = tuple(names)
     layout_name(names)  # refuses an unknown layout by name
     return names
 
@@ -153,8 +183,10 @@ class NumpyMLPPolicy:
     """The trained actor in plain numpy: features, hidden layers, output layer, clip.
 
     ``z = features(obs)`` (:func:`~marsnav.policy.preprocessing.features`); ``h_{i+1} = act(W_i h_i + c_i)``;
-    ``mean = W_out h + c_out``; ``action = clip(mean, low, high)``. Weights are float32 as
-    trained; the arithmetic is float64.
+    ``mean = W_out [h, z_skip] + c_out`` (``z_skip``: the features the architecture's
+    ``actor_skip`` names, none by default); ``action = clip(mean, low, high)``. Weights are
+    float32 as trained and the layers compute in float32, as torch does (four times faster than
+    float64 at campaign batch sizes); the features and the clip are float64.
 
     Attributes:
         metadata: the JSON metadata (architecture, features, observation layout, ``"config"``:
@@ -176,6 +208,9 @@ class NumpyMLPPolicy:
             raise PolicyFileError(f"policy metadata{where}: {error}") from None
         self.sha256 = policy_sha256(metadata) if INTEGRITY in metadata else None
         arch = metadata.get("architecture", {})
+        if not isinstance(arch, dict):
+            raise PolicyFileError(f"policy metadata{where}: the 'architecture' section must be an "
+                                  f"object, got {type(arch).__name__}")
         activation = arch.get("activation")
         if activation not in _ACTIVATIONS:
             raise PolicyFileError(f"unsupported activation {activation!r}{where}; expected one of "
@@ -185,21 +220,29 @@ class NumpyMLPPolicy:
             self._matrix = np.asarray(arrays["obs_matrix"], dtype=np.float64)
             self._offset = np.asarray(arrays["obs_offset"], dtype=np.float64)
             n_hidden = len(arch["hidden"])
-            self._layers = [(np.asarray(arrays[f"hidden_{i}_weight"], dtype=np.float64),
-                             np.asarray(arrays[f"hidden_{i}_bias"], dtype=np.float64)) for i in range(n_hidden)]
-            self._out = (np.asarray(arrays["out_weight"], dtype=np.float64),
-                         np.asarray(arrays["out_bias"], dtype=np.float64))
+            self._layers = [(np.asarray(arrays[f"hidden_{i}_weight"], dtype=np.float32),
+                             np.asarray(arrays[f"hidden_{i}_bias"], dtype=np.float32)) for i in range(n_hidden)]
+            self._out = (np.asarray(arrays["out_weight"], dtype=np.float32),
+                         np.asarray(arrays["out_bias"], dtype=np.float32))
             self._low = np.asarray(arrays["action_low"], dtype=np.float64)
             self._high = np.asarray(arrays["action_high"], dtype=np.float64)
         except (KeyError, TypeError) as missing:
             raise PolicyFileError(f"weights{where} lack the array {missing}; export the policy again "
                                   "with `marsnav export`") from None
         d = len(self.observation_names)
+        skip = arch.get("actor_skip", [])
+        unknown = sorted(set(skip) - set(self.observation_names))
+        if unknown:
+            raise PolicyFileError(f"architecture{where} skips features {unknown} the observation lacks")
+        # The affine features keep the observation's order, so a name's index is its feature's.
+        self._skip = [self.observation_names.index(name) for name in skip]
         width = d + 2  # the affine features, then the target direction
         if self._matrix.shape != (d, d) or self._offset.shape != (d,):
             raise PolicyFileError(f"observation features{where} have shapes {self._matrix.shape} and "
                                   f"{self._offset.shape}, expected ({d}, {d}) and ({d},)")
         for i, (w, c) in enumerate([*self._layers, self._out]):
+            if i == len(self._layers):
+                width += len(self._skip)  # the output layer also sees the skipped features
             if w.ndim != 2 or w.shape[1] != width or c.shape != (w.shape[0],):
                 raise PolicyFileError(f"layer {i}{where} has weight {w.shape} and bias {c.shape}, which "
                                       f"do not chain from width {width}")
@@ -216,11 +259,14 @@ class NumpyMLPPolicy:
 
     def act(self, obs: ArrayLike) -> NDArray[np.float64]:
         """Deterministic action for ``obs`` (d,) or (N, d); returns (2,) or (N, 2)."""
-        z = features(check_observation(obs, self.observation_names), self._matrix, self._offset)
+        z = features(check_observation(obs, self.observation_names), self._matrix, self._offset).astype(np.float32)
+        h = z
         for w, c in self._layers:
-            z = self._activation(z @ w.T + c)
-        mean = z @ self._out[0].T + self._out[1]
-        return np.clip(mean, self._low, self._high)
+            h = self._activation(h @ w.T + c)
+        if self._skip:
+            h = np.concatenate([h, z[..., self._skip]], axis=-1)
+        mean = h @ self._out[0].T + self._out[1]
+        return np.clip(mean.astype(np.float64), self._low, self._high)
 
     __call__ = act
 
@@ -250,7 +296,13 @@ def load_npz(path: str | Path) -> NumpyMLPPolicy:
     metadata = _read_json(meta_file.read_bytes(), str(meta_file))
     try:
         with np.load(path, allow_pickle=False) as archive:
+            for info in archive.zip.infolist():  # before anything is unpacked
+                if info.file_size > MAX_MEMBER_BYTES:
+                    raise PolicyFileError(f"policy weights {path}: {info.filename} would unpack to "
+                                          f"{info.file_size / 2**20:.0f} MiB; it is not a marsnav policy")
             arrays = {name: archive[name] for name in archive.files}
+    except PolicyFileError:
+        raise
     except Exception as error:  # BadZipFile, CRC errors, truncated data, pickled arrays, ...
         raise PolicyFileError(f"policy weights {path} are corrupt or not an .npz of plain arrays "
                               f"({type(error).__name__}: {error}); export them again") from error
@@ -263,7 +315,7 @@ def read_zip_metadata(path: str | Path) -> dict[str, Any] | None:
         with zipfile.ZipFile(path) as archive:
             if ZIP_METADATA_MEMBER not in archive.namelist():
                 return None
-            data = archive.read(ZIP_METADATA_MEMBER)
+            data = _member(archive, ZIP_METADATA_MEMBER, path)
     except (zipfile.BadZipFile, OSError) as error:
         raise PolicyFileError(f"{path} is not a readable SB3 model archive ({error}); retrain or "
                               "copy it again") from error
@@ -274,21 +326,42 @@ def read_zip_state(path: str | Path) -> dict[str, Any]:
     """The policy's tensors (``policy.pth``) of an SB3 ``.zip``, read with
     ``torch.load(weights_only=True)``: plain tensors only, no object from the file is built."""
     import io
-    import pickle
+    import warnings
 
     import torch
 
     try:
         with zipfile.ZipFile(path) as archive:
-            data = archive.read("policy.pth")
-        return torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
-    except (zipfile.BadZipFile, KeyError, RuntimeError, EOFError, OSError, pickle.UnpicklingError) as error:
-        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise PolicyFileError(f"{path} has no readable policy.pth of plain tensors ({first}); "
-                              "retrain or copy it again") from None
+            data = _member(archive, "policy.pth", path)
+    except (zipfile.BadZipFile, KeyError, OSError) as error:
+        raise PolicyFileError(f"{path} has no readable policy.pth ({error}); retrain or copy it "
+                              "again") from None
+    try:
+        with warnings.catch_warnings():  # torch's warnings about the pickle protocol of hostile files
+            warnings.simplefilter("ignore")
+            state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    except Exception as error:  # noqa: BLE001 - weights_only refuses every object and any garbage
+        # torch's own message advises weights_only=False, which would run the file's code: not
+        # repeated here.
+        raise PolicyFileError(f"{path}: policy.pth is not plain tensors (torch.load(weights_only=True) "
+                              f"refused it: {type(error).__name__}), and marsnav never unpickles a file "
+                              f"it is handed; {TRUSTED_ZIP_ADVICE}") from None
+    if not isinstance(state, dict) or not all(isinstance(key, str) for key in state):
+        raise PolicyFileError(f"{path}: policy.pth holds a {type(state).__name__}, not a state dict of "
+                              f"named tensors; {TRUSTED_ZIP_ADVICE}")
+    return state
 
 
 _HIDDEN = "mlp_extractor.policy_net."
+
+
+def _section(metadata: dict[str, Any], key: str, where: str) -> dict[str, Any]:
+    """A metadata section that must be a JSON object (read before the integrity check)."""
+    value = metadata.get(key, {})
+    if not isinstance(value, dict):
+        raise PolicyFileError(f"{where}: the metadata's {key!r} section must be an object, got "
+                              f"{type(value).__name__}")
+    return value
 
 
 def actor_arrays(state: dict[str, Any], metadata: dict[str, Any], where: str) -> dict[str, NDArray[np.float32]]:
@@ -301,8 +374,12 @@ def actor_arrays(state: dict[str, Any], metadata: dict[str, Any], where: str) ->
         if key not in state:
             raise PolicyFileError(f"{where}: policy.pth has no {key!r}; it is not a marsnav PPO policy")
         value = state[key]
-        value = value.detach().cpu().numpy() if hasattr(value, "detach") else np.asarray(value)
-        return np.asarray(value, dtype=np.float32)
+        try:
+            value = value.detach().cpu().numpy() if hasattr(value, "detach") else np.asarray(value)
+            return np.asarray(value, dtype=np.float32)
+        except (TypeError, ValueError, RuntimeError, AttributeError) as error:
+            raise PolicyFileError(f"{where}: policy.pth's {key!r} is not a dense numeric tensor "
+                                  f"({type(error).__name__}: {error})") from None
 
     arrays = {"obs_matrix": array("features_extractor.matrix"), "obs_offset": array("features_extractor.offset")}
     layers = sorted({int(key[len(_HIDDEN):].split(".")[0]) for key in state if key.startswith(_HIDDEN)})
@@ -311,13 +388,13 @@ def actor_arrays(state: dict[str, Any], metadata: dict[str, Any], where: str) ->
         arrays[f"hidden_{i}_bias"] = array(f"{_HIDDEN}{layer}.bias")
     arrays["out_weight"] = array("action_net.weight")
     arrays["out_bias"] = array("action_net.bias")
-    clip = metadata.get("action_postprocessing", {}).get("clip")
+    clip = _section(metadata, "action_postprocessing", where).get("clip")
     if not (isinstance(clip, list) and len(clip) == 2 and all(isinstance(v, (int, float)) for v in clip)):
         raise PolicyFileError(f"{where}: the metadata's action_postprocessing.clip must be [low, high], got {clip!r}")
     arrays["action_low"] = np.full(2, clip[0], dtype=np.float32)
     arrays["action_high"] = np.full(2, clip[1], dtype=np.float32)
     hidden = [int(arrays[f"hidden_{i}_bias"].shape[0]) for i in range(len(layers))]
-    declared = metadata.get("architecture", {}).get("hidden")
+    declared = _section(metadata, "architecture", where).get("hidden")
     if declared != hidden:
         raise PolicyFileError(f"{where}: the metadata declares hidden layers {declared} but policy.pth "
                               f"holds {hidden}")
@@ -333,8 +410,8 @@ def load_zip(path: str | Path) -> NumpyMLPPolicy:
     if metadata is None:
         raise PolicyFileError(f"{path} has no {ZIP_METADATA_MEMBER}: it was not written by `marsnav "
                               "train`, and reading it would mean unpickling it, which marsnav never "
-                              "does with a file it is handed; export it with `marsnav export` on a "
-                              "machine you trust, and use the .npz")
+                              f"does with a file it is handed; {TRUSTED_ZIP_ADVICE}")
+    check_format(metadata, f"{path}:{ZIP_METADATA_MEMBER}")  # before anything else is read
     arrays = actor_arrays(read_zip_state(path), metadata, str(path))
     return NumpyMLPPolicy(arrays, check_metadata(metadata, arrays, f"{path}:{ZIP_METADATA_MEMBER}"), path)
 

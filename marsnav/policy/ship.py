@@ -8,8 +8,8 @@ writes, for ``NAME`` (e.g. ``ppo_cbf``):
 * ``NAME.train.json`` the run's ``settings.json`` (the exact training configuration);
 * ``NAME.curve.png``  the training curve;
 * ``NAME.eval.json``  ``marsnav evaluate`` summaries on held-out scenarios: F0 and F1 with the
-  policy's own filter (when it has one) and F0 without a filter, each with the command that
-  reproduces it.
+  policy's own filter (when it has one) and F0 without a filter (F1 with and without the filter
+  for a policy that reads its heading), each with the command that reproduces it.
 """
 
 from __future__ import annotations
@@ -45,6 +45,8 @@ def ship(run_dir: Path, name: str, models_dir: Path, episodes: int, seed: int) -
     runs = [("F0", "off")]
     if config.filter.mode != "none":
         runs = [("F0", "on"), ("F1", "on"), ("F0", "off")]
+    if "cos_yaw" in policy.observation_names:  # F0 has no heading: the policy's plant is F1
+        runs = [("F1", "on"), ("F1", "off")]
     evaluations: dict[str, Any] = {}
     for fidelity, mode in runs:
         run_config = config if mode == "on" else config.replace(**{"filter.mode": "none"})

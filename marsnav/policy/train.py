@@ -46,6 +46,7 @@ from marsnav.policy.preprocessing import affine_scaling, feature_names, scaling_
 from marsnav.system.config import SystemConfig
 
 TRAINING_FIDELITIES = ("F0", "F1")
+IMITATION_TEACHERS = ("", "tangent")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -67,10 +68,11 @@ class TrainSettings:
     seed: int = 1
     """Seeds torch, PPO's sampling and the env's stream of training scenarios
     (``default_rng(seed)``). Held-out evaluation uses other seeds (see ``eval_seed``)."""
-    total_timesteps: int = 6_000_000
-    """Env steps (rover moves) of training, summed over all envs. 6M rather than 3M: on the same
-    seed the held-out time ratio went from 1.12× to 1.06× the straight-line bound and filter
-    interventions from 0.74 to 0.28 per episode (about 6 minutes on 2 cores)."""
+    total_timesteps: int = 300_000
+    """Env steps (rover moves) of PPO, summed over all envs, after cloning (``imitate``). From a
+    clone PPO's job is the last refinement (keeping clear of the filter), which its held-out
+    curve shows done well within this; from scratch (``--imitate ''``) give it several times
+    more."""
     n_envs: int = 64
     """Rovers stepped at once by the batched env. Many short rollouts decorrelate the batch and
     make a PPO update see hundreds of episodes."""
@@ -80,6 +82,21 @@ class TrainSettings:
     (fine-tuning); its observation features are matched to this run's by name and the features
     it lacks start at weight 0, so the run begins as that policy. Read as plain tensors
     (``torch.load(weights_only=True)``): nothing from the file is executed. Empty: from scratch."""
+
+    imitate: str = "tangent"
+    """A teacher whose directions the actor is cloned from before PPO starts
+    (:mod:`marsnav.policy.imitation`): ``tangent``, the tangent planner round the configuration's
+    guarded disks (:func:`marsnav.system.tangent_policy`). Empty: PPO alone."""
+    imitation_rounds: int = 3
+    """DAgger rounds: the first drives the teacher, the others the student being cloned."""
+    imitation_steps: int = 1000
+    """Vector steps per round (``n_envs`` transitions each)."""
+    imitation_epochs: int = 30
+    """Passes of the actor fit over the data gathered so far, per round."""
+    imitation_action_norm: float = 3.0
+    """Length of the cloned action (the teacher's unit direction times this): the exploration
+    noise is ``exp(log_std_init) / imitation_action_norm`` radians of direction, and it stays
+    inside the ``±action_bound`` box."""
 
     # -- reward ---------------------------------------------------------------------------------
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
@@ -91,6 +108,16 @@ class TrainSettings:
     """Hidden layer sizes of the actor and of the (separate) critic MLP."""
     activation: str = "tanh"
     """Hidden activation (``tanh`` or ``relu``); tanh gives a smooth direction field."""
+    actor_skip: tuple[str, ...] = ()
+    """Observation features (by name: ``cos_yaw``, ``sin_yaw``, ...) passed straight to the
+    actor's output layer beside its last hidden layer. The heading there makes "keep going the
+    way the rover points" one linear weight away (weight 0 at the start: a run initialised from
+    a policy without the skip begins as that policy). Empty: a plain MLP."""
+    action_bound: float = 5.0
+    """Half side of the policy's action box. Only the action's direction matters (the control
+    stack normalises it), so the box only clips, and a clipped component bends the direction:
+    the assignment env's ±1 box clips most of what a trained policy outputs. A wide box leaves
+    the deterministic action's direction exactly what the network computes."""
     log_std_init: float = -0.5
     """Initial log standard deviation of the Gaussian action (per component)."""
 
@@ -134,12 +161,17 @@ class TrainSettings:
 
     def __post_init__(self) -> None:
         self.net_arch = tuple(int(h) for h in self.net_arch)
+        self.actor_skip = tuple(str(n) for n in self.actor_skip)
         if isinstance(self.reward, dict):
             self.reward = RewardConfig(**self.reward)
         if self.fidelity not in TRAINING_FIDELITIES:
             raise ValueError(f"fidelity must be one of {TRAINING_FIDELITIES}, got {self.fidelity!r}")
         if self.observation not in LAYOUTS:
             raise ValueError(f"observation must be one of {sorted(LAYOUTS)}, got {self.observation!r}")
+        unknown = sorted(set(self.actor_skip) - set(LAYOUTS[self.observation]))
+        if unknown:
+            raise ValueError(f"actor_skip names {unknown}, which the {self.observation} observation "
+                             f"does not have ({', '.join(LAYOUTS[self.observation])})")
         if self.activation not in ("tanh", "relu"):
             raise ValueError(f"activation must be 'tanh' or 'relu', got {self.activation!r}")
         if (self.n_envs * self.n_steps) % self.batch_size:
@@ -149,11 +181,28 @@ class TrainSettings:
             raise ValueError("eval_seed must differ from seed: held-out scenarios are not training ones")
         if self.total_timesteps < 1 or self.n_envs < 1 or self.n_steps < 1:
             raise ValueError("total_timesteps, n_envs and n_steps must be positive")
+        if not (math.isfinite(self.action_bound) and self.action_bound > 0):
+            raise ValueError(f"action_bound must be a finite number > 0, got {self.action_bound!r}")
+        if self.imitate not in IMITATION_TEACHERS:
+            raise ValueError(f"imitate must be one of {IMITATION_TEACHERS} ('' for none), got {self.imitate!r}")
+        if self.imitate:
+            if min(self.imitation_rounds, self.imitation_steps, self.imitation_epochs) < 1:
+                raise ValueError("imitation_rounds, imitation_steps and imitation_epochs must be positive")
+            if not 0 < self.imitation_action_norm < self.action_bound:
+                raise ValueError(f"imitation_action_norm must lie in (0, action_bound={self.action_bound}), "
+                                 f"got {self.imitation_action_norm!r}: a cloned action must not be clipped")
 
     def to_dict(self) -> dict[str, Any]:
         data = dataclasses.asdict(self)
         data["net_arch"] = list(self.net_arch)
+        data["actor_skip"] = list(self.actor_skip)
         return data
+
+    @property
+    def actor_skip_indices(self) -> list[int]:
+        """Where the skipped features sit among the network's features (the affine part keeps
+        the observation's order)."""
+        return [self.observation_names.index(name) for name in self.actor_skip]
 
     @property
     def observation_names(self) -> tuple[str, ...]:
@@ -183,7 +232,8 @@ def make_env(settings: TrainSettings, config: SystemConfig):
     rules = config.env.replace(max_steps=config.derived.max_cycles(settings.fidelity, config.env.max_steps))
     return ClosedLoopVecEnv(settings.n_envs, make_plant(settings.fidelity, settings.n_envs, config),
                             build_stack(config, settings.fidelity), rules, names,
-                            observation_space(config.env, names), action_space(), seed=settings.seed,
+                            observation_space(config.env, names), action_space(settings.action_bound),
+                            seed=settings.seed,
                             reward_config=settings.reward)
 
 
@@ -205,10 +255,11 @@ def policy_metadata(settings: TrainSettings, config: SystemConfig) -> dict[str, 
         "observation_scaling": scaling_metadata(matrix, offset, names),
         "architecture": {"type": "mlp", "input_dim": len(names), "hidden": list(settings.net_arch),
                          "activation": settings.activation, "output_dim": 2,
+                         "actor_skip": list(settings.actor_skip),
                          "output": "mean of a diagonal Gaussian (deterministic action)"},
         "action_postprocessing": {
-            "clip": [-1.0, 1.0],
-            "description": "action = clip(mean, -1, 1), as SB3 predict(deterministic=True); the "
+            "clip": [-settings.action_bound, settings.action_bound],
+            "description": "action = clip(mean, low, high), as SB3 predict(deterministic=True); the "
                            "control stack then normalises it to a unit direction u (zero means stay) "
                            "and the nominal velocity is env.speed_m_s * u",
         },
@@ -293,7 +344,9 @@ def policy_kwargs(settings: TrainSettings, map_size_m: float) -> dict[str, Any]:
     from marsnav.policy.features import FixedAffineScaling
 
     matrix, offset = affine_scaling(map_size_m, settings.observation_names)
+    skip = {"actor_skip": settings.actor_skip_indices} if settings.actor_skip else {}
     return dict(
+        **skip,
         features_extractor_class=FixedAffineScaling,
         features_extractor_kwargs=dict(matrix=matrix.tolist(), offset=offset.tolist()),
         net_arch=dict(pi=list(settings.net_arch), vf=list(settings.net_arch)),
@@ -309,8 +362,10 @@ def build_model(settings: TrainSettings, env, env_config: EnvConfig, verbose: in
 
     lr = (LinearSchedule(settings.learning_rate, 0.0, 1.0) if settings.anneal_lr
           else settings.learning_rate)
+    from marsnav.policy.features import SkipActorCriticPolicy
+
     return PPO(
-        "MlpPolicy", env, learning_rate=lr, n_steps=settings.n_steps, batch_size=settings.batch_size,
+        SkipActorCriticPolicy if settings.actor_skip else "MlpPolicy", env, learning_rate=lr, n_steps=settings.n_steps, batch_size=settings.batch_size,
         n_epochs=settings.n_epochs, gamma=settings.gamma, gae_lambda=settings.gae_lambda,
         clip_range=settings.clip_range, ent_coef=settings.ent_coef, vf_coef=settings.vf_coef,
         max_grad_norm=settings.max_grad_norm, policy_kwargs=policy_kwargs(settings, env_config.map_size_m),
@@ -343,6 +398,10 @@ def initialise_from(model, path: str | Path, names: tuple[str, ...]) -> None:  #
             widened = torch.zeros_like(target[key])
             for column, name in enumerate(old_features):
                 widened[:, new_features.index(name)] = tensor[:, column]
+            tensor = widened
+        elif key == "action_net.weight" and tensor.shape[1] < target[key].shape[1]:
+            widened = torch.zeros_like(target[key])  # the skipped features start at weight 0
+            widened[:, : tensor.shape[1]] = tensor
             tensor = widened
         if tensor.shape != target[key].shape:
             raise ValueError(f"{path}: layer {key} has shape {tuple(tensor.shape)}, this run's "
@@ -384,6 +443,15 @@ def train(settings: TrainSettings, config: SystemConfig | None = None) -> Path:
     model = build_model(settings, env, config.env)
     if settings.init_from:
         initialise_from(model, settings.init_from, settings.observation_names)
+    start = time.time()
+    cloning = None
+    if settings.imitate:
+        from marsnav.policy.imitation import clone
+        from marsnav.system.factory import tangent_policy
+
+        cloning = clone(model, env, tangent_policy(config), settings.observation_names,
+                        settings.imitation_rounds, settings.imitation_steps,
+                        settings.imitation_action_norm, settings.imitation_epochs, settings.seed)
     # CSV always (progress.csv); TensorBoard events in tb/ when tensorboard is installed.
     outputs = [make_output_format("csv", str(run_dir))]
     try:
@@ -397,7 +465,6 @@ def train(settings: TrainSettings, config: SystemConfig | None = None) -> Path:
 
     scenarios = eval_scenarios(settings.eval_episodes, settings.eval_seed, config.env)
     callback = _make_eval_callback(scenarios, settings, config, run_dir / "eval.csv")
-    start = time.time()
     model.learn(total_timesteps=settings.total_timesteps, callback=callback,
                 progress_bar=settings.progress_bar)
     wall = time.time() - start
@@ -405,6 +472,8 @@ def train(settings: TrainSettings, config: SystemConfig | None = None) -> Path:
     model.save(run_dir / "model.zip")
     metadata = policy_metadata(settings, config)
     metadata["training"]["wall_time_s"] = wall
+    if cloning is not None:
+        metadata["training"]["cloning"] = {"transitions": list(cloning.transitions), "loss": list(cloning.loss)}
     metadata["training"]["final_eval"] = callback.history[-1] if callback.history else None
     metadata = seal(metadata, actor_arrays(model.policy.state_dict(), metadata, str(run_dir)))
     with zipfile.ZipFile(run_dir / "model.zip", "a") as archive:

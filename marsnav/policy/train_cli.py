@@ -18,6 +18,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from marsnav.cli import UsageError, output_dir
 from marsnav.env.config import RewardConfig
 from marsnav.policy.train import TrainSettings, train
 from marsnav.system.io import load_config
@@ -51,7 +52,8 @@ def _add_fields(parser: argparse.ArgumentParser, cls: type, prefix: str = "") ->
             parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction,
                                 default=argparse.SUPPRESS, help=help_text)
         elif f.type.startswith("tuple"):
-            parser.add_argument(flag, dest=dest, type=int, nargs="+", default=argparse.SUPPRESS, help=help_text)
+            item = {"tuple[int, ...]": int, "tuple[str, ...]": str}[f.type]
+            parser.add_argument(flag, dest=dest, type=item, nargs="+", default=argparse.SUPPRESS, help=help_text)
         else:
             kind = {"int": int, "float": float, "str": str}[f.type]
             parser.add_argument(flag, dest=dest, type=kind, default=argparse.SUPPRESS, help=help_text)
@@ -74,20 +76,31 @@ def settings_from_args(args: argparse.Namespace) -> TrainSettings:
             data = json.loads(args.settings.read_text())
         except FileNotFoundError:
             raise FileNotFoundError(f"settings file {args.settings} does not exist") from None
-        except json.JSONDecodeError as error:
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
             raise ValueError(f"settings file {args.settings} is not valid JSON: {error}") from None
-        values.update(data.get("settings", data))
+        if isinstance(data, dict) and isinstance(data.get("settings"), dict):
+            data = data["settings"]  # a run's settings.json holds them under "settings"
+        if not isinstance(data, dict):
+            raise ValueError(f"settings file {args.settings} must hold a JSON object of training "
+                             f"settings, got a {type(data).__name__}")
+        values.update(data)
     names = {f.name for f in dataclasses.fields(TrainSettings)}
     values.update({k: v for k, v in vars(args).items() if k in names})
-    reward = dict(values.get("reward", {}))
-    reward.update({k[len(REWARD_PREFIX):]: v for k, v in vars(args).items() if k.startswith(REWARD_PREFIX)})
-    values["reward"] = RewardConfig(**reward)
-    return TrainSettings.from_dict(values)
+    try:
+        reward = dict(values.get("reward", {}))
+        reward.update({k[len(REWARD_PREFIX):]: v for k, v in vars(args).items() if k.startswith(REWARD_PREFIX)})
+        values["reward"] = RewardConfig(**reward)
+        return TrainSettings.from_dict(values)
+    except (TypeError, ValueError, ArithmeticError) as error:  # a setting out of range or unknown
+        raise UsageError(f"training settings: {error}") from None
 
 
 def run(args: argparse.Namespace) -> int:
     settings = settings_from_args(args)
     config = load_config(args.config)
+    if settings.init_from and not Path(settings.init_from).is_file():
+        raise FileNotFoundError(f"--init-from {settings.init_from} does not exist")
+    output_dir(Path(settings.runs_dir), "--runs-dir")  # before hours of training, not after
     if args.no_filter:
         config = config.replace(**{"filter.mode": "none"})
     run_dir = train(settings, config)

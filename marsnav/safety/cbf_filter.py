@@ -40,6 +40,15 @@ pushing into a wall) creeps towards it with ``h' ≥ (1 − γ)·h``: ``h`` halv
 a hit. 10 nm is fifty times the worst drift the solver's feasibility tolerance allows at the
 fixed point of that decay and physically nothing."""
 
+MAX_NOMINAL_SPEED_FACTOR = 1e3
+"""The largest nominal speed the filter takes as a velocity, in units of the rover's top speed
+``v``. Why a bound: the rows multiply positions (tens of metres) by the nominal, and beyond some
+1e150 m/s the products overflow (a 1e308 m/s nominal read as "feasible" came back unchanged) or
+lose every digit of the answer. No policy asks for more than ``v`` (the control stack sends
+``v·u``), so a nominal faster than 1000·v is a bug or a hostile input: the filter reads it as
+its direction at full speed ``v``, and the answer is finite, safe and at most ``v``. Below the
+bound the filter is exactly the projection (fast nominals come back bit for bit when feasible)."""
+
 _ACTIVE_TOL = 1e-7  # m/s on normalised rows: "tight" for reporting, well above solver accuracy
 
 
@@ -154,6 +163,9 @@ class CBFFilter:
         """The safe velocity (m/s) for one problem (``(2,)``, ``(k, 2)``, ``(2,)`` → ``(2,)``) or a
         batch (``(N, 2)``, ``(N, k, 2)``, ``(N, 2)`` → ``(N, 2)``).
 
+        A nominal faster than :data:`MAX_NOMINAL_SPEED_FACTOR` · ``v`` is read as its direction
+        at ``v`` (see there); every other one as it is.
+
         Raises:
             ValueError: on shapes that do not match or non-finite input.
             SolverError: if the OSQP or CVXPY back end failed on a problem (never for ``exact``).
@@ -163,6 +175,7 @@ class CBFFilter:
             if fast is not None:
                 return fast
         position, boulders, w_nom, single = _validate(position, boulders, w_nom)
+        w_nom = _bounded_nominal(w_nom, self.speed_m_s)
         w, code, _, todo, _, _, statuses = self._core(position, boulders, w_nom)
         if np.any(code == 3):
             bad = sorted(set(statuses[i] for i in np.flatnonzero(code[todo] == 3)))
@@ -188,6 +201,7 @@ class CBFFilter:
         ``recovery`` (all three solvers share this rule and differ only in the QP).
         """
         position, boulders, w_nom, single = _validate(position, boulders, w_nom)
+        w_nom = _bounded_nominal(w_nom, self.speed_m_s)
         w, status, h, active = self._solve_batch(position, boulders, w_nom)
         result = FilterResult(velocity=w, nominal=w_nom.copy(), active=active, barrier=h,
                               outside_safe_set=np.any(h < 0, axis=-1), status=status)
@@ -212,8 +226,8 @@ class CBFFilter:
         total = px + py + wx + wy
         for c in rows:
             total += c[0] + c[1]
-        if not math.isfinite(total):
-            return None  # let the validating path name the bad value
+        if not math.isfinite(total) or wx * wx + wy * wy > (MAX_NOMINAL_SPEED_FACTOR * self.speed_m_s) ** 2:
+            return None  # let the validating path name the bad value or bound the nominal
         out = exact.solve_single(px, py, rows, wx, wy, self.barrier_radius_m, self.gamma, self.dt_s,
                                  self.map_size_m, self.barrier_wall_margin_m)
         if out is None:
@@ -325,6 +339,23 @@ def _make_backend(solver: str):
     from marsnav.safety.cvxpy_backend import CVXPYBackend
 
     return CVXPYBackend()
+
+
+def _bounded_nominal(w_nom: FloatArray, speed_m_s: float) -> FloatArray:
+    """``w_nom`` ``(N, 2)`` with every row faster than :data:`MAX_NOMINAL_SPEED_FACTOR` · ``v``
+    replaced by its direction at ``v`` (computed without overflow: scaled by its largest
+    component first); the other rows are returned untouched (the same array when none is)."""
+    scale = np.max(np.abs(w_nom), axis=-1)
+    # |w|² > (K v)² without squaring a 1e308: compare |w/s|² against (K v / s)².
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        unit = w_nom / np.where(scale > 0, scale, 1.0)[:, None]
+        norm_unit = np.hypot(unit[:, 0], unit[:, 1])
+        fast = scale * norm_unit > MAX_NOMINAL_SPEED_FACTOR * speed_m_s
+    if not np.any(fast):
+        return w_nom
+    out = w_nom.copy()
+    out[fast] = speed_m_s * unit[fast] / norm_unit[fast, None]
+    return out
 
 
 def _validate(position: ArrayLike, boulders: ArrayLike, w_nom: ArrayLike

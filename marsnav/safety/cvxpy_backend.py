@@ -10,6 +10,8 @@ import cvxpy as cp
 import numpy as np
 from numpy.typing import NDArray
 
+from marsnav.safety.one_by_one import solve_each
+
 FloatArray = NDArray[np.float64]
 
 
@@ -34,13 +36,10 @@ class CVXPYBackend:
     def solve(self, a_hat: FloatArray, b_hat: FloatArray, target: FloatArray
               ) -> tuple[FloatArray, NDArray[np.bool_], list[str]]:
         """Args as :func:`marsnav.safety.exact.solve_qp`. Returns ``(w, ok, statuses)``."""
-        n, m = b_hat.shape
-        out = np.zeros((n, 2))
-        ok = np.zeros(n, dtype=bool)
-        statuses = []
-        problem, w, a, b, w_nom = self._problem(m)
-        for r in range(n):
-            a.value, b.value, w_nom.value = a_hat[r], b_hat[r], target[r]
+        problem, w, a, b, w_nom = self._problem(b_hat.shape[1])
+
+        def solve_one(a_r: FloatArray, b_r: FloatArray, target_r: FloatArray) -> tuple[FloatArray | None, str]:
+            a.value, b.value, w_nom.value = a_r, b_r, target_r
             try:
                 problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12,
                               tol_feas=1e-12)
@@ -48,7 +47,7 @@ class CVXPYBackend:
             except cp.error.SolverError as error:
                 status = f"solver error ({error})"
             if status == cp.OPTIMAL and w.value is not None and np.all(np.isfinite(w.value)):
-                out[r] = w.value
-                ok[r] = True
-            statuses.append(str(status))
-        return out, ok, statuses
+                return w.value, str(status)
+            return None, str(status)
+
+        return solve_each(a_hat, b_hat, target, solve_one)

@@ -13,6 +13,8 @@ import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from marsnav.safety.one_by_one import solve_each
+
 FloatArray = NDArray[np.float64]
 
 # Tight tolerances plus solution polishing: the filter's answer is compared with the exact
@@ -45,20 +47,16 @@ class OSQPBackend:
     def solve(self, a_hat: FloatArray, b_hat: FloatArray, target: FloatArray
               ) -> tuple[FloatArray, NDArray[np.bool_], list[str]]:
         """Args as :func:`marsnav.safety.exact.solve_qp`. Returns ``(w, ok, statuses)``."""
-        n, m = b_hat.shape
-        w = np.zeros((n, 2))
-        ok = np.zeros(n, dtype=bool)
-        statuses = []
+        m = b_hat.shape[1]
         solver = self._workspace(m)
-        for r in range(n):
-            if np.all(a_hat[r] @ target[r] >= b_hat[r]):
+
+        def solve_one(a_r: FloatArray, b_r: FloatArray, target_r: FloatArray) -> tuple[FloatArray | None, str]:
+            if np.all(a_r @ target_r >= b_r):
                 # The target is feasible (a recovery velocity no other row objects to): it is
                 # the minimiser, and OSQP would only polish an empty active set.
-                w[r], ok[r] = target[r], True
-                statuses.append("solved")
-                continue
+                return target_r, "solved"
             # Column-major data of the dense (m, 2) pattern.
-            solver.update(q=-target[r], l=b_hat[r], Ax=np.ascontiguousarray(a_hat[r].T).ravel())
+            solver.update(q=-target_r, l=b_r, Ax=np.ascontiguousarray(a_r.T).ravel())
             x0, y0 = self._last[m]
             solver.warm_start(x=x0, y=y0)
             result = solver.solve(raise_error=False)
@@ -67,12 +65,10 @@ class OSQPBackend:
                 # and check that status too.
                 solver.warm_start(x=np.zeros(2), y=np.zeros(m))
                 result = solver.solve(raise_error=False)
-            status = result.info.status
             if result.info.status_val == osqp.SolverStatus.OSQP_SOLVED and np.all(np.isfinite(result.x)):
-                w[r] = result.x
-                ok[r] = True
                 self._last[m] = (result.x.copy(), result.y.copy())
-            else:
-                self._last[m] = (np.zeros(2), np.zeros(m))
-            statuses.append(str(status))
-        return w, ok, statuses
+                return result.x, str(result.info.status)
+            self._last[m] = (np.zeros(2), np.zeros(m))
+            return None, str(result.info.status)
+
+        return solve_each(a_hat, b_hat, target, solve_one)

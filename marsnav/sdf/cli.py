@@ -1,14 +1,27 @@
-"""``marsnav world``: write the Gazebo SDF world of a seeded or explicit scenario."""
+"""``marsnav world``: write the Gazebo SDF world of a seeded or explicit scenario.
+
+A scenario given with ``--scenario`` must be one the configuration's filter can run safely
+(:func:`marsnav.sdf.check.check_scenario`: start and target on the map, no boulder's guarded disk
+on the start or the target, guarded disks apart): otherwise the command refuses (exit 2) and
+writes nothing, because ``marsnav sim`` and ``marsnav deploy`` would refuse the world anyway.
+``--allow-unsafe`` writes it all the same (to study a failure) with a warning per broken rule.
+Breaking only the random draw's placement rules (margins, distances) is a warning: a hand-made
+scenario may be tighter than a random draw and still safe.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from marsnav.cli import UsageError, output_file
 from marsnav.env.scenario import Scenario, sample_scenario
+from marsnav.sdf.check import check_scenario
+from marsnav.sdf.schema import SdfError
 from marsnav.sdf.world import GAZEBO_FLAVOURS, write_world
 from marsnav.system.io import load_config
 
@@ -20,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", metavar="JSON",
                         help='an exact scenario: JSON text or a .json file with {"rover": [x, y], '
                              '"target": [x, y], "boulders": [[x, y], ...]} in metres')
+    parser.add_argument("--allow-unsafe", action="store_true",
+                        help="write a --scenario the configuration's filter cannot run safely "
+                             "(boulder on the start or the target, guarded disks that touch)")
     parser.add_argument("--out", required=True, type=Path, help="the .sdf file to write")
     parser.add_argument("--gazebo", choices=GAZEBO_FLAVOURS, default="harmonic",
                         help="plugin names for Gazebo Harmonic (gz-sim) or Fortress (ignition-gazebo)")
@@ -28,7 +44,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _scenario(text: str) -> Scenario:
     path = Path(text)
     if not text.lstrip().startswith("{") and path.is_file():
-        text = path.read_text(encoding="utf-8")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise ValueError(f"--scenario {path} is not a UTF-8 JSON file") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as error:
@@ -38,13 +57,23 @@ def _scenario(text: str) -> Scenario:
     return Scenario.from_dict(data)
 
 
+def _warn(message: str) -> None:
+    print(f"marsnav world: warning: {message}", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
+    output_file(args.out)
     config = load_config(args.config)
     if args.scenario is not None:
         scenario, seed = _scenario(args.scenario), None
-        problems = scenario.violations(config.env)
-        for problem in problems:
-            print(f"marsnav world: warning: the scenario breaks a placement rule: {problem}")
+        try:
+            check_scenario(scenario, config, "--scenario")
+        except SdfError as error:
+            if not args.allow_unsafe:
+                raise UsageError(f"{error} (--allow-unsafe writes it anyway)") from None
+            _warn(f"writing an unsafe scenario (--allow-unsafe): {error}")
+        for problem in scenario.violations(config.env):
+            _warn(f"the scenario breaks a placement rule: {problem}")
     else:
         scenario, seed = sample_scenario(np.random.default_rng(args.seed), config.env), args.seed
     path = write_world(args.out, scenario, gazebo=args.gazebo, config=config, seed=seed)

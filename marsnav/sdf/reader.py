@@ -29,25 +29,11 @@ import numpy as np
 from marsnav.sdf.elements import Context, Document, floats, number, pose_element
 from marsnav.sdf.frames import Transform
 from marsnav.sdf.model_reader import FrameGraph, FrameNode, read_model, read_plugins
-from marsnav.sdf.schema import (
-    MODEL_FRAME,
-    SUPPORTED_GEOMETRY,
-    UNLIMITED,
-    WORLD_FRAME,
-    Geometry,
-    Inertial,
-    Joint,
-    Link,
-    Model,
-    Plugin,
-    SdfError,
-    Shape,
-    World,
-)
+from marsnav.sdf.schema import WORLD_FRAME, Geometry, Link, Model, SdfError, Shape, World
 
-__all__ = ["MODEL_FRAME", "SUPPORTED_GEOMETRY", "UNLIMITED", "WORLD_FRAME", "Geometry", "Inertial",
-           "Joint", "Link", "Model", "Plugin", "SdfError", "Shape", "World", "parse_world",
-           "read_world"]
+# The types a world is made of live in marsnav.sdf.schema (model_reader builds them); the reader
+# re-exports those its callers name, so that reading a world takes one import.
+__all__ = ["Geometry", "Link", "Model", "SdfError", "Shape", "World", "parse_world", "read_world"]
 
 
 # --- entry points --------------------------------------------------------------------------------

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from marsnav.sdf.reader import Plugin, SdfError
+from marsnav.sdf.plugins import PosePublisherParams
 
 
 @dataclass(frozen=True)
@@ -22,24 +22,6 @@ class PoseSample:
     x_m: float
     y_m: float
     yaw_rad: float
-
-
-@dataclass(frozen=True)
-class PosePublisherParams:
-    update_period_ns: int
-    """0 means every step (no ``update_frequency``)."""
-    publishes_model_pose: bool
-    topic: str
-
-    @staticmethod
-    def from_plugin(plugin: Plugin, model_name: str) -> PosePublisherParams:
-        frequency = plugin.number("update_frequency", -1.0)
-        if frequency == 0:
-            raise SdfError(f"{plugin.where}/<update_frequency>: must not be 0")
-        period = round(1e9 / frequency) if frequency > 0 else 0
-        nested = plugin.flag("publish_nested_model_pose", False)
-        model = plugin.flag("publish_model_pose", nested)
-        return PosePublisherParams(period, nested and model, f"/model/{model_name}/pose")
 
 
 class PosePublisher:

@@ -18,6 +18,16 @@ from numpy.typing import NDArray
 TRAIL_RGBA = np.array([1.0, 0.95, 0.1, 1.0], dtype=np.float32)
 TRAIL_WIDTH_M = 0.08
 TRAIL_HEIGHT_M = 0.03
+TRAIL_TOLERANCE_M = TRAIL_WIDTH_M / 4
+"""Trail points closer than this to the line through their neighbours are not drawn: the
+rover's path is mostly straight legs, and every capsule costs a draw call."""
+OFFSCREEN_SAMPLES = 0
+"""Multisampling of the offscreen buffer. Software GL (OSMesa/llvmpipe) spends most of a
+frame resolving 4x multisampling (MuJoCo's default); without it a frame is several times
+faster, and a top-down map view at 640x480 loses little."""
+EXPENSIVE_EFFECTS = ("mjRND_SHADOW", "mjRND_REFLECTION", "mjRND_SKYBOX")
+"""Render flags switched off: shadows, reflections and the skybox cost frame time and say
+nothing about where the rover is."""
 
 
 class MapCamera:
@@ -37,7 +47,10 @@ class MapCamera:
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise ValueError(f"render size {width}×{height} exceeds the offscreen buffer "
                              f"{model.vis.global_.offwidth}×{model.vis.global_.offheight}")
+        model.vis.quality.offsamples = OFFSCREEN_SAMPLES  # read once, when the GL context is made
         self.renderer = mujoco.Renderer(model, height=height, width=width, max_geom=20000)
+        for flag in EXPENSIVE_EFFECTS:
+            self.renderer.scene.flags[getattr(mujoco.mjtRndFlag, flag)] = 0
         self.camera = mujoco.MjvCamera()
         mujoco.mjv_defaultFreeCamera(model, self.camera)
         centre, extent = self._map_extent(world)
@@ -65,7 +78,7 @@ class MapCamera:
         mujoco = self._mujoco
         self.renderer.update_scene(data, camera=self.camera)
         scene = self.renderer.scene
-        points = np.asarray(trail, dtype=np.float64).reshape(-1, 2)
+        points = simplify(np.asarray(trail, dtype=np.float64).reshape(-1, 2), TRAIL_TOLERANCE_M)
         room = scene.maxgeom - scene.ngeom
         if len(points) > room + 1:  # keep the whole path by thinning it evenly
             points = points[np.linspace(0, len(points) - 1, room + 1).round().astype(int)]
@@ -82,6 +95,34 @@ class MapCamera:
 
     def close(self) -> None:
         self.renderer.close()
+
+
+def simplify(points: NDArray[np.float64], tolerance_m: float) -> NDArray[np.float64]:
+    """The polyline ``points (n, 2)`` with the points that lie within ``tolerance_m`` of the line
+    between their kept neighbours removed (Ramer-Douglas-Peucker; the ends are kept)."""
+    if len(points) < 3:
+        return points
+    keep = np.zeros(len(points), dtype=bool)
+    keep[[0, -1]] = True
+    stack = [(0, len(points) - 1)]
+    while stack:
+        first, last = stack.pop()
+        if last - first < 2:
+            continue
+        a, b = points[first], points[last]
+        chord = b - a
+        length = float(np.hypot(*chord))
+        inner = points[first + 1:last] - a
+        if length > 0:
+            distance = np.abs(chord[0] * inner[:, 1] - chord[1] * inner[:, 0]) / length
+        else:
+            distance = np.hypot(inner[:, 0], inner[:, 1])
+        worst = int(np.argmax(distance))
+        if distance[worst] > tolerance_m:
+            split = first + 1 + worst
+            keep[split] = True
+            stack += [(first, split), (split, last)]
+    return points[keep]
 
 
 class VideoWriter:

@@ -50,6 +50,9 @@ class Derived:
     diff_drive: DiffDriveLimits
     pose_rate_hz: float
     """PosePublisher's rate: one pose per control period."""
+    pocket_near_m: float | None
+    """How close to a guarded circle the pocket rule acts: one full step ``v·Δt`` (None: no
+    filter, or ``filter.pocket_escape`` off)."""
 
     def max_cycles(self, fidelity: str, max_steps: int) -> int:
         """The time limit of a fidelity: the env's ``max_steps`` at F0, F1's limit beyond."""
@@ -108,6 +111,7 @@ def derive(env: EnvConfig, rover: RoverConfig, filt: FilterConfig) -> Derived:
                                    rover.max_linear_acceleration_m_s2,
                                    rover.max_angular_acceleration_rad_s2),
         pose_rate_hz=1.0 / env.dt_s,
+        pocket_near_m=step_m if radius is not None and filt.pocket_escape else None,
     )
 
 

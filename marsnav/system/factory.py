@@ -8,13 +8,18 @@ all of them.
 from __future__ import annotations
 
 from marsnav.controllers.heading import HeadingController
+from marsnav.controllers.nominal import TangentPolicy
 from marsnav.loop.stack import ControlStack
 from marsnav.safety.cbf_filter import CBFFilter
+from marsnav.safety.pockets import PocketRule
 from marsnav.system.config import SystemConfig
 
-FIDELITIES = ("F0", "F1", "F2")
+FIDELITIES = ("F0", "F1", "F2", "F2-dart")
 """The in-process fidelities: F0 the assignment's kinematics, F1 turn-or-drive unicycle, F2
-physics built from the SDF world. F3 (the ROS graph) runs through ``marsnav deploy``."""
+physics built from the SDF world (MuJoCo; ``F2-dart``: Gazebo's own DART engine). F3 (the ROS
+graph) runs through ``marsnav deploy``."""
+PHYSICS_OF = {"F2": "mujoco", "F2-dart": "dart"}
+"""The physics engine of each physics fidelity."""
 
 
 def build_filter(config: SystemConfig) -> CBFFilter | None:
@@ -45,5 +50,21 @@ def build_stack(config: SystemConfig, fidelity: str) -> ControlStack:
     if fidelity not in FIDELITIES + ("F3",):
         raise ValueError(f"unknown fidelity {fidelity!r}; choose from {', '.join(FIDELITIES)} or F3")
     controller = None if fidelity == "F0" else build_controller(config)
+    safety_filter = build_filter(config)
+    near_m = config.derived.pocket_near_m
+    pockets = None if safety_filter is None or near_m is None else PocketRule.for_filter(safety_filter, near_m)
     return ControlStack(speed_m_s=config.env.speed_m_s, target_half_size_m=config.env.target_half_size_m,
-                        safety_filter=build_filter(config), controller=controller)
+                        safety_filter=safety_filter, controller=controller, pocket_rule=pockets)
+
+
+def tangent_policy(config: SystemConfig) -> TangentPolicy:
+    """The tangent planner for ``config``: round the disks its filter guards. Without a filter it
+    rounds the disks the deployment filter would guard (the footprint and its margins): with
+    nothing to correct it, a planner that grazed the env's 2 m rule would break it at the first
+    error of a policy cloned from it."""
+    env = config.env
+    radius = config.derived.guarded_radius_m
+    if radius is None:
+        radius = config.replace(**{"filter.mode": "deployment"}).derived.guarded_radius_m
+    return TangentPolicy(guarded_radius_m=radius, boulder_radius_m=env.boulder_radius_m,
+                         target_half_size_m=env.target_half_size_m)

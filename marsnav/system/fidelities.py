@@ -5,7 +5,7 @@ fidelity    what moves the rover                                        plant
 ==========  ==========================================================  =========================
 F0          the assignment's kinematics, ``x' = x + w*·Δt``             :class:`HolonomicPlant`
 F1          turn in place or drive along the heading, 1 Hz              :class:`UnicyclePlant`
-F2          physics built from the SDF world (MuJoCo or DART)           :mod:`marsnav.sim.plant`
+F2          physics built from the SDF world (MuJoCo; F2-dart: DART)   :mod:`marsnav.sim.plant`
 F3          the ROS 2 graph (three processes, the sim node's plant)     ``marsnav deploy``
 ==========  ==========================================================  =========================
 """
@@ -21,30 +21,30 @@ from marsnav.loop.plants import HolonomicPlant, UnicyclePlant
 from marsnav.loop.stack import ControlStack
 from marsnav.loop.tracker import EpisodeBatch
 from marsnav.system.config import SystemConfig
-from marsnav.system.factory import FIDELITIES, build_stack
+from marsnav.system.factory import FIDELITIES, PHYSICS_OF, build_stack
 
 
-def make_plant(fidelity: str, n: int, config: SystemConfig, physics: str = "mujoco") -> Plant:
-    """The plant of ``fidelity`` with ``n`` rover slots (``physics`` picks F2's engine)."""
+def make_plant(fidelity: str, n: int, config: SystemConfig) -> Plant:
+    """The plant of ``fidelity`` with ``n`` rover slots."""
     if fidelity == "F0":
         return HolonomicPlant(n, config.env.dt_s)
     if fidelity == "F1":
         return UnicyclePlant(n, config.env.dt_s)
-    if fidelity == "F2":
+    if fidelity in PHYSICS_OF:
         from marsnav.sim.plant import physics_plant
 
-        return physics_plant(n, config, physics)
+        return physics_plant(n, config, PHYSICS_OF[fidelity])
     raise ValueError(f"unknown fidelity {fidelity!r}; choose from {', '.join(FIDELITIES)}")
 
 
 def rollout(fidelity: str, policy: Policy, scenarios: ScenarioBatch, config: SystemConfig, *,
-            stack: ControlStack | None = None, physics: str = "mujoco", initial_yaw_rad: ArrayLike = 0.0,
+            stack: ControlStack | None = None, initial_yaw_rad: ArrayLike = 0.0,
             record_trajectories: bool = False, on_cycle: CycleObserver | None = None) -> EpisodeBatch:
     """One episode per scenario at ``fidelity``, with ``config``'s filter and controller (or
     ``stack``), its rules, and the fidelity's time limit (``config.derived.max_cycles``)."""
     stack = stack if stack is not None else build_stack(config, fidelity)
     rules = config.env.replace(max_steps=config.derived.max_cycles(fidelity, config.env.max_steps))
-    plant = make_plant(fidelity, len(scenarios), config, physics)
+    plant = make_plant(fidelity, len(scenarios), config)
     try:
         return run_closed_loop(plant, policy, stack, scenarios, rules, initial_yaw_rad=initial_yaw_rad,
                                record_trajectories=record_trajectories, on_cycle=on_cycle)

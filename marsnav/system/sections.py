@@ -36,15 +36,19 @@ class RoverConfig:
     deployed rover runs the assignment's 1 Hz cycle at the assignment's speed.
     """
 
-    execution: str = "assignment"
-    """``assignment``: the assignment's rule (§6): turn in place until the heading is within
-    ``align_tolerance_deg`` of ``w*``, then drive straight at ``‖w*‖``. ``certified``: whenever
-    the heading is within ``align_tolerance_deg`` of ``w*``, drive along the heading at the
-    largest speed every CBF row certifies for that motion; otherwise turn in place."""
+    execution: str = "certified"
+    """``certified`` (the default, the fastest certified rule): whenever the heading is within
+    ``align_tolerance_deg`` of ``w*``, drive along the heading at the largest speed every CBF
+    row certifies for that motion; otherwise turn in place. ``assignment``: the assignment's
+    rule (§6): turn in place until the heading is within ``align_tolerance_deg`` of ``w*``, then
+    drive straight at ``‖w*‖`` (with ``align_tolerance_deg: 1``, the assignment exactly)."""
     max_turn_rate_deg_s: float = 10.0
     """Largest commanded angular velocity (the assignment's 10°/s), also DiffDrive's limit."""
-    align_tolerance_deg: float = 1.0
-    """The rover drives only when ``|heading error| <`` this (the assignment's 1°)."""
+    align_tolerance_deg: float = 10.0
+    """The rover drives only when ``|heading error| <`` this. The assignment's rule uses 1°;
+    under ``certified`` execution a wider tolerance costs no safety (the filter certifies the
+    heading actually driven), and 10° spares the turns that a policy's degree-sized changes of
+    direction, or a short turn of the physics, would otherwise cost (docs/ARCHITECTURE.md §6)."""
     min_speed_fraction: float = 0.5
     """``certified`` only: drive only if the certified speed along the heading is at least this
     fraction of ``‖w*‖``; below it, turning towards ``w*`` is the faster way to make progress."""
@@ -110,9 +114,16 @@ class FilterConfig:
     rover's chassis nose corners, :func:`marsnav.rover_spec.footprint`)."""
     solver: str = "exact"
     """QP back end: ``exact`` (batched active-set enumeration), ``osqp`` or ``cvxpy``."""
+    pocket_escape: bool = True
+    """Apply the pocket rule (:mod:`marsnav.safety.pockets`) before the filter: a rover within
+    one step of a guarded circle that closes the gap to the wall margin, heading into that gap,
+    is sent along the circle away from the wall. Without it such a rover waits in the corner
+    until it times out. It changes only the nominal, so the filter's proof is untouched."""
 
     def __post_init__(self) -> None:
         _choice("filter", "mode", self.mode, FILTER_MODES)
+        if not isinstance(self.pocket_escape, bool):
+            raise ConfigError("filter.pocket_escape", f"must be true or false, got {self.pocket_escape!r}")
         _choice("filter", "solver", self.solver, SOLVERS)
         if not (math.isfinite(self.gamma) and 0.0 < self.gamma <= 1.0):
             raise ConfigError("filter.gamma", f"must lie in (0, 1] (the discrete CBF condition "

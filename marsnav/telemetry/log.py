@@ -1,8 +1,10 @@
 """The per-step TXT log of the deployed rover (the assignment's deliverable, §7).
 
 One line per 1 Hz control cycle, whitespace separated, with a ``#`` header that names every
-column with its unit. Lines are flushed as they are written: if the node is killed mid-episode
-the log up to the last completed cycle is on disk.
+column with its unit. A cycle the node could not run (no fresh pose or obstacle data) is a row
+too, flagged ``stale = 1``, never a gap. Lines are flushed as they are written: if the node is
+killed mid-episode the log up to the last completed cycle is on disk. Logs written before the
+``stale`` column existed (15 columns) read back with ``stale = 0``.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ class StepRecord:
     linear_m_s: float
     angular_rad_s: float
     filter_active: float
-
+    stale: float = 0.0
 
     @classmethod
     def of_cycle(cls, time_s: float, position: np.ndarray, yaw_rad: float, direction: np.ndarray,
@@ -54,7 +56,20 @@ class StepRecord:
                    filter_active=float(filter_active))
 
 
+    @classmethod
+    def of_stale(cls, time_s: float, position: np.ndarray, yaw_rad: float, obstacle_direction: np.ndarray,
+                 obstacle_distance_m: float, target: np.ndarray) -> StepRecord:
+        """The flagged row of a cycle without fresh input: the last known pose and obstacle
+        data, no decision (policy and filtered velocity NaN), no command (zero)."""
+        nan = math.nan
+        row = cls.of_cycle(time_s, position, yaw_rad, np.array([nan, nan]), np.array([nan, nan]),
+                           obstacle_direction, obstacle_distance_m, target, 0.0, 0.0, False)
+        return dataclasses.replace(row, stale=1.0)
+
+
 COLUMNS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(StepRecord))
+LEGACY_COLUMNS: tuple[str, ...] = COLUMNS[:-1]
+"""The columns of logs written before ``stale`` existed."""
 
 # Why each column is there (written into the header so that the file explains itself).
 UNITS: dict[str, str] = {
@@ -73,6 +88,7 @@ UNITS: dict[str, str] = {
     "linear_m_s": "m/s, commanded linear velocity",
     "angular_rad_s": "rad/s, commanded angular velocity",
     "filter_active": "0/1, 1 when the safety filter changed the policy's velocity",
+    "stale": "0/1, 1 for a cycle without fresh pose or obstacle data (no decision, no command)",
 }
 
 HEADER_PREFIX = "#"
@@ -114,6 +130,13 @@ class RoverLogWriter:
         self._file.flush()
         self.count += 1
 
+    def note(self, text: str) -> None:
+        """A ``#`` line (skipped by :func:`read_log`): an event between rows, e.g. a clock reset."""
+        if self._file is None:
+            raise ValueError(f"rover log {self.path} is closed")
+        self._file.write(f"# {' '.join(text.splitlines())}\n")
+        self._file.flush()
+
     def close(self) -> None:
         if self._file is not None:
             self._file.close()
@@ -147,7 +170,7 @@ def read_log(path: str | os.PathLike[str]) -> list[StepRecord]:
             if not text or text.startswith(HEADER_PREFIX):
                 continue
             fields = text.split()
-            if len(fields) != len(COLUMNS):
+            if len(fields) not in (len(COLUMNS), len(LEGACY_COLUMNS)):
                 raise ValueError(f"{path}:{number}: expected {len(COLUMNS)} columns "
                                  f"({' '.join(COLUMNS)}), got {len(fields)}: {text!r}")
             try:

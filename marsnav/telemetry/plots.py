@@ -100,27 +100,48 @@ def _trajectory(plt, data, scenario, path: Path, boulder_r: float, clearance: fl
 
 def _orientation(plt, data, path: Path) -> Path:
     t = data["time_s"]
-    # Unwrap both so a heading passing ±180° draws as a continuous line, then shift the policy's
-    # curve by whole turns to sit next to the yaw (the same angle, drawn where it is comparable).
+    # Unwrap the yaw so a heading passing ±180° draws as a continuous line; the other directions
+    # are drawn next to it (_direction_deg). Stale cycles made no decision (NaN policy output):
+    # drawn as marks, left out of the curves.
     yaw = np.degrees(np.unwrap(data["yaw_rad"]))
-    policy = np.arctan2(data["policy_dy"], data["policy_dx"])
-    policy_deg = np.degrees(np.unwrap(policy))
-    if yaw.size:
-        policy_deg += 360.0 * np.round((yaw[0] - policy_deg[0]) / 360.0)
+    decided = np.isfinite(data["policy_dx"]) & np.isfinite(data["policy_dy"])
     fig, ax = plt.subplots(figsize=(7, 3.8))
     ax.plot(t, yaw, "-", label="rover yaw", color="tab:blue")
-    ax.plot(t, policy_deg, "--", label="policy direction", color="tab:orange")
-    filtered = np.hypot(data["filtered_vx_m_s"], data["filtered_vy_m_s"]) > 0
+    if np.any(decided):
+        ax.plot(t[decided], _direction_deg(data["policy_dx"], data["policy_dy"], decided, yaw), "--",
+                label="policy direction", color="tab:orange")
+    filtered = decided & (np.hypot(data["filtered_vx_m_s"], data["filtered_vy_m_s"]) > 0)
     if np.any(filtered):
-        fdir = np.degrees(np.unwrap(np.arctan2(data["filtered_vy_m_s"], data["filtered_vx_m_s"])))
-        fdir += 360.0 * np.round((yaw[0] - fdir[0]) / 360.0)
-        ax.plot(t[filtered], fdir[filtered], ":", label="filtered velocity direction", color="tab:green")
+        ax.plot(t[filtered], _direction_deg(data["filtered_vx_m_s"], data["filtered_vy_m_s"], filtered, yaw),
+                ":", label="filtered velocity direction", color="tab:green")
+    _mark_stale(ax, data, yaw)
+    return _finish_time_plot(plt, fig, ax, "angle [deg]", "Rover orientation vs policy output direction", path)
+
+
+def _direction_deg(dx: np.ndarray, dy: np.ndarray, where: np.ndarray, yaw_deg: np.ndarray) -> np.ndarray:
+    """The direction of ``(dx, dy)`` at the samples ``where`` (a non-empty mask), in degrees,
+    unwrapped and shifted by whole turns to start next to the unwrapped yaw: the same angle,
+    drawn where it is comparable."""
+    direction = np.degrees(np.unwrap(np.arctan2(dy[where], dx[where])))
+    return direction + 360.0 * np.round((yaw_deg[where][0] - direction[0]) / 360.0)
+
+
+def _finish_time_plot(plt, fig, ax, ylabel: str, title: str, path: Path) -> Path:
+    """Labels, grid and legend of a plot over time; saved to ``path``."""
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("angle [deg]")
-    ax.set_title("Rover orientation vs policy output direction")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(plt, fig, path)
+
+
+def _mark_stale(ax, data, values) -> None:  # noqa: ANN001 - a matplotlib Axes
+    """Red crosses at the stale cycles (no fresh input: no decision, the rover stopped)."""
+    stale = data["stale"] > 0
+    if np.any(stale):
+        ax.plot(data["time_s"][stale], np.asarray(values)[stale], "x", color="tab:red", ms=5,
+                label="stale cycle (no fresh input)")
 
 
 def _obstacle_distance(plt, data, path: Path, clearance: float, guarded: float | None,
@@ -128,14 +149,10 @@ def _obstacle_distance(plt, data, path: Path, clearance: float, guarded: float |
     t = data["time_s"]
     fig, ax = plt.subplots(figsize=(7, 3.8))
     ax.plot(t, data["obstacle_distance_m"], "-", color="tab:blue", label="distance to closest boulder edge")
+    _mark_stale(ax, data, data["obstacle_distance_m"])
     ax.axhline(clearance, color="tab:red", ls="--", label=f"clearance {clearance:g} m")
     if guarded is not None and not np.isclose(guarded - boulder_r, clearance):
         ax.axhline(guarded - boulder_r, color="tab:orange", ls=":",
                    label=f"filter guard {guarded - boulder_r:.2f} m")
     ax.set_ylim(bottom=0)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("distance [m]")
-    ax.set_title("Distance to the closest obstacle")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(plt, fig, path)
+    return _finish_time_plot(plt, fig, ax, "distance [m]", "Distance to the closest obstacle", path)

@@ -7,8 +7,12 @@ Ray cluster needs no shared file system. Results are yielded as they finish (any
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
+import signal
+import sys
+import time
 from collections.abc import Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
@@ -32,11 +36,56 @@ def run_serial(jobs: Iterable[Job]) -> Iterator[tuple[Shard, Arrays]]:
         yield _call(job)
 
 
+def _die_with(driver_pid: int) -> None:
+    """Initialiser of every local worker: end with the driver, and leave Ctrl-C to it.
+
+    A terminal's Ctrl-C reaches the whole process group; the driver alone decides what happens
+    (it stops the workers and keeps the finished shards), so the workers ignore SIGINT. Linux's
+    ``PR_SET_PDEATHSIG`` makes the kernel kill a worker when the driver dies, even by SIGKILL,
+    which no clean-up code of the driver could handle; without it (another OS) a worker still
+    exits once it finds its result pipe broken.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # no prctl: rely on the broken pipe
+            pass
+    if os.getppid() != driver_pid:  # the driver died before prctl took effect
+        os._exit(1)
+
+
+_PR_SET_PDEATHSIG = 1
+"""``<sys/prctl.h>``: deliver a signal to this process when its parent dies."""
+_STOP_GRACE_S = 5.0
+"""How long a worker may take to exit after SIGTERM before it is killed."""
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and end every worker now (a running shard is abandoned: it
+    is redone on ``--resume``); waiting for it could take minutes at F2."""
+    # The executor has no public handle on its processes; without one, shutdown still cancels.
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    deadline = time.monotonic() + _STOP_GRACE_S
+    for process in processes:
+        process.join(max(0.0, deadline - time.monotonic()))
+        if process.is_alive():
+            process.kill()
+            process.join()
+
+
 def run_local(jobs: list[Job], workers: int) -> Iterator[tuple[Shard, Arrays]]:
     """On ``workers`` local processes (spawned: no fork of a threaded parent).
 
     Each worker gets one BLAS thread: the shards are the parallelism, and oversubscribing two
-    cores with 2 × n BLAS threads only slows everyone down.
+    cores with 2 × n BLAS threads only slows everyone down. If the driver is interrupted (or
+    the generator is closed early), every worker is ended before this returns; workers also die
+    with the driver (:func:`_die_with`).
     """
     if workers <= 1:
         yield from run_serial(jobs)
@@ -44,17 +93,21 @@ def run_local(jobs: list[Job], workers: int) -> Iterator[tuple[Shard, Arrays]]:
     for name in _THREAD_VARS:  # inherited by the spawned children
         os.environ.setdefault(name, "1")
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_die_with,
+                               initargs=(os.getpid(),))
+    finished = False
+    try:
         pending = {pool.submit(_call, job) for job in jobs}
-        try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for future in done:
-                    yield future.result()
-        except BaseException:
-            for future in pending:
-                future.cancel()
-            raise
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                yield future.result()
+        finished = True
+    finally:
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            _stop_workers(pool)
 
 
 def run_ray(jobs: list[Job], address: str | None, workers: int) -> Iterator[tuple[Shard, Arrays]]:

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import math
+import os
 import resource
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -61,20 +64,25 @@ def campaign_shards(spec: CampaignSpec) -> list[Shard]:
     return spec.shards(filter_radii(spec))
 
 
-def _shard_arrays(out_dir: Path, shards: list[Shard]) -> list[Arrays]:
+def _shard_arrays(out_dir: Path, shards: list[Shard], spec: CampaignSpec | None = None) -> list[Arrays]:
     parts = []
     for shard in sorted(shards, key=lambda s: s.lo):
-        arrays = store.read_shard(out_dir, shard)
+        try:
+            arrays = store.load_shard(out_dir, shard, spec)
+        except store.ShardRejected as error:
+            raise ValueError(f"shard {store.shard_path(out_dir, shard)} {error}; run the campaign "
+                             "again with --resume to redo it") from None
         if arrays is None:
-            raise ValueError(f"shard {store.shard_path(out_dir, shard)} is missing or unreadable; "
-                             "run the campaign again with --resume to redo it")
+            raise ValueError(f"shard {store.shard_path(out_dir, shard)} is missing; run the campaign "
+                             "again with --resume to redo it")
         parts.append(arrays)
     return parts
 
 
-def load_row(out_dir: Path, shards: list[Shard]) -> Arrays:
-    """Concatenate the per-episode arrays of one row's (or the oracle's) shards in episode order."""
-    parts = _shard_arrays(out_dir, shards)
+def load_row(out_dir: Path, shards: list[Shard], spec: CampaignSpec | None = None) -> Arrays:
+    """Concatenate the per-episode arrays of one row's (or the oracle's) shards in episode order
+    (each shard checked, and with ``spec`` its campaign key too)."""
+    parts = _shard_arrays(out_dir, shards, spec)
     return {name: np.concatenate([p[name] for p in parts]) for name in parts[0]
             if not name.startswith(WORST_PREFIX)}
 
@@ -86,7 +94,7 @@ def worst_trajectories(spec: CampaignSpec, out_dir: Path, count: int) -> list[di
     shards = spec.shards()
     per_row = max(1, count // max(1, len(spec.rows)))
     for row in spec.rows[:count]:
-        parts = _shard_arrays(out_dir, [s for s in shards if s.row == row])
+        parts = _shard_arrays(out_dir, [s for s in shards if s.row == row], spec)
         kept = {int(i): p[f"{WORST_PREFIX}trajectory_{j}"] for p in parts
                 for j, i in enumerate(p[f"{WORST_PREFIX}index"])}
         arrays = {name: np.concatenate([p[name] for p in parts]) for name in ("event", "steps",
@@ -110,29 +118,91 @@ def summarise(spec: CampaignSpec, out_dir: Path) -> dict[str, Any]:
         if radius is not None and radius == spec.oracle_radius:
             radius = None
         picked = [s for s in shards if s.row is None and s.oracle_radius_m == radius]
-        return load_row(out_dir, picked)
+        return load_row(out_dir, picked, spec)
 
     oracle = oracle_at(None)
     rows = []
     for row in spec.rows:
         info, label = filter_description(row, spec)
-        arrays = load_row(out_dir, [s for s in shards if s.row == row])
+        arrays = load_row(out_dir, [s for s in shards if s.row == row], spec)
         radius = None if info is None else float(info["guarded_radius_m"])
         filter_oracle = None if radius is None else oracle_at(radius)
         rows.append(row_summary(row, arrays, oracle, spec, info, label, filter_oracle, radius,
                                 row_config(row, spec.config)))
+    oracle_summary = oracle_row(oracle["oracle_length_m"], spec)
+    for summary in (*rows, oracle_summary):
+        # Every episode ends in exactly one outcome (the shards' codes are checked on reading):
+        # a summary whose counts do not add up is a bug, never a result.
+        if summary["episodes"] != spec.episodes or sum(summary["counts"].values()) != spec.episodes:
+            raise RuntimeError(f"row {summary['key']}: counts {summary['counts']} over "
+                               f"{summary['episodes']} episodes do not add up to the campaign's "
+                               f"{spec.episodes}")
     return {
         "marsnav_version": marsnav.__version__,
         "campaign": spec.to_dict(),
         "rows": rows,
-        "oracle": oracle_row(oracle["oracle_length_m"], spec),
+        "oracle": oracle_summary,
     }
+
+
+def print_warning(message: str) -> None:
+    """The default ``warn`` of :func:`run_campaign`: one line on stderr."""
+    print(f"marsnav verify: warning: {message}", file=sys.stderr, flush=True)
+
+
+def _finished(out_dir: Path, shard: Shard, spec: CampaignSpec, warn: Callable[[str], None]) -> bool:
+    """Whether ``shard`` is stored and passes its check; a refused file is set aside (warned)."""
+    try:
+        return store.load_shard(out_dir, shard, spec) is not None
+    except store.ShardRejected as error:
+        moved = store.reject(out_dir, shard)
+        warn(f"shard {store.shard_path(out_dir, shard)} {error}; it is redone (the file is kept as {moved})")
+        return False
+
+
+RUN_FIELDS = ("wall_time_s", "cpu_time_s", "shards_run", "shards_total")
+"""The numbers every ``runs.jsonl`` entry must hold to be counted (the totals add them up)."""
+
+
+def append_run(path: Path, entry: dict[str, Any]) -> None:
+    """Append one JSON line to ``runs.jsonl``, after a newline if a crash cut the last one short
+    (so that this entry does not merge with the broken line)."""
+    with open(path, "a+b") as handle:
+        handle.seek(0, 2)
+        if handle.tell() > 0:
+            handle.seek(-1, 2)
+            if handle.read(1) != b"\n":
+                handle.write(b"\n")
+        handle.write((json.dumps(entry) + "\n").encode("utf-8"))
+
+
+def read_runs(path: Path, warn: Callable[[str], None]) -> list[dict[str, Any]]:
+    """The readable entries of ``runs.jsonl``; each line that is not one is skipped with a warning
+    (a garbage line must not stop a campaign from finishing)."""
+    entries = []
+    raw = path.read_bytes().split(b"\n") if path.is_file() else []
+    for number, line in enumerate(raw, start=1):
+        if not line.strip():
+            continue
+        try:
+            entry = json.loads(line.decode("utf-8"))
+            ok = isinstance(entry, dict) and all(
+                isinstance(entry.get(k), (int, float)) and not isinstance(entry.get(k), bool)
+                and math.isfinite(entry[k]) for k in RUN_FIELDS)
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            ok = False
+        if not ok:
+            warn(f"{path}:{number} is not a run record; skipped (the shards, not this log, hold the results)")
+            continue
+        entries.append(entry)
+    return entries
 
 
 def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = False, workers: int = 1,
                  ray_address: str | None = None, use_ray: bool = False, progress: bool = True,
                  plots: bool = True, worst: int = 12,
-                 on_shard: Callable[[Shard], None] | None = None) -> dict[str, Any]:
+                 on_shard: Callable[[Shard], None] | None = None,
+                 warn: Callable[[str], None] = print_warning) -> dict[str, Any]:
     """Run (or resume) a campaign in ``out_dir`` and write ``summary.json``, ``table.md``, plots.
 
     Args:
@@ -146,6 +216,8 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
         plots: draw the figures (matplotlib, Agg).
         worst: trajectories in the worst-episodes grid (one per row, at most this many).
         on_shard: called after each shard file is written (progress hooks, tests).
+        warn: receives one line per stored file that is not trusted as it is: a shard that is
+            refused and redone, a line of ``runs.jsonl`` that cannot be read and is skipped.
 
     Returns:
         the summary dictionary (also in ``summary.json``); ``summary["run"]`` holds the only
@@ -160,7 +232,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
         filter_description(row, spec)
     store.prepare(out, spec, resume)
     all_shards = campaign_shards(spec)
-    todo = [s for s in all_shards if store.read_shard(out, s) is None]
+    todo = [s for s in all_shards if not _finished(out, s, spec, warn)]
     jobs: list[Job] = [(s, spec.seed, spec.block_size, spec.config, spec.oracle_radius) for s in todo]
     started = time.perf_counter()
     cpu_started = _cpu_seconds()
@@ -179,13 +251,16 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
         entry = {"wall_time_s": time.perf_counter() - started, "cpu_time_s": _cpu_seconds() - cpu_started,
                  "shards_run": done, "shards_total": len(all_shards), "resumed": resume,
                  "interrupted": interrupted, "backend": backend}
-        with open(out / RUNS, "a", encoding="utf-8") as handle:
-            handle.write(json.dumps(entry) + "\n")
+        append_run(out / RUNS, entry)
         return entry
 
     try:
         for shard, arrays in runner:
-            store.write_shard(out, shard, arrays)
+            try:
+                store.check_arrays(shard, arrays)
+            except store.ShardRejected as error:  # never store a result the reader would refuse
+                raise RuntimeError(f"shard {shard.key} computed in this run {error}") from None
+            store.write_shard(out, shard, arrays, spec)
             done += 1
             if bar is not None:
                 bar.update(shard.size)
@@ -201,14 +276,14 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
             bar.close()
     this_run = record(interrupted=False)
     summary = summarise(spec, out)
-    history = [json.loads(line) for line in (out / RUNS).read_text(encoding="utf-8").splitlines() if line]
+    history = read_runs(out / RUNS, warn)
     summary["run"] = {**this_run, "invocations": history,
                       "total_wall_time_s": sum(h["wall_time_s"] for h in history),
                       "total_cpu_time_s": sum(h["cpu_time_s"] for h in history)}
-    (out / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    _write_atomic(out / SUMMARY, json.dumps(summary, indent=2) + "\n")
     from marsnav.verification.report import markdown_table
 
-    (out / TABLE).write_text(markdown_table(summary) + "\n", encoding="utf-8")
+    _write_atomic(out / TABLE, markdown_table(summary) + "\n")
     if plots:
         from marsnav.verification.plots import write_plots
 
@@ -217,13 +292,21 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
     return summary
 
 
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file, so that an interruption leaves the
+    previous file or the new one, never half of either."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
 def _plot_data(spec: CampaignSpec, out_dir: Path) -> list[tuple[Row, Arrays]]:
     """Each row's per-episode arrays, with ``oracle_time_s`` added, for the figures."""
     shards = spec.shards()
-    oracle = load_row(out_dir, [s for s in shards if s.row is None])["oracle_length_m"]
+    oracle = load_row(out_dir, [s for s in shards if s.row is None], spec)["oracle_length_m"]
     data = []
     for row in spec.rows:
-        arrays = load_row(out_dir, [s for s in shards if s.row == row])
+        arrays = load_row(out_dir, [s for s in shards if s.row == row], spec)
         arrays["oracle_time_s"] = oracle / spec.config.env.speed_m_s
         data.append((row, arrays))
     return data

@@ -6,15 +6,30 @@ Examples::
     marsnav verify --policies ppo_cbf --filter on --fidelity F0 --episodes 1000000 --out results/f0_1e6
     marsnav verify --fidelity F2 --episodes 200 --ray local
     marsnav verify ... --resume                           # continue an interrupted campaign
+
+SIGINT or SIGTERM stops the campaign at once: every worker process ends, the finished shards
+stay in ``--out``, the command exits 128 + the signal number with one line saying so, and
+``--resume`` continues to the same summary an uninterrupted run gives. Stored shards are
+checked before they are counted (:mod:`marsnav.verification.store`); a refused one is redone
+with a warning naming it.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from pathlib import Path
 
+from marsnav.cli import (
+    Interrupted,
+    UsageError,
+    non_negative_int,
+    output_dir,
+    positive_float,
+    positive_int,
+)
 from marsnav.system.io import load_config
 from marsnav.verification.spec import (
     BUILTIN_POLICIES,
@@ -28,7 +43,9 @@ from marsnav.verification.spec import (
     filter_kind_for,
 )
 
-DEFAULT_POLICIES = ("straight_line", "ppo_nofilter", "ppo_cbf")
+DEFAULT_POLICIES = ("straight_line", "tangent", *LEARNED_POLICIES)
+"""Every baseline that means something (``random`` only shows that the filter holds) and every
+shipped policy."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -46,14 +63,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                         help="run on Ray: a cluster address, 'auto', or 'local' (default when given "
                              "without a value: a private local instance with --workers CPUs)")
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+    parser.add_argument("--workers", type=positive_int, default=min(2, os.cpu_count() or 1),
                         help="local worker processes (default: min(2, cores))")
     parser.add_argument("--models-dir", type=Path, default=Path("models"))
-    parser.add_argument("--shard-size", type=int, default=None,
+    parser.add_argument("--shard-size", type=positive_int, default=None,
                         help=f"episodes per shard for every fidelity (default {DEFAULT_SHARD_SIZES})")
-    parser.add_argument("--oracle-radius", type=float, default=None,
-                        help="guarded radius of the oracle's disks (default: the env's 2 m rule)")
-    parser.add_argument("--worst", type=int, default=12, help="worst-episode trajectories to plot")
+    parser.add_argument("--oracle-radius", type=positive_float, default=None,
+                        help="guarded radius of the oracle's disks (default: the configuration's "
+                             "clearance rule, boulder radius plus clearance)")
+    parser.add_argument("--worst", type=non_negative_int, default=12, help="worst-episode trajectories to plot")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--no-progress", action="store_true")
 
@@ -68,15 +86,16 @@ def resolve_policy(text: str, models_dir: Path) -> PolicySpec:
         if name in BUILTIN_POLICIES:
             return PolicySpec(name)
         if name not in LEARNED_POLICIES:
-            raise ValueError(f"unknown policy {name!r}: use one of {BUILTIN_POLICIES + tuple(LEARNED_POLICIES)} "
-                             "or NAME=PATH.npz")
+            raise UsageError(f"--policies: unknown policy {name!r}; use one of "
+                             f"{', '.join((*BUILTIN_POLICIES, *LEARNED_POLICIES))} or NAME=PATH.npz")
         path = str(models_dir / Path(LEARNED_POLICIES[name]).name)
     from marsnav.policy import load_policy
 
     resolved = Path(path).resolve()
     policy = load_policy(resolved)
     config = policy.config.to_dict() if policy.config is not None else None
-    return PolicySpec(name, str(resolved), policy.sha256, config)
+    fidelity = policy.metadata.get("training", {}).get("settings", {}).get("fidelity")
+    return PolicySpec(name, str(resolved), policy.sha256, config, tuple(policy.observation_names), fidelity)
 
 
 def build_spec(args: argparse.Namespace) -> CampaignSpec:
@@ -92,24 +111,40 @@ def build_spec(args: argparse.Namespace) -> CampaignSpec:
     rows = []
     for fidelity in args.fidelity:
         for policy in policies:
+            if fidelity == "F0" and policy.needs_heading:
+                if args.policies is not None:
+                    print(f"marsnav verify: {policy.name} reads the rover's heading, which the holonomic "
+                          "F0 plant does not have; skipping its F0 rows", file=sys.stderr)
+                continue
             for choice in args.filters:
                 kind = FILTER_OFF if choice == "off" else filter_kind_for(policy, fidelity)
                 rows.append(Row(policy, fidelity, kind))
     shard_sizes = dict(DEFAULT_SHARD_SIZES)
     if args.shard_size is not None:
         shard_sizes = {f: args.shard_size for f in FIDELITIES}
-    return CampaignSpec(rows=tuple(rows), episodes=args.episodes, seed=args.seed,
-                        config=load_config(args.config), oracle_radius_m=args.oracle_radius,
-                        shard_sizes=shard_sizes)
+    config = load_config(args.config)
+    try:
+        return CampaignSpec(rows=tuple(rows), episodes=args.episodes, seed=args.seed, config=config,
+                            oracle_radius_m=args.oracle_radius, shard_sizes=shard_sizes)
+    except ValueError as error:  # --episodes, --seed, --shard-size that do not fit together
+        raise UsageError(f"{error}") from None
 
 
 def run(args: argparse.Namespace) -> int:
     from marsnav.verification.campaign import run_campaign
 
-    spec = build_spec(args)
-    summary = run_campaign(spec, args.out, resume=args.resume, workers=args.workers,
-                           use_ray=args.ray is not None, ray_address=args.ray,
-                           progress=not args.no_progress, plots=not args.no_plots, worst=args.worst)
+    spec = build_spec(args)  # a command line that names no campaign leaves no folder behind
+    output_dir(args.out)  # a file or a read-only folder: refused before any work
+    try:
+        summary = run_campaign(spec, args.out, resume=args.resume, workers=args.workers,
+                               use_ray=args.ray is not None, ray_address=args.ray,
+                               progress=not args.no_progress, plots=not args.no_plots, worst=args.worst)
+    except KeyboardInterrupt as interrupt:  # SIGINT, or SIGTERM (marsnav.cli.Interrupted)
+        signum = getattr(interrupt, "signum", signal.SIGINT)
+        # A private pool or Ray instance is gone; tasks already on a shared Ray cluster may run on.
+        stopped = "every worker has stopped; " if args.ray in (None, "local") else ""
+        raise Interrupted(signum, f"{stopped}the finished shards are kept in {args.out}: run the "
+                                  "same command with --resume to continue") from None
     from marsnav.verification.report import markdown_table
 
     print(markdown_table(summary))

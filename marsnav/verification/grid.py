@@ -6,7 +6,8 @@ start; edges join lattice points that differ by a primitive offset ``(a, b)`` wi
 straight segment stays out of every open disk. Every node may finish with a straight leg to the
 nearest point of the target square when that leg is clear. Every path it finds is feasible, so
 it is never shorter than the true shortest path; it exceeds it by the lattice's direction and
-placement error (well under 1% at ``h = 0.1 m``, ``reach = 5``).
+placement error, which shrinks with ``h`` and ``1/reach`` (``oracle_check`` measures it; the
+figures are in results/README.md).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from numpy.typing import ArrayLike
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
 from marsnav.verification.oracle import segments_blocked
 
 
@@ -32,17 +34,19 @@ def primitive_offsets(reach: int) -> np.ndarray:
 
 
 def grid_path_length(start: ArrayLike, target: ArrayLike, centres: ArrayLike, radius: float,
-                     spacing: float = 0.1, reach: int = 5, half_size: float = 1.0,
-                     map_size: float = 25.0) -> float:
+                     spacing: float = 0.1, reach: int = 5, rules: EnvConfig = DEFAULT_CONFIG) -> float:
     """Length (m) of the shortest lattice path from ``start`` to the target square.
 
     Args:
         start, target: shape ``(2,)``, metres. centres: ``(k, 2)``. radius: disk radius (m).
         spacing: lattice spacing ``h`` (m). reach: largest lattice step (in units of ``h``).
+        rules: the rules whose map (``map_size_m``, the lattice covers it) and target square
+            (``target_half_size_m``) the scenario has; the system configuration's by default.
 
     Returns:
         the length, ``inf`` when the lattice finds no path.
     """
+    half_size, map_size = rules.target_half_size_m, rules.map_size_m
     start = np.asarray(start, dtype=np.float64)
     target = np.asarray(target, dtype=np.float64)
     centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)

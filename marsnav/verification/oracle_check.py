@@ -1,9 +1,10 @@
 """Validate the oracle against the fine-grid search on seeded random scenarios.
 
-``python -m marsnav.verification.oracle_check [--scenarios 100] [--spacing 0.1] [--radius 2.0]``
+``python -m marsnav.verification.oracle_check [--scenarios 100] [--spacing 0.1] [--radius R]``
 prints one JSON line: how many scenarios (all with a detour: the straight line is blocked),
 the smallest and largest grid/oracle length ratio (must be ≥ 1 and ≤ 1.01), and the CPU time of
-the oracle per scenario on a 10⁴ batch.
+the oracle per scenario on a 10⁴ batch. The scenarios, map and target square are the default
+configuration's; ``R`` defaults to its guarded radius (boulder radius plus clearance).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import time
 
 import numpy as np
 
+from marsnav.env.config import DEFAULT_CONFIG
 from marsnav.env.rules import distance_to_target_square
 from marsnav.env.scenario import sample_scenarios
 from marsnav.verification.grid import grid_path_length
@@ -23,7 +25,8 @@ from marsnav.verification.oracle import oracle_lengths
 def check(scenarios: int, spacing: float, reach: int, radius: float, seed: int) -> dict:
     batch = sample_scenarios(np.random.default_rng(seed), 10_000)
     start = time.process_time()
-    lengths = oracle_lengths(batch.rover, batch.target, batch.boulders, radius)
+    lengths = oracle_lengths(batch.rover, batch.target, batch.boulders, radius,
+                             DEFAULT_CONFIG.target_half_size_m, DEFAULT_CONFIG.map_size_m)
     cpu = time.process_time() - start
     straight = distance_to_target_square(batch.rover, batch.target)
     detour = np.flatnonzero(lengths > straight + 1e-6)
@@ -46,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenarios", type=int, default=100)
     parser.add_argument("--spacing", type=float, default=0.1)
     parser.add_argument("--reach", type=int, default=5)
-    parser.add_argument("--radius", type=float, default=2.0)
+    parser.add_argument("--radius", type=float, default=DEFAULT_CONFIG.guarded_radius_m)
     parser.add_argument("--seed", type=int, default=2024)
     args = parser.parse_args(argv)
     result = check(args.scenarios, args.spacing, args.reach, args.radius, args.seed)

@@ -24,6 +24,12 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, path: Path, dpi: int = 120) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
 def plot_outcomes(summary: dict[str, Any], path: Path) -> None:
     """Stacked bars: share of each outcome per row."""
     plt = _pyplot()
@@ -40,66 +46,56 @@ def plot_outcomes(summary: dict[str, Any], path: Path) -> None:
     ax.invert_yaxis()
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title("Outcomes per row")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
-def _panels(rows: list[tuple[str, str, np.ndarray]]):
-    """One subplot per fidelity (rows are ``(fidelity, label, values)``)."""
+def _histogram_panels(rows: list[tuple[str, str, np.ndarray]], bins: np.ndarray, xlabel: str,
+                      reference: dict[str, Any], path: Path) -> None:
+    """One panel per fidelity (rows are ``(fidelity, label, values)``), each row's values as a
+    step histogram over ``bins`` (values outside clipped to the end bins; an empty row draws
+    nothing), a vertical ``reference`` line (``axvline`` keywords, ``x`` among them), log
+    density; written to ``path``."""
     plt = _pyplot()
     fidelities = list(dict.fromkeys(f for f, _, _ in rows))
-    fig, axes = plt.subplots(1, len(fidelities), figsize=(6.5 * len(fidelities), 4.5), squeeze=False)
-    return plt, fig, dict(zip(fidelities, axes[0]))
+    fig, grid = plt.subplots(1, len(fidelities), figsize=(6.5 * len(fidelities), 4.5), squeeze=False)
+    axes = dict(zip(fidelities, grid[0]))
+    for fidelity, label, values in rows:
+        if values.size:
+            axes[fidelity].hist(np.clip(values, bins[0], bins[-1]), bins=bins, histtype="step",
+                                density=True, label=label)
+    for fidelity, ax in axes.items():
+        ax.axvline(**reference)
+        ax.set_yscale("log")
+        ax.set_title(fidelity)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("density")
+        ax.legend(fontsize=7)
+    _save(plt, fig, path)
 
 
 def plot_time_ratio(rows: list[tuple[str, str, np.ndarray]], path: Path) -> None:
     """Histogram of time / oracle time over the successful episodes, one panel per fidelity."""
-    plt, fig, axes = _panels(rows)
-    finite = [r[np.isfinite(r)] for _, _, r in rows]
-    top = max([np.percentile(r, 99.5) for r in finite if r.size] + [1.1])
-    bins = np.linspace(min([r.min() for r in finite if r.size] + [1.0]), top, 80)
-    for (fidelity, label, _), ratio in zip(rows, finite):
-        if ratio.size:
-            axes[fidelity].hist(np.clip(ratio, bins[0], bins[-1]), bins=bins, histtype="step",
-                                density=True, label=label)
-    for fidelity, ax in axes.items():
-        ax.axvline(1.0, color="k", lw=0.8)
-        ax.set_yscale("log")
-        ax.set_title(fidelity)
-        ax.set_xlabel("time to target / oracle time (successful episodes)")
-        ax.set_ylabel("density")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    finite = [(fidelity, label, r[np.isfinite(r)]) for fidelity, label, r in rows]
+    top = max([np.percentile(r, 99.5) for _, _, r in finite if r.size] + [1.1])
+    bins = np.linspace(min([r.min() for _, _, r in finite if r.size] + [1.0]), top, 80)
+    _histogram_panels(finite, bins, "time to target / oracle time (successful episodes)",
+                      {"x": 1.0, "color": "k", "lw": 0.8}, path)
 
 
 def plot_clearance(rows: list[tuple[str, str, np.ndarray]], clearance_rule_m: float, path: Path) -> None:
     """Histogram of each episode's smallest clearance to a boulder edge along the segments,
     one panel per fidelity."""
-    plt, fig, axes = _panels(rows)
     allv = np.concatenate([v for _, _, v in rows])
     bins = np.linspace(max(float(np.min(allv)), -1.0), float(np.percentile(allv, 99.5)), 80)
-    for fidelity, label, values in rows:
-        axes[fidelity].hist(np.clip(values, bins[0], bins[-1]), bins=bins, histtype="step",
-                            density=True, label=label)
-    for fidelity, ax in axes.items():
-        ax.axvline(clearance_rule_m, color="tab:red", lw=1, ls="--", label="required clearance")
-        ax.set_yscale("log")
-        ax.set_title(fidelity)
-        ax.set_xlabel("min clearance to a boulder edge along the path (m)")
-        ax.set_ylabel("density")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    _histogram_panels(rows, bins, "min clearance to a boulder edge along the path (m)",
+                      {"x": clearance_rule_m, "color": "tab:red", "lw": 1, "ls": "--",
+                       "label": "required clearance"}, path)
 
 
 def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path,
                filter_radii: dict[str, float] | None = None) -> None:
-    """Grid of the worst episodes: boulders, the rule's 2 m disks (dashed), the filter's guarded
-    disks where they differ (dotted), target, trajectory."""
+    """Grid of the worst episodes: boulders, the rule's guarded disks (boulder radius plus
+    clearance, dashed), the filter's guarded disks where they differ (dotted), target, trajectory."""
     plt = _pyplot()
     from matplotlib.patches import Circle, Rectangle
 
@@ -130,9 +126,7 @@ def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path,
         ax.set_title(f"{row.key} #{item['index']}\n{item['event']}, {item['steps']} steps, "
                      f"clearance {item['clearance']:.2f} m", fontsize=7)
     fig.suptitle("Worst episodes (collisions, then leaving the map, timeouts, smallest clearance)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path, dpi=110)
 
 
 def write_plots(spec: CampaignSpec, summary: dict[str, Any], rows: list[tuple[Row, Arrays]],

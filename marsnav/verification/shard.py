@@ -17,6 +17,7 @@ from marsnav.env.scenario import ScenarioBatch, sample_scenarios
 from marsnav.loop.tracker import EpisodeBatch
 from marsnav.policy.loading import load_policy
 from marsnav.system.config import SystemConfig
+from marsnav.system.factory import tangent_policy
 from marsnav.system.fidelities import rollout
 from marsnav.verification.oracle import oracle_routes
 from marsnav.verification.spec import Arrays, PolicySpec, Row, Shard, row_config
@@ -25,6 +26,8 @@ from marsnav.verification.summary import worst_episodes
 EPISODE_FIELDS = ("event", "steps", "time_s", "min_clearance_m", "min_segment_clearance_m",
                   "interventions", "path_length_m")
 """Per-episode arrays every fidelity reports (see :class:`marsnav.loop.tracker.EpisodeBatch`)."""
+ORACLE_FIELDS = ("oracle_length_m", "oracle_first_heading_rad", "oracle_arc_turn_rad")
+"""Per-episode arrays of an oracle shard (the shortest routes, :func:`oracle_routes`)."""
 WORST_PER_SHARD = 2
 """Trajectories a shard keeps of its worst episodes, for the campaign's worst-episodes figure."""
 WORST_PREFIX = "worst_"
@@ -61,12 +64,15 @@ def _load_learned(path: str, sha256: str | None):
     return policy
 
 
-def make_policy(spec: PolicySpec, seed: int, lo: int):
-    """The policy object of a row. ``random`` gets its own stream per shard (seed, lo)."""
+def make_policy(spec: PolicySpec, seed: int, lo: int, config: SystemConfig):
+    """The policy object of a row running with ``config``. ``random`` gets its own stream per
+    shard (seed, lo); ``tangent`` rounds the disks the row's filter guards."""
     if spec.path is not None:
         return _load_learned(spec.path, spec.sha256)
     if spec.name == "straight_line":
         return StraightLinePolicy()
+    if spec.name == "tangent":
+        return tangent_policy(config)
     if spec.name == "random":
         return RandomDirectionPolicy(seed=np.random.SeedSequence([seed, lo]).generate_state(1)[0])
     raise ValueError(f"unknown built-in policy {spec.name!r}; give a model as NAME=PATH.npz")
@@ -102,10 +108,10 @@ def run_shard(shard: Shard, seed: int, block_size: int, config: SystemConfig, or
         env = config.env
         routes = oracle_routes(scenarios.rover, scenarios.target, scenarios.boulders, radius,
                                env.target_half_size_m, env.map_size_m)
-        return {"oracle_length_m": routes.length_m, "oracle_first_heading_rad": routes.first_heading_rad,
-                "oracle_arc_turn_rad": routes.arc_turn_rad}
+        return dict(zip(ORACLE_FIELDS, (routes.length_m, routes.first_heading_rad, routes.arc_turn_rad)))
     row: Row = shard.row
-    policy = make_policy(row.policy, seed, shard.lo)
-    batch = rollout(row.fidelity, policy, scenarios, row_config(row, config), record_trajectories=True)
+    run_config = row_config(row, config)
+    policy = make_policy(row.policy, seed, shard.lo, run_config)
+    batch = rollout(row.fidelity, policy, scenarios, run_config, record_trajectories=True)
     arrays = episode_arrays(batch)
     return {**arrays, **worst_arrays(batch, arrays, shard.lo)}

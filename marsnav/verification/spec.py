@@ -16,6 +16,7 @@ from typing import Any
 
 from numpy.typing import NDArray
 
+from marsnav.env.observation import ASSIGNMENT_OBSERVATION
 from marsnav.system.config import SystemConfig
 from marsnav.system.factory import FIDELITIES
 
@@ -23,12 +24,14 @@ Arrays = dict[str, NDArray[Any]]
 """A shard's results: per-episode arrays by name."""
 SCENARIO_BLOCK = 10_000
 """Scenarios per seeded block (fixed: changing it changes which scenarios a seed means)."""
-DEFAULT_SHARD_SIZES = {"F0": 10_000, "F1": 10_000, "F2": 20}
+DEFAULT_SHARD_SIZES = {"F0": 10_000, "F1": 10_000, "F2": 20, "F2-dart": 20}
 """Episodes per shard (one task, one results file) by fidelity; each divides the block."""
 
-BUILTIN_POLICIES = ("straight_line", "random")
-"""Baselines that need no model file."""
-LEARNED_POLICIES = {"ppo_nofilter": "models/ppo_nofilter.npz", "ppo_cbf": "models/ppo_cbf.npz"}
+BUILTIN_POLICIES = ("straight_line", "random", "tangent")
+"""Baselines that need no model file (``tangent``: :class:`~marsnav.controllers.TangentPolicy`
+for the row's configuration, the hand-written planner the learned policies are cloned from)."""
+LEARNED_POLICIES = {"ppo_nofilter": "models/ppo_nofilter.npz", "ppo_cbf": "models/ppo_cbf.npz",
+                    "ppo_cbf_f1": "models/ppo_cbf_f1.npz"}
 """The shipped learned policies and where they live (relative to the repository root)."""
 
 FILTER_OFF = "off"
@@ -55,6 +58,15 @@ class PolicySpec:
     trained_config: dict[str, Any] | None = None
     """The :class:`~marsnav.system.SystemConfig` (as a dict) the policy was trained with (None
     for the built-in baselines)."""
+    observation: tuple[str, ...] = ASSIGNMENT_OBSERVATION
+    """The observation layout the policy reads."""
+    trained_fidelity: str | None = None
+    """The plant the policy was trained on (its metadata's ``training.settings.fidelity``)."""
+
+    @property
+    def needs_heading(self) -> bool:
+        """Whether the policy reads the rover's heading, which the holonomic F0 plant lacks."""
+        return "cos_yaw" in self.observation
 
     @property
     def learned(self) -> bool:
@@ -83,8 +95,9 @@ class Row:
 def filter_kind_for(policy: PolicySpec, fidelity: str) -> str:
     """The filter a row "with the filter" uses (documented in docs/ARCHITECTURE.md):
 
-    * a learned policy trained with a filter keeps exactly its training configuration, at every
-      fidelity;
+    * a learned policy trained with a filter keeps its training configuration, at every
+      fidelity (the execution rule, ``rover``, is the campaign's when it was trained at F0,
+      which executes nothing);
     * otherwise (baselines, the policy trained without a filter): at F0 the assignment's filter,
       which is exact there because F0 moves exactly by ``w*``; at F1/F2 the deployment filter,
       whose margin covers the footprint of the rover that really turns and drives.
@@ -106,6 +119,11 @@ def row_config(row: Row, base: SystemConfig) -> SystemConfig:
         if trained.env != base.env:
             raise ValueError(f"policy {row.policy.name!r} was trained under other env rules than the "
                              "campaign's; run the campaign with its configuration (--config)")
+        if row.policy.trained_fidelity == "F0":
+            # The F0 plant moves by w* itself: the policy learned nothing of how a rover executes
+            # it, so the campaign's execution rule applies (and the margin the filter derives
+            # from it).
+            return trained.replace(rover=base.rover)
         return trained
     mode = {FILTER_OFF: "none", FILTER_ASSIGNMENT: "assignment", FILTER_DEPLOYMENT: "deployment"}
     if row.filter_kind not in mode:
@@ -201,5 +219,6 @@ class CampaignSpec:
             "oracle_radius_m": self.oracle_radius,
             "config": self.config.to_dict(),
             "rows": [{"key": r.key, "fidelity": r.fidelity, "filter": r.filter_kind,
-                      "policy": asdict(r.policy)} for r in self.rows],
+                      "policy": {**asdict(r.policy), "observation": list(r.policy.observation)}}
+                     for r in self.rows],
         }

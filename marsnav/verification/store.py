@@ -1,17 +1,31 @@
-"""Campaign files: the manifest and one ``.npz`` per finished shard, written atomically.
+"""Campaign files: the manifest and one ``.npz`` per finished shard, written atomically and
+trusted only once checked.
 
 Layout of a campaign directory::
 
     campaign.json            the exact CampaignSpec (compared on --resume)
     shards/<shard key>.npz   per-episode arrays of one shard (incremental results)
+    shards/rejected/         shard files that failed their check (kept, never counted)
     summary.json, table.md, *.png   written at the end
 
 A shard file appears only once complete (write to a temporary name, then ``os.replace``), so a
 campaign killed at any moment leaves only whole shards behind and ``--resume`` redoes the rest.
+
+**No shard is counted blindly.** Each file records its campaign key (:func:`shard_key`: the
+seed, the block size, the episode range, the scenario rules, the code that computed it (the
+package version and :func:`source_sha256` of the sources that shape its numbers) and, for a row,
+the policy's name and SHA-256, fidelity, filter kind and the exact configuration it ran with; for
+an oracle shard its radius). On reading, :func:`load_shard` refuses a file whose key differs (a
+shard copied from a campaign with another seed, or computed before the code changed), that
+cannot be read, lacks an array, has an array of the wrong length or type, holds an event code
+that is not an outcome, or worst-episode records that do not fit the shard. A refused file is
+moved to ``shards/rejected/`` and the shard is run again.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import json
 import os
 import tempfile
@@ -20,24 +34,98 @@ from typing import Any
 
 import numpy as np
 
-from marsnav.verification.spec import Arrays, CampaignSpec, Shard
+import marsnav
+from marsnav.env.rules import Event
+from marsnav.verification.shard import EPISODE_FIELDS, ORACLE_FIELDS, WORST_PREFIX
+from marsnav.verification.spec import Arrays, CampaignSpec, Shard, row_config
 
 MANIFEST = "campaign.json"
 SHARD_DIR = "shards"
+REJECTED_DIR = "rejected"
+KEY_ARRAY = "campaign_key"
+"""The array (a 0-d string: canonical JSON) holding a shard file's :func:`shard_key`."""
+SHARD_FORMAT = "marsnav-shard/1"
+EXTRA_PREFIX = "extra_"
+OUTCOME_CODES = frozenset(int(e) for e in Event if e != Event.NONE)
+"""Event codes an episode can end with (every stored episode has ended)."""
+
+
+PACKAGE_DIR = Path(marsnav.__file__).resolve().parent
+"""The installed package whose sources :func:`source_sha256` reads (the code that runs)."""
+ROLLOUT_SOURCES = ("env", "loop", "safety", "controllers", "system", "policy/loading.py",
+                   "policy/preprocessing.py", "sim", "verification/shard.py")
+"""The parts of the package (folders or files under it) whose code shapes a row shard's numbers:
+rules and scenarios, the closed loop, filter, controller, configuration and factory, the policy
+loader and its features, the physics, and the shard itself. Plots, tables, summaries and the
+command line are left out: changing them must not redo a campaign."""
+ORACLE_SOURCES = ("env", "verification/oracle.py", "verification/shard.py")
+"""The same for an oracle shard: the scenarios, the oracle and the shard."""
+
+
+@functools.cache
+def source_sha256(sources: tuple[str, ...], package_dir: Path = PACKAGE_DIR) -> str:
+    """SHA-256 over the ``.py`` files of ``sources`` (paths under ``package_dir``), in path
+    order: each file's relative path, length and bytes. Computed once per process and sources."""
+    files: set[Path] = set()
+    for source in sources:
+        path = package_dir / source
+        if path.is_dir():
+            files.update(path.rglob("*.py"))
+        elif path.is_file():
+            files.add(path)
+        else:
+            raise FileNotFoundError(f"{path} (a source the campaign key hashes) does not exist; "
+                                    "reinstall marsnav")
+    digest = hashlib.sha256()
+    for path in sorted(files, key=lambda f: f.relative_to(package_dir).as_posix()):
+        data = path.read_bytes()
+        digest.update(path.relative_to(package_dir).as_posix().encode("utf-8") + b"\0")
+        digest.update(len(data).to_bytes(8, "little") + data)
+    return digest.hexdigest()
+
+
+class ShardRejected(ValueError):
+    """A shard file that is not this campaign's shard or is not whole; the message says why."""
 
 
 def shard_path(out_dir: Path, shard: Shard) -> Path:
     return out_dir / SHARD_DIR / f"{shard.key}.npz"
 
 
-def write_shard(out_dir: Path, shard: Shard, arrays: Arrays) -> Path:
-    """Write a shard's arrays atomically; returns the file."""
+def shard_key(spec: CampaignSpec, shard: Shard) -> dict[str, Any]:
+    """Everything a shard's numbers depend on, as JSON: what a stored shard must match."""
+    sources = ORACLE_SOURCES if shard.row is None else ROLLOUT_SOURCES
+    key: dict[str, Any] = {"format": SHARD_FORMAT, "seed": spec.seed, "block_size": spec.block_size,
+                           "lo": shard.lo, "hi": shard.hi, "scenario_rules": spec.config.to_dict()["env"],
+                           "code": {"marsnav_version": marsnav.__version__,
+                                    "sources_sha256": source_sha256(sources)}}
+    if shard.row is None:
+        key["oracle_radius_m"] = (spec.oracle_radius if shard.oracle_radius_m is None
+                                  else shard.oracle_radius_m)
+        return key
+    row = shard.row
+    key.update(row=row.key, policy=row.policy.name, policy_sha256=row.policy.sha256,
+               fidelity=row.fidelity, filter=row.filter_kind,
+               config=row_config(row, spec.config).to_dict())
+    return key
+
+
+def _canonical(key: dict[str, Any]) -> str:
+    return json.dumps(key, sort_keys=True, separators=(",", ":"))
+
+
+def write_shard(out_dir: Path, shard: Shard, arrays: Arrays, spec: CampaignSpec | None = None) -> Path:
+    """Write a shard's arrays (with its campaign key when ``spec`` is given) atomically; returns
+    the file."""
     path = shard_path(out_dir, shard)
     path.parent.mkdir(parents=True, exist_ok=True)
+    payload = dict(arrays)
+    if spec is not None:
+        payload[KEY_ARRAY] = np.array(_canonical(shard_key(spec, shard)))
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{shard.key}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as handle:
-            np.savez(handle, **arrays)
+            np.savez(handle, **payload)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -45,19 +133,121 @@ def write_shard(out_dir: Path, shard: Shard, arrays: Arrays) -> Path:
     return path
 
 
-def read_shard(out_dir: Path, shard: Shard) -> Arrays | None:
-    """A finished shard's arrays, or None when it is missing or unreadable (then it is redone)."""
+def check_arrays(shard: Shard, arrays: Arrays) -> None:
+    """:class:`ShardRejected` unless ``arrays`` are a whole result of ``shard``: every array it
+    needs, one value per episode, outcome codes only, worst-episode records inside the shard."""
+    n = shard.size
+    required = ORACLE_FIELDS if shard.row is None else (*EPISODE_FIELDS, f"{WORST_PREFIX}index")
+    missing = sorted(set(required) - set(arrays))
+    if missing:
+        raise ShardRejected(f"lacks the arrays {missing}")
+    per_episode = [name for name in arrays if name in required and not name.startswith(WORST_PREFIX)]
+    per_episode += [name for name in arrays if name.startswith(EXTRA_PREFIX) and shard.row is not None]
+    worst = [name for name in arrays if name.startswith(WORST_PREFIX)] if shard.row is not None else []
+    unknown = sorted(set(arrays) - set(per_episode) - set(worst))
+    if unknown:
+        raise ShardRejected(f"holds arrays this shard kind does not have: {unknown}")
+    for name in per_episode:
+        array = arrays[name]
+        if array.shape != (n,) or array.dtype.kind not in "biuf":
+            raise ShardRejected(f"array {name!r} is {array.dtype} of shape {array.shape}, expected "
+                                f"{n} numbers (episodes {shard.lo}..{shard.hi - 1})")
+        if np.any(np.isnan(array)):
+            raise ShardRejected(f"array {name!r} holds NaN")
+    if shard.row is None:
+        if np.any(arrays["oracle_length_m"] < 0):
+            raise ShardRejected("oracle_length_m holds negative lengths")
+        return
+    event = arrays["event"]
+    if event.dtype.kind == "f" and np.any(event != np.round(event)):
+        raise ShardRejected("event codes must be integers")
+    unknown_codes = sorted(set(np.unique(event).astype(np.int64).tolist()) - OUTCOME_CODES)
+    if unknown_codes:
+        raise ShardRejected(f"holds unknown event codes {unknown_codes} (outcomes are "
+                            f"{sorted(OUTCOME_CODES)})")
+    for name in ("steps", "time_s", "interventions", "path_length_m"):
+        if np.any(arrays[name] < 0) or not np.all(np.isfinite(arrays[name])):
+            raise ShardRejected(f"array {name!r} holds negative or non-finite values")
+    index = arrays[f"{WORST_PREFIX}index"]
+    if index.ndim != 1 or index.dtype.kind not in "iu" or len(index) > n or np.any(
+            (index < shard.lo) | (index >= shard.hi)):
+        raise ShardRejected(f"worst_index {index.tolist()} does not name episodes of "
+                            f"{shard.lo}..{shard.hi - 1}")
+    expected = {f"{WORST_PREFIX}index"} | {f"{WORST_PREFIX}trajectory_{j}" for j in range(len(index))}
+    if set(worst) != expected:
+        raise ShardRejected(f"worst-episode arrays {sorted(worst)} do not match its {len(index)} "
+                            "worst episodes")
+    for j in range(len(index)):
+        trajectory = arrays[f"{WORST_PREFIX}trajectory_{j}"]
+        if trajectory.ndim != 2 or trajectory.shape[1:] != (2,) or trajectory.dtype.kind != "f":
+            raise ShardRejected(f"worst_trajectory_{j} has shape {trajectory.shape}, expected (steps + 1, 2)")
+
+
+def _key_difference(found: Any, wanted: dict[str, Any]) -> list[str]:
+    if not isinstance(found, dict):
+        return ["everything"]
+    differ = []
+    for name in sorted(set(found) | set(wanted)):
+        if found.get(name) != wanted.get(name):
+            a, b = found.get(name), wanted.get(name)
+            if isinstance(a, dict) and isinstance(b, dict):
+                differ += [f"{name}.{sub}" for sub in _key_difference(a, b)]
+            else:
+                differ.append(name)
+    return differ
+
+
+def load_shard(out_dir: Path, shard: Shard, spec: CampaignSpec | None = None) -> Arrays | None:
+    """A stored shard's arrays once checked (with ``spec``: also its campaign key); None when
+    there is no file. Raises :class:`ShardRejected` saying what is wrong with the file."""
     path = shard_path(out_dir, shard)
     if not path.is_file():
         return None
     try:
         with np.load(path, allow_pickle=False) as archive:
             arrays = {name: archive[name] for name in archive.files}
-    except Exception:  # truncated by a crash of the file system, not by us: redo the shard
-        return None
-    if any(a.shape[:1] != (shard.size,) for name, a in arrays.items() if not name.startswith("worst_")):
-        return None
+    except Exception as error:  # noqa: BLE001 - truncated, not a zip, pickled arrays, CRC errors, ...
+        raise ShardRejected(f"cannot be read ({type(error).__name__}: {error})") from None
+    stored = arrays.pop(KEY_ARRAY, None)
+    if spec is not None:
+        if stored is None or stored.shape != () or stored.dtype.kind != "U":
+            raise ShardRejected("records no campaign key (it was not written by this version of "
+                                "`marsnav verify`)")
+        try:
+            found = json.loads(str(stored))
+        except json.JSONDecodeError:
+            raise ShardRejected("its campaign key is not valid JSON") from None
+        wanted = json.loads(_canonical(shard_key(spec, shard)))
+        if found != wanted:
+            differ = _key_difference(found, wanted)
+            if all(name == "code" or name.startswith("code.") for name in differ):
+                raise ShardRejected(f"was computed by another version of marsnav (its key differs in "
+                                    f"{', '.join(differ)})")
+            raise ShardRejected(f"belongs to another campaign (its key differs in {', '.join(differ)})")
+    check_arrays(shard, arrays)
     return arrays
+
+
+def read_shard(out_dir: Path, shard: Shard, spec: CampaignSpec | None = None) -> Arrays | None:
+    """A finished shard's checked arrays, or None when it is missing or refused."""
+    try:
+        return load_shard(out_dir, shard, spec)
+    except ShardRejected:
+        return None
+
+
+def reject(out_dir: Path, shard: Shard) -> Path:
+    """Move a refused shard file to ``shards/rejected/`` (kept for inspection, never counted);
+    returns its new path."""
+    path = shard_path(out_dir, shard)
+    folder = path.parent / REJECTED_DIR
+    folder.mkdir(exist_ok=True)
+    for n in range(1, 10_000):
+        target = folder / f"{path.stem}.{n}.npz"
+        if not target.exists():
+            os.replace(path, target)
+            return target
+    raise OSError(f"{folder} holds too many rejected copies of {path.name}; clean it up")
 
 
 def prepare(out_dir: Path, spec: CampaignSpec, resume: bool) -> None:
@@ -66,16 +256,19 @@ def prepare(out_dir: Path, spec: CampaignSpec, resume: bool) -> None:
     Raises:
         ValueError: the directory holds another campaign, or holds this one without ``resume``.
     """
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"{out_dir} is a file, not a campaign folder; choose another --out")
     out_dir.mkdir(parents=True, exist_ok=True)
     manifest = out_dir / MANIFEST
     wanted = spec.to_dict()
     if manifest.is_file():
         try:
             existing: dict[str, Any] = json.loads(manifest.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as error:
-            raise ValueError(f"{manifest} is not valid JSON ({error}); remove it or use another --out") from error
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
+            raise ValueError(f"{manifest} is not valid JSON ({error}); remove it or use another --out") from None
         if existing != wanted:
-            differ = sorted(k for k in set(existing) | set(wanted) if existing.get(k) != wanted.get(k))
+            keys = set(existing) | set(wanted) if isinstance(existing, dict) else set(wanted)
+            differ = sorted(k for k in keys if not isinstance(existing, dict) or existing.get(k) != wanted.get(k))
             raise ValueError(f"{out_dir} holds a different campaign (differs in {differ}); use "
                              "another --out, or the same options to resume it")
         started = any((out_dir / SHARD_DIR).glob("*.npz"))
@@ -83,6 +276,6 @@ def prepare(out_dir: Path, spec: CampaignSpec, resume: bool) -> None:
             raise ValueError(f"{out_dir} already holds this campaign; pass --resume to continue it "
                              "(finished shards are kept) or choose another --out")
         return
-    if resume and (out_dir / SHARD_DIR).is_dir():
+    if resume and any((out_dir / SHARD_DIR).glob("*.npz")):
         raise ValueError(f"{out_dir} has shards but no {MANIFEST}; cannot tell what they belong to")
     manifest.write_text(json.dumps(wanted, indent=2, sort_keys=True) + "\n", encoding="utf-8")

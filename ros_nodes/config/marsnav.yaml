@@ -20,9 +20,9 @@
       max_placement_tries: 200
       max_placement_restarts: 200
     rover:
-      execution: assignment
+      execution: certified
       max_turn_rate_deg_s: 10.0
-      align_tolerance_deg: 1.0
+      align_tolerance_deg: 10.0
       min_speed_fraction: 0.5
       max_linear_acceleration_m_s2: 1.0
       max_angular_acceleration_deg_s2: 100.0
@@ -32,20 +32,28 @@
       pose_error_m: 0.05
       footprint_m: 1.5811388300841898
       solver: exact
+      pocket_escape: true
 motion_command:
   ros__parameters:
     stale_cycles: 2
+command_watchdog:
+  ros__parameters:
+    command_grace_s: 0.2
 sim:
   ros__parameters:
     backend: physics
     initial_yaw_rad: 0.0
     lockstep: true
     lockstep_timeout_s: 2.0
-    dropped_wait_s: 0.3
+    dropped_wait_s: 0.05
     real_time_factor: 1.0
+    command_latency_ms: 0.0
+    command_grace_s: 0.2
+    require_watchdog: true
     max_missing_commands: 8
     drop_fraction: 0.0
     delay_cycles: 0
     fault_seed: 0
     expected_nodes_timeout_s: 30.0
-    video_fps: 5
+    video_fps: 10
+    video_speedup: 10

@@ -1,16 +1,30 @@
 """sim: the stand-in for Gazebo + ros_gz_bridge where Gazebo is not installed.
 
-Publishes ``/clock`` (rosgraph_msgs/Clock) and ``/model/rover_blue/pose`` (geometry_msgs/Pose)
-once per period and drives the rover with the latest ``/rover_blue_cmd_vel`` Twist, held until
-the next one as DiffDrive holds it. The rover is the MuJoCo model built from the SDF world
-(``backend: physics``, fidelity F2, real contacts) or F1's unicycle (``backend: kinematic``).
+Publishes ``/clock`` (rosgraph_msgs/Clock) and ``/model/rover_blue/pose`` (geometry_msgs/Pose,
+once per control period of sim time) and drives the rover with the ``/rover_blue_cmd_vel``
+Twists, each held until the next as DiffDrive holds it. The rover is the MuJoCo model built from
+the SDF world (``backend: physics``, fidelity F2, real contacts), Gazebo's DART engine
+(``dart``) or F1's unicycle (``kinematic``). The world is checked against the configuration at
+start-up (refused by name, exit status 2).
 
-``lockstep: true`` advances one cycle as soon as the command for it arrived (bounded by
-``lockstep_timeout_s``, after which the last command is held, as Gazebo would), so an episode
-runs as fast as the nodes answer and the same inputs give the same run. Otherwise the sim runs
-at ``real_time_factor`` against the wall clock. ``drop_fraction`` and ``delay_cycles`` inject
-pose-message faults. The episode is :class:`marsnav.deploy.simcore.SimCore`: the closed loop's
-plant and bookkeeping, batch of one. At the end it writes ``result_path`` (JSON) and exits.
+Two modes:
+
+* ``lockstep: true`` advances one period as soon as the controller's command for it arrived
+  (bounded by ``lockstep_timeout_s`` of wall time), so an episode runs as fast as the nodes
+  answer and the same inputs give the same run; ``/clock`` jumps a period at a time.
+* ``lockstep: false`` (free-running) runs the physics at ``real_time_factor`` against the wall
+  clock and publishes ``/clock`` after every physics step, as Gazebo's bridge does (unthrottled);
+  the nodes answer when they can.
+
+In both, ``command_latency_ms`` delays every command (sim time: the transport), a command that
+has been in force ``env.dt_s + command_grace_s`` without a fresh one is treated as zero (the
+sim's own stale-command rule: DiffDrive would hold it forever), and the zero Twists of the
+``command_watchdog`` node (on ``/rover_blue_cmd_vel_stop``, which Gazebo's bridge maps onto
+DiffDrive's topic too) are applied like any command, in the order of arrival, but never count as
+the controller's. ``drop_fraction`` and ``delay_cycles`` inject pose-message
+faults. The episode is :class:`marsnav.deploy.simcore.SimCore`. At the end the sim writes
+``result_path`` (JSON), ``states_path`` (the physics states for a video rendered elsewhere) or
+renders ``video_path`` itself, and exits.
 """
 
 from __future__ import annotations
@@ -28,12 +42,35 @@ from geometry_msgs.msg import Pose, Twist
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from marsnav.deploy.core import quaternion_from_yaw
-from marsnav.deploy.params import SIM_DEFAULTS, TOPICS, config_of, validate_sim
-from marsnav.deploy.simcore import PoseFaults, SimCore, contact_dict, make_backend
+from marsnav.deploy.core import checked_scenario, quaternion_from_yaw
+from marsnav.deploy.params import (
+    SIM_DEFAULTS,
+    TOPICS,
+    command_timeout_s,
+    config_of,
+    validate_sim,
+    video_state_period_s,
+)
+from marsnav.deploy.simcore import Pacer, PoseFaults, SimCore, contact_dict, make_backend
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario
-from marsnav_ros.common import StopRequest, declare_parameters, run
+from marsnav.sdf.check import check_scenario
+from marsnav_ros.common import StopRequest, declare_parameters, one_line, reader_node, run, take_all
+
+SPIN_AHEAD_S = 0.001
+"""A free-running sim runs the physics steps due within this much wall time (s) back to back,
+publishing /clock after each, then waits for the next ones, taking the commands that arrive."""
+EPISODE_STARTED = "episode started"
+"""Logged once the graph is up and the first command came back (``marsnav deploy`` reads it)."""
+CLOCK_REPEAT_S = 0.05
+"""Lockstep: while the sim waits for a command, it re-publishes its clock this often (wall s)."""
+POLL_S = 0.0005
+"""While it waits, the sim takes the commands that arrived this often (wall s): they are
+received to this resolution (5 ms of sim time at 10x real time)."""
+BATCH_S = 0.01
+"""At most this much sim time (s) of physics in one call between two looks at the commands
+received; the steps still publish /clock one by one (MuJoCo runs them in one call where its
+DiffDrive is steady: the same physics, less Python per step)."""
 
 
 class SimNode(Node):
@@ -42,46 +79,85 @@ class SimNode(Node):
         p = declare_parameters(self, SIM_DEFAULTS)
         validate_sim(p)
         self.p = p
+        config = config_of(p)
         if p["world_file"]:
-            from marsnav.sdf import read_scenario
-
-            self.scenario = read_scenario(p["world_file"])
+            self.scenario = checked_scenario(p["world_file"], config)
         else:
             path = Path(p["scenario_json"])
             if not path.is_file():
                 raise FileNotFoundError(f"scenario file not found: {path}")
             self.scenario = Scenario.from_dict(json.loads(path.read_text()))
-        config = config_of(p)
+            check_scenario(self.scenario, config, str(path))
         self.period_s = config.env.dt_s
-        plant = make_backend(p["backend"], p["world_file"], config,
-                             video_fps=p["video_fps"] if p["video_path"] else 0.0)
-        self.core = SimCore(plant, self.scenario, config, p["initial_yaw_rad"])
+        self.timeout_s = command_timeout_s(p)
+        recording = bool(p["video_path"] or p["states_path"])
+        rover = make_backend(p["backend"], p["world_file"], config,
+                             states_per_s=1.0 / video_state_period_s(p) if recording else 0.0)
+        self.core = SimCore(rover, self.scenario, config, p["initial_yaw_rad"], command_timeout_s=self.timeout_s,
+                            latency_s=p["command_latency_ms"] / 1000.0)
         self.faults = PoseFaults(p["drop_fraction"], p["delay_cycles"], p["fault_seed"])
         self.clock_pub = self.create_publisher(Clock, TOPICS["clock"], 10)
+        self._clock_msg = Clock(clock=Time(sec=0, nanosec=0))
         self.pose_pub = self.create_publisher(Pose, TOPICS["pose"], 10)
-        self.create_subscription(Twist, TOPICS["cmd_vel"], self.on_cmd, 10)
-        self.inbox: deque[tuple[float, float]] = deque()
-        self.time_s = 0.0
+        # Taken by the episode loop itself (no executor: no Python between the physics steps
+        # but the loop's own, see marsnav_ros.common.reader_node).
+        self.inbox_node = reader_node(self, "inbox")
+        # Who sent a command is the topic it came on: the controller's, or the watchdog's stops.
+        self.cmd_subs = {source: self.inbox_node.create_subscription(Twist, TOPICS[topic], _ignore, 10)
+                         for source, topic in (("controller", "cmd_vel"), ("watchdog", "stop_cmd_vel"))}
+        # Commands taken from the subscription, not yet handed to the core.
+        self.inbox: deque[tuple[str, float, float]] = deque()
+        self.controller_arrived = False
         self.trajectory: list[list[float]] = []
         self.commands: list[list[float]] = []
-        self.received: list[list[float]] = []
+        self.received: list[list[Any]] = []
         self.missing = 0
-        self.get_logger().info(f"backend {p['backend']}, lockstep {p['lockstep']}, "
-                               f"world {p['world_file'] or p['scenario_json']}")
+        self.clock_messages = 0
+        self.cycle_walls: list[float] = []  # lockstep: wall time at the start of each cycle
+        self.achieved_rtf: float | None = None
+        self.error: str | None = None
+        mode = "lockstep" if p["lockstep"] else f"free-running at {p['real_time_factor']:g}x real time"
+        self.get_logger().info(f"backend {p['backend']}, {mode}, command latency {p['command_latency_ms']:g} ms, "
+                               f"stale command after {self.timeout_s:g} s, world {p['world_file'] or p['scenario_json']}")
 
-    # --- topics -------------------------------------------------------------------------------
-    def on_cmd(self, msg: Twist) -> None:
+    # --- topics ---------------------------------------------------------------------------------
+    def collect(self) -> None:
+        """Take the commands that arrived (now, at the core's time), both topics merged in the
+        order the middleware received them."""
+        arrived = [(info.get("received_timestamp") or 0, order, source, msg)
+                   for source, sub in self.cmd_subs.items()
+                   for order, (msg, info) in enumerate(take_all(sub, Twist))]
+        for *_, source, msg in sorted(arrived, key=lambda a: a[:2]):
+            self.on_cmd(msg, source)
+
+    def on_cmd(self, msg: Twist, source: str) -> None:
         linear, angular = float(msg.linear.x), float(msg.angular.z)
-        self.received.append([self.time_s, linear, angular])
+        self.received.append([self.core.time_s, linear, angular, source])
         if not (math.isfinite(linear) and math.isfinite(angular)):
             # A real DiffDrive would take it; we refuse and say so: it is a controller bug.
-            self.get_logger().error(f"non-finite command ({linear}, {angular}) ignored")
+            self.get_logger().error(f"non-finite command ({linear}, {angular}) from the {source} ignored")
             return
-        self.inbox.append((linear, angular))
+        self.inbox.append((source, linear, angular))
+        if source == "controller":
+            self.controller_arrived = True
 
-    def publish_clock(self) -> None:
-        sec = int(math.floor(self.time_s))
-        self.clock_pub.publish(Clock(clock=Time(sec=sec, nanosec=int(round((self.time_s - sec) * 1e9)))))
+    def wait(self, timeout_s: float) -> None:
+        """Take what arrived, and again every :data:`POLL_S` until ``timeout_s`` has passed or a
+        controller command came."""
+        deadline = time.monotonic() + max(0.0, timeout_s)
+        while True:
+            self.collect()
+            left = deadline - time.monotonic()
+            if self.controller_arrived or left <= 0:
+                return
+            time.sleep(min(POLL_S, left))
+
+    def publish_clock(self, tick: int | None = None) -> None:
+        """``/clock`` at the core's time (or at physics step ``tick``); one message reused."""
+        ns = round((self.core.tick if tick is None else tick) * self.core.tick_s * 1e9)
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(ns, 1_000_000_000)
+        self.clock_pub.publish(self._clock_msg)
+        self.clock_messages += 1
 
     def publish_pose(self, pose: tuple[float, float, float]) -> None:
         msg = Pose()
@@ -90,95 +166,170 @@ class SimNode(Node):
         msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = qx, qy, qz, qw
         self.pose_pub.publish(msg)
 
-    # --- the episode --------------------------------------------------------------------------
-    def wait_for_graph(self, stop: StopRequest) -> None:
-        """Until both nodes subscribe the pose and every topic has its publisher and subscriber."""
-        import rclpy
+    # --- the episode (main thread) --------------------------------------------------------------
+    def drain(self) -> tuple[float, float] | None:
+        """Hand the received commands to the core in order; the newest controller command, if any."""
+        self.collect()
+        self.controller_arrived = False  # from here on, only a command still to come counts
+        newest = None
+        while self.inbox:
+            source, linear, angular = self.inbox.popleft()
+            self.core.receive((linear, angular), source)
+            if source == "controller":
+                newest = (linear, angular)
+        return newest
 
-        deadline = time.monotonic() + self.p["expected_nodes_timeout_s"]
-        needs = {TOPICS["pose"]: (0, 2), TOPICS["cmd_vel"]: (1, 0),
-                 TOPICS["distance"]: (1, 1), TOPICS["direction"]: (1, 1)}
-        while not stop and time.monotonic() < deadline:
-            if all(self.count_publishers(t) >= pubs and self.count_subscribers(t) >= subs
-                   for t, (pubs, subs) in needs.items()):
-                return
-            rclpy.spin_once(self, timeout_sec=0.05)
-        if not stop:
-            raise TimeoutError(f"the ROS graph did not come up within {self.p['expected_nodes_timeout_s']} s "
-                               "(are obstacle_detector and motion_command running on this ROS_DOMAIN_ID?)")
-
-    def wait_command(self, stop: StopRequest, timeout_s: float) -> bool:
-        import rclpy
-
+    def wait_controller(self, stop: StopRequest, timeout_s: float, repeat_clock: bool = False) -> bool:
+        """Until a controller command is in the inbox (or ``timeout_s`` of wall time).
+        ``repeat_clock``: publish the (unchanged) clock again every :data:`CLOCK_REPEAT_S`: in
+        lockstep it moves once a period, and one lost message (best effort, a reader discovered
+        late) would otherwise leave the controller waiting for its tick until the timeout."""
         deadline = time.monotonic() + timeout_s
-        while not self.inbox and not stop and time.monotonic() < deadline:
-            rclpy.spin_once(self, timeout_sec=min(0.05, max(deadline - time.monotonic(), 0.0)))
-        return bool(self.inbox)
+        while not self.controller_arrived and not stop and time.monotonic() < deadline:
+            self.wait(min(CLOCK_REPEAT_S, deadline - time.monotonic()))
+            if repeat_clock and not self.controller_arrived:
+                self.publish_clock()
+        arrived, self.controller_arrived = self.controller_arrived, False
+        return arrived
 
-    def take_command(self) -> tuple[float, float] | None:
-        """The newest received command (None: none arrived, DiffDrive holds the last)."""
-        if not self.inbox:
-            return None
-        command = self.inbox[-1]
-        self.inbox.clear()
-        return command
-
-    def loop(self, stop: StopRequest) -> None:
-        import rclpy
-
-        wall0 = time.monotonic()
-        self.wait_for_graph(stop)
-        graph_s = time.monotonic() - wall0
-        pose = self.core.pose()
-        self.trajectory.append([self.time_s, *pose])
-        # Start-up handshake: discovery can complete on our side before the others see us, so
-        # re-send the first pose (same instant, so motion_command acts on it once) until the
-        # first command comes back.
+    def wait_for_graph(self, stop: StopRequest) -> None:
+        """Until both nodes subscribe the pose and every topic has its publishers and subscribers."""
         deadline = time.monotonic() + self.p["expected_nodes_timeout_s"]
-        while not stop and not self.inbox and time.monotonic() < deadline:
+        watchdog = 1 if self.p["require_watchdog"] else 0
+        needs = {TOPICS["pose"]: (0, 2), TOPICS["cmd_vel"]: (1, 1 + watchdog),
+                 TOPICS["stop_cmd_vel"]: (watchdog, 1), TOPICS["distance"]: (1, 1), TOPICS["direction"]: (1, 1)}
+
+        def missing() -> list[str]:
+            return [f"{t} ({self.count_publishers(t)}/{pubs} publishers, {self.count_subscribers(t)}/{subs} "
+                    "subscribers)" for t, (pubs, subs) in needs.items()
+                    if self.count_publishers(t) < pubs or self.count_subscribers(t) < subs]
+
+        while not stop and time.monotonic() < deadline:
+            if not missing():
+                return
+            time.sleep(0.05)
+        if not stop:
+            nodes = "obstacle_detector, motion_command" + (" and command_watchdog" if watchdog else "")
+            raise TimeoutError(f"the ROS graph did not come up within {self.p['expected_nodes_timeout_s']} s: "
+                               f"missing {'; '.join(missing())} (are {nodes} running on this ROS_DOMAIN_ID?)")
+
+    def handshake(self, stop: StopRequest) -> None:
+        """Discovery can complete on our side before the others see us: re-send the first pose
+        (same instant, so motion_command acts on it once) until the first command comes back."""
+        pose = self.core.pose()
+        self.trajectory.append([self.core.time_s, *pose])
+        deadline = time.monotonic() + self.p["expected_nodes_timeout_s"]
+        while not stop and time.monotonic() < deadline:
             self.publish_clock()
             self.publish_pose(pose)
-            self.wait_command(stop, 0.25)
-        if not stop and not self.inbox:
-            raise TimeoutError(f"no command from motion_command within {self.p['expected_nodes_timeout_s']} s "
-                               "of the first pose; see its log")
+            if self.wait_controller(stop, 0.25):
+                break
+        else:
+            if not stop:
+                raise TimeoutError(f"no command from motion_command within {self.p['expected_nodes_timeout_s']} s "
+                                   "of the first pose; see its log")
         self.faults.filter(pose, first=True)
-        episode_wall0 = time.monotonic()
+
+    def sampled(self, event: Event) -> None:
+        """A period boundary: record the pose and publish it (unless a fault drops it)."""
+        pose = self.core.pose()
+        self.trajectory.append([self.core.time_s, *pose])
+        out = self.faults.filter(pose)
+        if out is not None:
+            self.publish_pose(out)
+        self.pose_out = out is not None
+
+    def record_cycle(self, command: tuple[float, float] | None, time_s: float) -> bool:
+        """Book the controller's answer to the pose of ``time_s`` (None: none came, the held
+        command is booked); True when the controller is gone too long (the episode stalls)."""
+        self.missing = 0 if command is not None else self.missing + 1
+        shown = command if command is not None else self.core.held
+        self.commands.append([time_s, *shown, float(command is not None)])
+        return self.missing >= self.p["max_missing_commands"]
+
+    def loop(self, stop: StopRequest) -> None:
+        wall0 = time.monotonic()
         event: Event | str = Event.NONE
-        rt_period = self.period_s / self.p["real_time_factor"]
+        episode_wall0 = time.monotonic()
+        graph_s = 0.0
+        try:
+            self.wait_for_graph(stop)
+            graph_s = time.monotonic() - wall0
+            self.handshake(stop)
+            self.get_logger().info(f"{EPISODE_STARTED} after {graph_s:.2f} s of graph start-up")
+            episode_wall0 = time.monotonic()
+            event = self.run_lockstep(stop) if self.p["lockstep"] else self.run_free(stop)
+        except TimeoutError:
+            raise
+        except Exception as error:
+            self.error = one_line(error)
+            event = "error"
+            raise
+        finally:
+            if stop:
+                event = "interrupted"
+            episode_wall_s = time.monotonic() - episode_wall0
+            if event is not Event.NONE or stop:
+                self.finish(event, episode_wall_s, graph_s)
+
+    def stalled(self) -> str:
+        self.get_logger().error(f"no command from the controller for {self.missing} cycles: ending the episode")
+        return "stalled"
+
+    def run_lockstep(self, stop: StopRequest) -> Event | str:
+        event: Event | str = Event.NONE
+        self.pose_out = True
         while not stop:
-            command = self.take_command()
-            self.missing = 0 if command is not None else self.missing + 1
-            held = command if command is not None else self.core.held
-            self.commands.append([self.time_s, *held, float(command is not None)])
+            self.cycle_walls.append(time.monotonic())
+            gone = self.record_cycle(self.drain(), self.core.time_s)
             if event != Event.NONE:
-                break
-            if self.missing >= self.p["max_missing_commands"]:
-                event = "stalled"
-                self.get_logger().error(f"no command for {self.missing} cycles: ending the episode")
-                break
-            event = self.core.step(command)
-            self.time_s = self.core.time_s
-            pose = self.core.pose()
-            self.trajectory.append([self.time_s, *pose])
+                return event
+            if gone:
+                return self.stalled()
+            event = self.core.run_period()
             self.publish_clock()
-            out = self.faults.filter(pose)
-            if out is not None:
-                self.publish_pose(out)
-            if self.p["lockstep"]:
-                wait = self.p["lockstep_timeout_s"] if out is not None else self.p["dropped_wait_s"]
-                self.wait_command(stop, wait)
-            else:
-                end = time.monotonic() + rt_period
-                while not stop and time.monotonic() < end:
-                    rclpy.spin_once(self, timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
-        if stop:
-            event = "interrupted"
-        self.finish(event, time.monotonic() - episode_wall0, graph_s)
+            self.sampled(event)
+            self.wait_controller(stop, self.p["lockstep_timeout_s"] if self.pose_out else self.p["dropped_wait_s"],
+                                 repeat_clock=True)
+        return event
+
+    def run_free(self, stop: StopRequest) -> Event | str:
+        pacer = Pacer(self.p["real_time_factor"])
+        pacer.start(self.core.time_s)
+        newest: tuple[float, float] | None = None
+        core, batch = self.core, max(1, round(BATCH_S / self.core.tick_s))
+        try:
+            while not stop:
+                command = self.drain()
+                newest = command if command is not None else newest
+                due = math.floor(pacer.due_s(SPIN_AHEAD_S) / core.tick_s + 1e-9)
+                if due <= core.tick:  # ahead of the wall clock: wait, taking what arrives
+                    self.wait(min(pacer.ahead_s(core.time_s + core.tick_s), 0.05))
+                    continue
+                first = core.tick
+                event = core.advance_to(min(due, first + batch))
+                for tick in range(first + 1, core.tick + 1):
+                    self.publish_clock(tick)
+                if event is not None:
+                    self.sampled(event)
+                    gone = self.record_cycle(newest, round(self.core.time_s - self.period_s, 9))
+                    newest = None
+                    if event != Event.NONE:
+                        # Over: the clock stops; the controller's answer to the last pose (its
+                        # stop on arrival) is still booked, as in lockstep.
+                        self.wait_controller(stop, self.p["lockstep_timeout_s"])
+                        self.record_cycle(self.drain(), self.core.time_s)
+                        return event
+                    if gone:
+                        return self.stalled()
+
+            return Event.NONE
+        finally:
+            self.achieved_rtf = pacer.achieved(self.core.time_s)
 
     def finish(self, event: Event | str, episode_wall_s: float, graph_s: float) -> None:
         label = event.label if isinstance(event, Event) else event
-        sim_time = self.time_s
+        sim_time = self.core.time_s
         batch = self.core.result()
         contacts = batch.extra.get("contact_events", [[]])[0]
         result: dict[str, Any] = {
@@ -190,21 +341,36 @@ class SimNode(Node):
             "graph_startup_s": graph_s,
             "backend": self.p["backend"],
             "lockstep": self.p["lockstep"],
+            "real_time_factor": None if self.p["lockstep"] else self.p["real_time_factor"],
+            "achieved_real_time_factor": self.achieved_rtf,
+            "command_latency_ms": self.p["command_latency_ms"],
+            "command_timeout_s": self.timeout_s,
+            "clock_messages": self.clock_messages,
+            "cycle_wall_s": [round(b - a, 6) for a, b in zip(self.cycle_walls, self.cycle_walls[1:])],
+            "physics_step_s": self.core.tick_s,
             "contacts": [contact_dict(c) for c in contacts],
             "min_clearance_m": float(batch.min_clearance_m[0]),
             "min_segment_clearance_m": float(batch.min_segment_clearance_m[0]),
             "path_length_m": float(batch.path_length_m[0]),
             "poses_dropped": self.faults.dropped,
             "missing_commands": int(sum(1 for c in self.commands if not c[3])),
+            "stops": self.core.stop_records(),
+            "error": self.error,
             "scenario": self.scenario.to_dict(),
             "final_pose": list(self.core.pose()),
+            "cpu_s": time.process_time(),
             "trajectory": self.trajectory,
             "commands": self.commands,
             "received": self.received,
         }
-        if self.p["video_path"]:
-            result["video"] = self.render_video()
-        self.core.close()
+        states = getattr(self.core.rover, "states", [])
+        if self.p["states_path"] or self.p["video_path"]:
+            from marsnav.deploy.video import save_states
+
+            if not states:
+                self.get_logger().warning("no video: only the MuJoCo physics backend records states")
+            elif self.p["states_path"]:
+                result["states"] = str(save_states(self.p["states_path"], states, self.core.rover.trail))
         if self.p["result_path"]:
             path = Path(self.p["result_path"])
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -212,18 +378,24 @@ class SimNode(Node):
             tmp.write_text(json.dumps(result, indent=1))
             tmp.replace(path)  # atomic: a reader never sees half a result
         self.get_logger().info(f"episode over: {label} after {batch.steps[0]} cycles "
-                               f"({sim_time:.0f} s sim time in {episode_wall_s:.2f} s wall)")
+                               f"({sim_time:.1f} s sim time in {episode_wall_s:.2f} s wall)")
+        if self.p["video_path"] and states:
+            self.render_video()
+        self.core.close()
 
-    def render_video(self) -> str | None:
+    def destroy_node(self) -> None:
+        self.inbox_node.destroy_node()
+        super().destroy_node()
+
+    def render_video(self) -> None:
         """The MP4 of the recorded physics states, rendered after the episode (not in the loop)."""
-        sims = getattr(self.core.plant, "sims", None)
-        sim = sims[0] if sims else None
-        if sim is None or not getattr(sim, "states", None):
-            self.get_logger().warning("no video: only the MuJoCo physics backend records states")
-            return None
-        from marsnav.sim.episode import render_video
+        from marsnav.deploy.video import render_sim_states
 
-        return str(render_video(sim, Path(self.p["video_path"]), float(self.p["video_fps"]), (640, 480)))
+        render_sim_states(self.core.rover.sim, Path(self.p["video_path"]), float(self.p["video_fps"]))
+
+
+def _ignore(*_args: object) -> None:
+    pass  # never called: the inbox node is never spun
 
 
 def main(args: list[str] | None = None) -> None:

@@ -1,0 +1,106 @@
+"""command_watchdog: the safety stage independent of the controller.
+
+Subscribes ``/rover_blue_cmd_vel`` (geometry_msgs/Twist, the controller's commands) and publishes
+a zero Twist on ``/rover_blue_cmd_vel_stop`` when no fresh command arrived within one control
+period plus a grace (``env.dt_s + command_grace_s``, 1.2 s with the defaults, on the node's
+clock: sim time under ``use_sim_time``), and again every 0.1 s while no fresh command comes: the
+analogue of Nav2 collision_monitor's ``source_timeout`` and ``stop_pub_timeout``. DiffDrive holds
+the last command forever, so a controller that hangs (SIGSTOP), dies (SIGKILL) or stops
+commanding would otherwise leave the rover driving. The stop topic reaches the wheels beside the
+controller's (the Gazebo bridge maps both onto DiffDrive's Gazebo topic; the sim node subscribes
+both); being a topic of its own, the watchdog never takes its own zeros for fresh commands, and
+nothing needs to know who published a message (Jazzy's message info does not say).
+
+Every 10 ms of wall time (a plain loop: the node has no callbacks, so no executor) it takes the
+commands that arrived, then reads ``/clock``
+(:class:`marsnav_ros.common.PolledClock`), then decides (:class:`marsnav.deploy.core.CommandWatchdog`):
+in that order, so that a command the middleware already delivered is never judged stale because
+the watchdog was scheduled late (under lockstep the clock jumps a period at a time).
+
+Parameters: the system configuration (for ``env.dt_s``), ``use_sim_time`` and
+``command_grace_s`` (s, default :data:`marsnav.deploy.params.COMMAND_GRACE_S`; >= 0 and below one
+period).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from geometry_msgs.msg import Twist
+from rclpy.node import Node
+
+from marsnav.deploy.core import CommandWatchdog
+from marsnav.deploy.params import (
+    COMMAND_WATCHDOG_DEFAULTS,
+    TOPICS,
+    command_timeout_s,
+    config_of,
+    validate_command_watchdog,
+)
+from marsnav_ros.common import (
+    POLL_PERIOD_S,
+    PolledClock,
+    StopRequest,
+    declare_parameters,
+    reader_node,
+    run,
+    take_all,
+)
+
+
+class CommandWatchdogNode(Node):
+    def __init__(self) -> None:
+        super().__init__("command_watchdog")
+        params = declare_parameters(self, COMMAND_WATCHDOG_DEFAULTS)
+        validate_command_watchdog(params)
+        period_s = config_of(params).env.dt_s
+        self.core = CommandWatchdog(period_s, command_timeout_s(params) - period_s)
+        self.stop_pub = self.create_publisher(Twist, TOPICS["stop_cmd_vel"], 10)
+        self.inbox = reader_node(self, "inbox")
+        self.cmd_sub = self.inbox.create_subscription(Twist, TOPICS["cmd_vel"], _ignore, 10)
+        self.clock = PolledClock(self)  # polled by check()
+        self.get_logger().info(f"stops the rover on {TOPICS['stop_cmd_vel']} after {self.core.limit_s:.2f} s "
+                               f"without a fresh command on {TOPICS['cmd_vel']}")
+
+    def check(self) -> None:
+        self.clock.poll()
+        if not self.clock.started:
+            return  # no /clock yet: nothing can be judged (commands wait in the reader)
+        fresh = bool(take_all(self.cmd_sub, Twist))  # only the controller publishes there
+        now = self.clock.now_s()
+        if fresh:
+            if self.core.last_zero_s is not None:
+                self.get_logger().info(f"t={now:.2f} s: fresh command again")
+            self.core.fresh(now)
+        first = self.core.last_zero_s is None
+        if not self.core.zero_due(now):
+            return
+        self.stop_pub.publish(Twist())
+        if first:
+            age = now - (self.core.last_fresh_s or now)
+            self.get_logger().warning(f"t={now:.2f} s: no fresh command for {age:.2f} s: zero Twist "
+                                      f"(stop {self.core.stops}), repeated while stale")
+
+    def loop(self, stop: StopRequest) -> None:
+        """Check every :data:`POLL_PERIOD_S` of wall time until a signal: the node has no
+        callbacks (commands and clock are taken by :meth:`check`), so no executor runs."""
+        while not stop:
+            self.check()
+            time.sleep(POLL_PERIOD_S)
+
+    def destroy_node(self) -> None:
+        self.inbox.destroy_node()
+        super().destroy_node()
+
+
+def _ignore(*_args: object) -> None:
+    pass  # never called: the inbox node is never spun
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run("command_watchdog", CommandWatchdogNode, args, loop=lambda node, stop: node.loop(stop)))
+
+
+if __name__ == "__main__":
+    main()
