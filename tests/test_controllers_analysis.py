@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import control
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from support import ASSIGNMENT_RULE
 from support import controller as default_controller
 
 from marsnav.cli import main
@@ -51,8 +53,11 @@ def test_saturated_step_is_a_ten_degree_ramp_then_the_remainder(turn_deg):
     assert abs(response.heading_rad[-1] - math.radians(turn_deg)) < controller.align_tolerance_rad
 
 
+ASSIGNMENT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "assignment.yaml"
+
+
 def test_analysis_numbers_come_from_the_model():
-    result = analyze_heading(default_controller(), angle_step_deg=2.0)
+    result = analyze_heading(default_controller(**ASSIGNMENT_RULE), angle_step_deg=2.0)
     assert result["closed_loop_poles"] == [[0.0, 0.0]]
     assert result["closed_loop_dc_gain"] == pytest.approx(1.0)
     table = result["cycles_to_align"]
@@ -75,8 +80,9 @@ def test_analyze_heading_cli_writes_plots_and_json(tmp_path, capsys):
 
 
 def test_analyze_f1_cost_cli_without_filter(tmp_path):
+    """Under the assignment's rule (drive along w* once within 1°) F1 follows F0's route."""
     assert main(["analyze", "f1-cost", "--filter", "none", "--episodes", "60", "--seed", "2",
-                 "--out", str(tmp_path)]) == 0
+                 "--out", str(tmp_path), "--config", str(ASSIGNMENT_CONFIG)]) == 0
     data = json.loads((tmp_path / "f1_cost.json").read_text())
     assert data["f0"]["episodes"] == data["f1"]["episodes"] == 60
     assert data["f0"]["counts"] == data["f1"]["counts"], "without a filter F1 drives F0's route"

@@ -1,10 +1,13 @@
 """Gazebo Fortress's own physics (ign-physics5 + dartsim) on the project's worlds: tracking,
-DiffDrive's limiter, contacts, errors, speed, and the MuJoCo stand-in on the same commands."""
+DiffDrive's limiter, contacts, the world's physics settings, errors, speed, recorded states for
+video, closed-loop episodes at ``F2-dart``, and the MuJoCo stand-in calibrated against it."""
 
 from __future__ import annotations
 
 import math
-import time
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -16,8 +19,15 @@ if not dart.library_path().is_file():
                 f"{' '.join(dart.DEBIAN_PACKAGES)} and run `{dart.BUILD_COMMAND}`",
                 allow_module_level=True)
 
+import mujoco  # noqa: E402
+from support import config  # noqa: E402
+
+from marsnav.controllers import StraightLinePolicy  # noqa: E402
 from marsnav.env import Scenario  # noqa: E402
+from marsnav.env.rules import Event  # noqa: E402
+from marsnav.env.scenario import ScenarioBatch  # noqa: E402
 from marsnav.sdf import SHIPPED_WORLD, SdfError, world_sdf  # noqa: E402
+from marsnav.sim.bench import TEN_DEG_S, TRACKING_RUNS, TRACKING_TOLERANCE, agreement, track  # noqa: E402
 from marsnav.sim.dart import (  # noqa: E402
     DartPlant,
     DartUnavailable,
@@ -25,40 +35,20 @@ from marsnav.sim.dart import (  # noqa: E402
     load_dart_world_text,
 )
 from marsnav.sim.diff_drive import DiffDrive  # noqa: E402
+from marsnav.system import rollout  # noqa: E402
 
-TEN_DEG_S = math.radians(10.0)
-STRAIGHT = ((0.5, 0.0, 10.0),)
-TURN = ((0.0, TEN_DEG_S, 9.0),)
-DRIVE_STOP_TURN = ((0.5, 0.0, 5.0), (0.0, 0.0, 2.0), (0.0, TEN_DEG_S, 9.0))
-"""Drive 2.5 m, brake along the 1 m/s² ramp, then turn in place (the turn is measured)."""
+SHIPPED_TEXT = SHIPPED_WORLD.read_text()
 
 
-def run(load, commands, path=SHIPPED_WORLD):
-    """Run ``commands`` (linear, angular, seconds) from rest; returns pose changes and wall time.
-
-    The turn of the last command is measured from the pose at its start.
-    """
-    sim = load(path)
-    x0, y0, _ = sim.pose()
-    wall = 0.0
-    for linear, angular, seconds in commands:
-        yaw_before = sim.pose()[2]
-        sim.apply(linear, angular)
-        start = time.perf_counter()
-        sim.advance(seconds)
-        wall += time.perf_counter() - start
-    x, y, yaw = sim.pose()
-    sim.close()
-    return {"dx": x - x0, "dy": y - y0, "yaw_deg": math.degrees(yaw),
-            "turn_deg": math.degrees(yaw - yaw_before), "sim_s": sum(c[2] for c in commands),
-            "wall_s": wall}
+def run(load, name, path=SHIPPED_WORLD):
+    """One of :data:`TRACKING_RUNS` from rest (as ``marsnav bench sim`` runs it)."""
+    return track(load(path), TRACKING_RUNS[name])
 
 
 @pytest.fixture(scope="module")
 def dart_runs():
     """The three tracking runs in DART, once for the module (≈ 35 s of sim time)."""
-    return {name: run(load_dart_world, commands)
-            for name, commands in (("straight", STRAIGHT), ("turn", TURN), ("drive_stop_turn", DRIVE_STOP_TURN))}
+    return {name: run(load_dart_world, name) for name in TRACKING_RUNS}
 
 
 @pytest.fixture(scope="module")
@@ -78,8 +68,8 @@ def test_straight_line_covers_the_ramped_ideal(dart_runs, params):
     r = dart_runs["straight"]
     ideal = ideal_distance(0.5, params.linear.max_acceleration, 10.0)  # 4.875 m
     assert ideal == pytest.approx(4.875)
-    assert r["dx"] == pytest.approx(ideal, abs=0.01)
-    assert abs(r["dy"]) < 0.01 and abs(r["yaw_deg"]) < 0.1
+    assert r["dx_m"] == pytest.approx(ideal, abs=0.01)
+    assert abs(r["dy_m"]) < 0.01 and abs(r["yaw_deg"]) < 0.1
 
 
 def test_turn_in_place_covers_the_ramped_ideal(dart_runs, params):
@@ -88,7 +78,7 @@ def test_turn_in_place_covers_the_ramped_ideal(dart_runs, params):
     r = dart_runs["turn"]
     assert r["turn_deg"] == pytest.approx(ideal, abs=0.5)
     # Turning in place: the reference point (axle midpoint) stays within a few centimetres.
-    assert math.hypot(r["dx"], r["dy"]) < 0.1
+    assert math.hypot(r["dx_m"], r["dy_m"]) < 0.1
 
 
 def test_turn_after_a_drive_and_a_ramped_stop(dart_runs, params):
@@ -96,7 +86,7 @@ def test_turn_after_a_drive_and_a_ramped_stop(dart_runs, params):
     r = dart_runs["drive_stop_turn"]
     assert r["turn_deg"] == pytest.approx(ideal, abs=1.0)
     # 2.5 m: the braking ramp gives back the start ramp's 0.125 m (the turn then moves it ≈ -7 cm).
-    assert r["dx"] == pytest.approx(2.5, abs=0.1)
+    assert r["dx_m"] == pytest.approx(2.5, abs=0.1)
 
 
 def test_diff_drive_limits_like_gazebo_without_jerk_limits(params):
@@ -233,6 +223,37 @@ def test_unknown_diff_drive_joint_is_a_clear_sdf_error():
                              "ball.sdf")
 
 
+DIVERGE = textwrap.dedent("""
+    import re, sys
+    from marsnav.sdf import SHIPPED_WORLD
+    from marsnav.sim.dart import load_dart_world_text
+    text = re.sub(r"<(max|min)_(linear|angular)_(velocity|acceleration)>[^<]*</[^>]*>", "",
+                  SHIPPED_WORLD.read_text())  # DiffDrive without limits
+    sim = load_dart_world_text(text, "unlimited.sdf")
+    sim.apply(1e6, 0.0)  # finite, so accepted; it flings the rover out of any world
+    for attempt in ("first", "again"):
+        try:
+            sim.advance(1.0)
+        except RuntimeError as error:
+            print(attempt, error)
+    sim.close()
+    print("alive")
+""")
+
+
+def test_a_diverging_world_is_an_error_not_an_abort():
+    """ODE aborts the process on a far-off bounding box; the library refuses the step first and
+    the world refuses to step again. In a child process, so a regression cannot abort the suite."""
+    done = subprocess.run([sys.executable, "-c", DIVERGE], capture_output=True, text=True, timeout=300,
+                          cwd=dart.REPO_ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    first, again, alive = done.stdout.strip().splitlines()[-3:]
+    assert first.startswith("first the simulation diverged at t = ") and "from the origin" in first
+    assert "\n" not in first and "DiffDrive limits" in first
+    assert again.startswith("again this world failed earlier and cannot step again")
+    assert alive == "alive"
+
+
 def test_bad_commands_and_durations_are_value_errors():
     with load_dart_world(SHIPPED_WORLD) as sim:
         sim.apply(0.5, 0.0)
@@ -259,33 +280,184 @@ def test_missing_plugin_and_library_say_what_to_install(monkeypatch, tmp_path):
     message = str(error.value)
     assert "\n" not in message and "libnothing.so does not exist" in message
     assert all(p in message for p in dart.DEBIAN_PACKAGES) and "cmake --build native/dart_plant/build" in message
-    assert isinstance(error.value, RuntimeError)
+    assert "`make dart`" in message
+    assert isinstance(error.value, RuntimeError) and isinstance(error.value, OSError)
 
 
-# --- speed, and MuJoCo on the same commands -----------------------------------------------------------
+# --- speed, and the MuJoCo stand-in calibrated against DART ------------------------------------------
 
 def test_runs_faster_than_real_time(dart_runs, capsys):
-    sim_s = sum(r["sim_s"] for r in dart_runs.values())
-    wall_s = sum(r["wall_s"] for r in dart_runs.values())
+    """By the stepping thread's CPU time: the engine's own speed, whatever else the machine runs."""
+    sim_s = sum(TRACKING_RUNS[name][i][2] for name in TRACKING_RUNS for i in range(len(TRACKING_RUNS[name])))
+    cpu_s = sum(r["cpu_s"] for r in dart_runs.values())
     with capsys.disabled():
-        print(f"\nDART (ign-physics5 + dartsim): {sim_s:.0f} s sim in {wall_s:.2f} s wall = "
-              f"{sim_s / wall_s:.1f}x real time")
-    # ≈ 4x on a slow 2-core VM (MuJoCo's bare loop runs 50x there), ≈ 16x on a desktop; the bound
-    # only catches a gross regression (e.g. a debug build).
-    assert sim_s / wall_s >= 2.0
+        print(f"\nDART (ign-physics5 + dartsim): {sim_s:.0f} s sim in {cpu_s:.2f} s CPU = "
+              f"{sim_s / cpu_s:.1f}x real time")
+    # The bound only catches a gross regression (a debug build, contacts converted every step);
+    # `marsnav bench sim` measures the speed itself.
+    assert sim_s / cpu_s >= 2.0
 
 
-def test_mujoco_on_the_same_commands(dart_runs, capsys):
-    """No agreement asserted yet: the MuJoCo stand-in is calibrated against these numbers later."""
+@pytest.fixture(scope="module")
+def mujoco_runs():
     from marsnav.sim import load_world
 
-    lines = [f"{'run':16} {'engine':7} {'dx m':>8} {'dy m':>8} {'turn deg':>9} {'x RT':>6}"]
-    for name, commands in (("straight", STRAIGHT), ("turn", TURN), ("drive_stop_turn", DRIVE_STOP_TURN)):
-        for engine, r in (("dart", dart_runs[name]), ("mujoco", run(load_world, commands))):
-            lines.append(f"{name:16} {engine:7} {r['dx']:8.4f} {r['dy']:8.4f} {r['turn_deg']:9.3f} "
-                         f"{r['sim_s'] / r['wall_s']:6.1f}")
+    return {name: run(load_world, name) for name in TRACKING_RUNS}
+
+
+def test_mujoco_tracks_like_dart(dart_runs, mujoco_runs, capsys):
+    """The calibration target (marsnav.sim.mjcf.PhysicsOptions): the straight line within 1 %, the
+    turns from rest and after a drive and ramped stop within 1°."""
+    lines = [f"{'run':16} {'engine':7} {'dx m':>8} {'dy m':>8} {'turn deg':>9}"]
+    for name in TRACKING_RUNS:
+        for engine, r in (("dart", dart_runs[name]), ("mujoco", mujoco_runs[name])):
+            lines.append(f"{name:16} {engine:7} {r['dx_m']:8.4f} {r['dy_m']:8.4f} {r['turn_deg']:9.3f}")
     with capsys.disabled():
         print("\n" + "\n".join(lines))
+    episode = {"episode": {"time_s": 1.0}}
+    verdict = agreement({"tracking": mujoco_runs, **episode}, {"tracking": dart_runs, **episode})
+    assert abs(verdict["straight_distance_rel"]) <= TRACKING_TOLERANCE["distance_rel"]
+    assert abs(verdict["turn_deg"]) <= TRACKING_TOLERANCE["turn_deg"]
+    assert abs(verdict["drive_stop_turn_deg"]) <= TRACKING_TOLERANCE["turn_deg"]
+    assert verdict["within_tolerance"]
+    # The drive before the stop lands where DART's does (the turn then moves DART's reference
+    # point by centimetres: its rigid wheels pivot on one rim).
+    assert mujoco_runs["drive_stop_turn"]["dx_m"] == pytest.approx(dart_runs["drive_stop_turn"]["dx_m"], abs=0.1)
+
+
+def test_small_turns_and_a_short_drive_end_where_dart_s_do():
+    """What a 1 Hz control cycle asks: turn a few degrees then stop, or drive one second then stop.
+    The calibrated stand-in ends each within a tenth of a degree and a millimetre of DART."""
+    from marsnav.sim import load_world
+
+    def cycles(sim):
+        out = []
+        for degrees in (2.0, 5.0):
+            yaw0 = sim.pose()[2]
+            sim.apply(0.0, math.radians(degrees))
+            sim.advance(1.0)
+            sim.apply(0.0, 0.0)
+            sim.advance(1.0)
+            out.append(math.degrees(sim.pose()[2] - yaw0))
+        x0, y0, _ = sim.pose()
+        sim.apply(0.5, 0.0)
+        sim.advance(1.0)
+        sim.apply(0.0, 0.0)
+        sim.advance(1.0)
+        out.append(math.hypot(sim.pose()[0] - x0, sim.pose()[1] - y0))
+        sim.close()
+        return out
+
+    dart_turn2, dart_turn5, dart_drive = cycles(load_dart_world(SHIPPED_WORLD))
+    mj_turn2, mj_turn5, mj_drive = cycles(load_world(SHIPPED_WORLD))
+    assert dart_turn2 == pytest.approx(2.0, abs=0.05) and dart_drive == pytest.approx(0.5, abs=0.002)
+    assert mj_turn2 == pytest.approx(dart_turn2, abs=0.1)
+    assert mj_turn5 == pytest.approx(dart_turn5, abs=0.1)
+    assert mj_drive == pytest.approx(dart_drive, abs=0.002)
+
+
+# --- closed-loop episodes at F2-dart ----------------------------------------------------------------
+
+FREE = Scenario([5.0, 5.0], [9.0, 8.0], [[20.0, 20.0], [20.0, 5.0]])
+BLOCKED = Scenario([5.0, 12.5], [15.0, 12.5], [[10.0, 12.5], [22.0, 22.0]])
+NO_FILTER_27_CYCLES = config(**{"filter.mode": "none", "env.max_steps": 3})
+"""No filter, and F1/F2's time limit of 3·(1 + 2) + 18 = 27 cycles: enough to reach the boulder."""
+
+
+def test_rollout_at_f2_dart_reaches_a_free_target_like_mujoco():
+    batch = ScenarioBatch.stack([FREE])
+    dart = rollout("F2-dart", StraightLinePolicy(), batch, NO_FILTER_27_CYCLES, record_trajectories=True)
+    mujoco_f2 = rollout("F2", StraightLinePolicy(), batch, NO_FILTER_27_CYCLES)
+    assert dart.event.tolist() == [Event.REACHED_TARGET] == mujoco_f2.event.tolist()
+    assert abs(int(dart.steps[0]) - int(mujoco_f2.steps[0])) <= 1
+    assert dart.extra["contacts"].tolist() == [0]
+    trajectory = dart.trajectories[0]
+    assert np.max(np.abs(trajectory[-1] - FREE.target)) <= 1.0
+    assert dart.extra["wall_time_s"][0] > 0.0
+
+
+def test_rollout_at_f2_dart_without_filter_reports_the_contact_with_the_boulder():
+    batch = ScenarioBatch.stack([BLOCKED])
+    assert NO_FILTER_27_CYCLES.derived.f1_max_cycles == 27
+    f2 = rollout("F2-dart", StraightLinePolicy(), batch, NO_FILTER_27_CYCLES)
+    assert f2.extra["contacts"][0] >= 1
+    assert f2.extra["contact_time_s"][0] > 1.0  # it keeps pushing: a contact does not end the episode
+    assert f2.event[0] in (Event.COLLISION, Event.TIMEOUT)
+    first = f2.extra["contact_events"][0][0]
+    assert first.boulder == "boulder_0" and first.link in ("caster", "chassis")
+    assert first.time_s == pytest.approx(5.25, abs=0.1)  # 2.5 m to the face at 0.5 m/s + half the ramp
+
+
+# --- the world's physics settings, as Gazebo Fortress applies them -----------------------------------
+
+def with_dart_element(xml: str) -> str:
+    return SHIPPED_TEXT.replace("<real_time_factor>1</real_time_factor>",
+                                f"<real_time_factor>1</real_time_factor><dart>{xml}</dart>")
+
+
+def test_dartsim_defaults_are_gazebo_fortress_s():
+    """No <dart> element: what dartsim's ConstructEmptyWorld chooses, so what Gazebo runs."""
+    with load_dart_world(SHIPPED_WORLD) as sim:
+        assert (sim.collision_detector, sim.solver) == ("ode", "DantzigBoxedLcpSolver")
+        sim.advance(0.01)
+        # ODE's cylinder-box test gives two points per wheel (on the 2100 m ground box), the
+        # caster one: the contacts DART's LCP solves every step.
+        assert sim.step_contacts() == 5
+
+
+def test_the_world_s_dart_collision_detector_and_solver_are_honoured():
+    text = with_dart_element("<collision_detector>bullet</collision_detector>"
+                             "<solver><solver_type>pgs</solver_type></solver>")
+    with load_dart_world_text(text, "bullet_pgs.sdf") as sim:
+        assert (sim.collision_detector, sim.solver) == ("bullet", "PgsBoxedLcpSolver")
+        sim.apply(0.5, 0.0)
+        sim.advance(2.0)
+        assert sim.pose()[0] - sim.rover.pose.translation[0] == pytest.approx(0.875, abs=0.02)
+
+
+@pytest.mark.parametrize(("xml", "message"), [
+    ("<collision_detector>havok</collision_detector>",
+     r"bad_detector\.sdf: <dart><collision_detector> 'havok' is not one dartsim offers \(ode, bullet, fcl, dart\)"),
+    ("<solver><solver_type>sor</solver_type></solver>",
+     r"bad_detector\.sdf: <dart><solver><solver_type> 'sor' is not one dartsim offers \(dantzig, pgs\)"),
+])
+def test_an_unknown_dart_setting_is_refused_with_one_line(xml, message):
+    with pytest.raises(SdfError, match=message) as error:
+        load_dart_world_text(with_dart_element(xml), "bad_detector.sdf")
+    assert "\n" not in str(error.value)
+
+
+# --- recorded states, drawn by MuJoCo's renderer ------------------------------------------------------
+
+def test_recorded_states_place_the_mujoco_model_at_dart_s_link_poses():
+    sim = load_dart_world(SHIPPED_WORLD)
+    with pytest.raises(ValueError, match=r"record_states\(0.0005\) must be a positive multiple of the 0.001 s"):
+        sim.record_states(0.0005)
+    sim.record_states(0.5)
+    sim.apply(0.5, TEN_DEG_S)
+    sim.advance(3.0)
+    poses = sim.link_poses()
+    states = sim.states
+    assert [t for t, _, _ in states] == pytest.approx([0.5 * k for k in range(7)])
+    assert [n for _, _, n in states] == [1 + 5 * k for k in range(7)]  # trail points so far
+    viewer = sim._viewer_sim()
+    data = mujoco.MjData(viewer.model)
+    data.qpos[:] = states[-1][1]
+    mujoco.mj_kinematics(viewer.model, data)
+    for link, pose in poses.items():
+        body = mujoco.mj_name2id(viewer.model, mujoco.mjtObj.mjOBJ_BODY, f"rover_blue/{link}")
+        np.testing.assert_allclose(data.xpos[body], pose.translation, atol=1e-9)
+        np.testing.assert_allclose(data.xmat[body].reshape(3, 3), pose.rotation, atol=1e-9)
+    # The wheels' hinge angles are DART's: 3 s of a ramped 0.5 m/s + 10°/s turn.
+    left = viewer.model.jnt_qposadr[mujoco.mj_name2id(viewer.model, mujoco.mjtObj.mjOBJ_JOINT,
+                                                      "rover_blue/left_wheel_joint")]
+    assert abs(states[-1][1][left]) > 1.0
+    frame = sim.render_state(states[-1][1], sim.trail[:states[-1][2]], 64, 48)
+    assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 0
+    sim.close()
+    assert len(sim.states) == 7  # readable, and renderable, after close
+    assert sim.render_state(states[0][1], [], 32, 24).shape == (24, 32, 3)
+    sim.close()
 
 
 def test_separate_worlds_step_in_parallel_threads_deterministically():

@@ -270,14 +270,14 @@ def test_sim_exits_1_on_a_collision_and_still_writes_its_summary(tmp_path: Path,
 
 def test_evaluate_exits_1_exactly_when_an_episode_collides_or_leaves_the_map(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    policy = ROOT / "models" / "ppo_cbf.npz"
+    policy = ROOT / "models" / "ppo_cbf_f1.npz"
     if not policy.is_file():
-        pytest.skip("needs models/ppo_cbf.npz")
+        pytest.skip("needs models/ppo_cbf_f1.npz")
     outcomes = {}
     for mode in ("on", "off"):
         out = tmp_path / f"{mode}.json"
         code, _, err = run(capsys, "evaluate", "--policy", str(policy), "--episodes", "300", "--seed", "777",
-                           "--filter", mode, "--out", str(out))
+                           "--filter", mode, "--fidelity", "F1", "--out", str(out))
         counts = json.loads(out.read_text())["counts"]
         unsafe = counts["collision"] + counts["out_of_bounds"]
         assert code == (1 if unsafe else 0) and sum(counts.values()) == 300

@@ -63,9 +63,10 @@ def test_report_numbers_come_from_the_files(tmp_path) -> None:
     models, results, deploy = write_inputs(tmp_path, success_rate=0.9731, speedup=47.25)
     text = build_report(out, models, results, deploy).read_text()
     assert "0.9731" in text and "47.2×" in text and "123456" in text and "MLP 7 → [64, 64] → 2" in text
-    assert "61" in text and "2.652" in text and "```mermaid" in text
+    radius = f"{SystemConfig().derived.guarded_radius_m:.3f}"
+    assert "61" in text and radius in text and "```mermaid" in text
     assert "| safety filter in training | none |" in text
-    assert "filter `deployment (R = 2.652 m)`" in text  # the parity run's configuration
+    assert f"filter `deployment (R = {radius} m)`" in text  # the parity run's configuration
     assert "![trajectory](deploy/trajectory.png)" in text
     assert (tmp_path / "docs" / "deploy" / "rover.mp4").exists()
     # Change the files, and the report changes with them.
@@ -73,7 +74,7 @@ def test_report_numbers_come_from_the_files(tmp_path) -> None:
                                            deployed=SystemConfig().replace(**{"filter.mode": "assignment"}))
     text = build_report(out, models, results, deploy).read_text()
     assert "0.9731" not in text and "0.5" in text and "12.0×" in text
-    assert "2.652" not in text and "filter `assignment (R = 2.000 m)`" in text
+    assert radius not in text and "filter `assignment (R = 2.000 m)`" in text
 
 
 def test_report_says_what_is_missing(tmp_path) -> None:

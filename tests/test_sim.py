@@ -12,8 +12,10 @@ import pytest
 from marsnav import rover_spec as spec
 from marsnav.env.scenario import Scenario
 from marsnav.sdf import SdfError, world_sdf
-from marsnav.sim import load_world, load_world_text
-from marsnav.sim.diff_drive import DiffDrive, DiffDriveParams, SpeedLimits
+from marsnav.sdf.frames import Transform
+from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits
+from marsnav.sim import PhysicsOptions, load_world, load_world_text
+from marsnav.sim.diff_drive import DiffDrive
 from marsnav.system import SystemConfig
 
 START = (5.0, 12.5)
@@ -174,6 +176,83 @@ def test_no_contact_when_driving_past_boulders():
     sim.apply(0.5, 0.0)
     sim.advance(12.0)
     assert sim.contacts() == ()
+
+
+# --- the wheel/ground contact model (calibrated against DART in tests/test_dart.py) -------------
+
+def geom_names(sim, pair):
+    return {mujoco.mj_id2name(sim.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in pair}
+
+
+def test_wheels_meet_the_ground_through_their_tyres_and_boulders_through_the_whole_cylinder():
+    sim = make_sim(boulders=[[START[0] + 1.0, START[1] + 2.0], *FAR_BOULDERS])
+    m = sim.model
+    gid = {n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in (
+        "ground_plane/link/c:collision", "rover_blue/left_wheel/c:collision",
+        "rover_blue/left_wheel/c:collision/tyre", "rover_blue/chassis/c:collision", "boulder_0/link/c:collision")}
+
+    def collide(a, b):
+        return bool(m.geom_contype[gid[a]] & m.geom_conaffinity[gid[b]]
+                    or m.geom_contype[gid[b]] & m.geom_conaffinity[gid[a]])
+
+    ground, wheel, tyre = "ground_plane/link/c:collision", "rover_blue/left_wheel/c:collision", \
+        "rover_blue/left_wheel/c:collision/tyre"
+    assert collide(ground, tyre) and not collide(ground, wheel)
+    assert collide("boulder_0/link/c:collision", wheel) and not collide("boulder_0/link/c:collision", tyre)
+    assert collide(ground, "rover_blue/chassis/c:collision")
+    # The tyre is a thin disc of the wheel's radius on its centre plane, hidden in renders.
+    np.testing.assert_allclose(m.geom_size[gid[tyre]][:2], [0.4, 0.0005])
+    np.testing.assert_allclose(m.geom_pos[gid[tyre]], m.geom_pos[gid[wheel]])
+    assert m.geom_group[gid[tyre]] == 4
+    # Only the rover's real collision shapes count for boulder contacts.
+    assert all("tyre" not in g for g in sim.built.collision_geoms["rover_blue"])
+    sim.apply(0.0, math.radians(10.0))
+    sim.advance(1.0)
+    pairs = [geom_names(sim, sim.data.contact[i].geom) for i in range(sim.data.ncon)]
+    assert pairs and all("rover_blue/left_wheel/c:collision" not in p for p in pairs)
+    assert any("rover_blue/left_wheel/c:collision/tyre" in p for p in pairs)
+
+
+def test_the_cylinder_contact_model_is_mujoco_s_own():
+    sim = make_sim(options=PhysicsOptions(wheel_ground_contact="cylinder"))
+    assert mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_GEOM, "rover_blue/left_wheel/c:collision/tyre") == -1
+    sim.advance(0.1)
+    pairs = [geom_names(sim, sim.data.contact[i].geom) for i in range(sim.data.ncon)]
+    assert any("rover_blue/left_wheel/c:collision" in p for p in pairs)
+
+
+@pytest.mark.parametrize(("settings", "message"), [
+    ({"wheel_ground_contact": "rims"}, "wheel_ground_contact must be one of centre_line, cylinder"),
+    ({"condim": 2}, "condim must be 1, 3, 4 or 6"),
+    ({"cone": "round"}, "cone must be pyramidal or elliptic"),
+    ({"noslip_iterations": -1}, "noslip_iterations must be >= 0"),
+    ({"wheel_kv": 0.0}, "wheel_kv and wheel_max_torque_n_m must be > 0"),
+])
+def test_physics_options_refuse_what_mujoco_cannot_run(settings, message):
+    with pytest.raises(ValueError, match=message):
+        PhysicsOptions(**settings)
+
+
+def test_qpos_at_recovers_the_joint_positions_from_the_link_poses():
+    sim = make_sim()
+    sim.apply(0.5, 0.15)
+    sim.advance(2.5)
+    m, d = sim.model, sim.data
+    poses = {}
+    for link in sim.rover.links:
+        body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"rover_blue/{link}")
+        poses[link] = Transform(d.xmat[body].reshape(3, 3).copy(), d.xpos[body].copy())
+    qpos = sim.qpos_at(poses)
+    scratch = mujoco.MjData(m)
+    scratch.qpos[:] = qpos
+    mujoco.mj_kinematics(m, scratch)
+    np.testing.assert_allclose(scratch.xpos, d.xpos, atol=1e-9)
+    np.testing.assert_allclose(scratch.xmat, d.xmat, atol=1e-9)
+    for joint in ("left_wheel_joint", "right_wheel_joint"):
+        adr = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"rover_blue/{joint}")]
+        assert math.remainder(qpos[adr] - d.qpos[adr], 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(ValueError, match="no pose for link"):
+        sim.qpos_at({k: v for k, v in poses.items() if k != "caster"})
 
 
 # --- errors ----------------------------------------------------------------------------------------

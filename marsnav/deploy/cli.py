@@ -124,7 +124,7 @@ def _parity(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a System
         good = summary["same_events"] and summary["free_running_contacts"] == 0
     else:
         summary = f3_vs_f2(args.out, config, n=args.parity, seed=args.seed, policy=args.policy,
-                           workspace=args.workspace)
+                           workspace=args.workspace, backend=args.backend)
         good = summary["same_events"] and summary["f3_contacts"] == 0
     print(json.dumps({k: v for k, v in summary.items() if k not in ("rows", "config")}))
     if summary.get("interrupted"):

@@ -1,7 +1,8 @@
 """The ROS graph against its references, on seeded scenarios.
 
-* :func:`f3_vs_f2`: F3 (the node processes, sim node on the MuJoCo backend, lockstep) against F2
-  (:func:`marsnav.system.fidelities.rollout` in-process) with the same policy and filter: same
+* :func:`f3_vs_f2`: F3 (the node processes, sim node on the MuJoCo or DART backend, lockstep)
+  against the same engine's F2 (:func:`marsnav.system.fidelities.rollout` in-process: ``F2`` or
+  ``F2-dart``) with the same policy and filter: same
   events and 0 contacts is the goal; the graph's lockstep speed is measured on the way.
 * :func:`free_running_vs_lockstep`: F3 free-running (the sim's clock at a real-time factor,
   ``/clock`` every physics step, the scenarios' command latencies spread evenly over
@@ -80,20 +81,28 @@ def _policy_name(policy: str | os.PathLike[str]) -> str:
     return _display(Path(policy)) if Path(policy).is_file() else str(policy)
 
 
+F2_OF_BACKEND = {"physics": "F2", "dart": "F2-dart"}
+"""The in-process fidelity of each physics backend of the sim node."""
+
+
 def f3_vs_f2(out_dir: str | os.PathLike[str], config: SystemConfig, n: int = 20, seed: int = 0,
              policy: str | os.PathLike[str] = DEFAULT_POLICY,
-             workspace: str | os.PathLike[str] | None = None) -> dict[str, Any]:
-    """Run ``n`` scenarios drawn from ``default_rng(seed)`` at F3 (lockstep) and F2 with
+             workspace: str | os.PathLike[str] | None = None, backend: str = "physics") -> dict[str, Any]:
+    """Run ``n`` scenarios drawn from ``default_rng(seed)`` at F3 (lockstep, the sim node on
+    ``backend``: ``physics`` MuJoCo or ``dart``) and in-process at the same engine's F2 with
     ``config``; write and return the comparison (``out_dir/parity.json``)."""
+    if backend not in F2_OF_BACKEND:
+        raise ValueError(f"parity compares a physics backend with its F2; --backend must be one of "
+                         f"{', '.join(F2_OF_BACKEND)}, got {backend!r}")
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     install = build_workspace(workspace if workspace is not None else out / "ros_ws")
     scenarios, worlds = _scenario_worlds(out, config, n, seed)
-    f2 = rollout("F2", load_deployed_policy(str(policy)), scenarios, config)
+    f2 = rollout(F2_OF_BACKEND[backend], load_deployed_policy(str(policy)), scenarios, config)
 
     def one(i: int) -> dict[str, Any]:
         f3 = run_episode(out / "episodes" / f"{i:03d}", config, world=worlds[i], policy=policy,
-                         backend="physics", workspace=install.parent)
+                         backend=backend, workspace=install.parent)
         return {"scenario": i, "f2_event": Event(int(f2.event[i])).label, "f2_cycles": int(f2.steps[i]),
                 "f2_contacts": int(f2.extra["contacts"][i]), "f2_min_clearance_m": float(f2.min_clearance_m[i]),
                 "f2_final_position_m": f2.extra["final_position_m"][i].tolist(), **_episode_row(f3, "f3"),
@@ -102,6 +111,7 @@ def f3_vs_f2(out_dir: str | os.PathLike[str], config: SystemConfig, n: int = 20,
     rows, interrupted = _each(n, one)
     summary = {
         "episodes": len(rows), "requested": n, "seed": seed, "policy": _policy_name(policy),
+        "backend": backend, "f2_fidelity": F2_OF_BACKEND[backend],
         "config": config.to_dict(), "interrupted": interrupted,
         "same_events": all(r["f2_event"] == r["f3_event"] for r in rows),
         "event_mismatches": [r["scenario"] for r in rows if r["f2_event"] != r["f3_event"]],

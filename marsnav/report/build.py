@@ -46,13 +46,17 @@ def ros_graph_mermaid() -> str:
         '    sim["sim<br/>(or Gazebo + ros_gz_bridge)"]',
         '    det["obstacle_detector"]',
         '    mc["motion_command<br/>policy → CBF filter → heading controller"]',
+        '    wd["command_watchdog<br/>zero Twist when commands stop"]',
         f'    sim -- "{t["pose"]}<br/>geometry_msgs/Pose, 1 Hz" --> det',
         f'    sim -- "{t["pose"]}" --> mc',
         f'    det -- "{t["distance"]}<br/>std_msgs/Float32" --> mc',
         f'    det -- "{t["direction"]}<br/>geometry_msgs/Pose" --> mc',
         f'    mc -- "{t["cmd_vel"]}<br/>geometry_msgs/Twist" --> sim',
+        f'    mc -- "{t["cmd_vel"]}" --> wd',
+        f'    wd -- "{t["stop_cmd_vel"]}<br/>geometry_msgs/Twist" --> sim',
         f'    sim -. "{t["clock"]}<br/>rosgraph_msgs/Clock" .-> det',
         f'    sim -. "{t["clock"]}" .-> mc',
+        f'    sim -. "{t["clock"]}" .-> wd',
         "```",
     ])
 

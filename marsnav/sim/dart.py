@@ -11,14 +11,23 @@ through ctypes on first use: importing this module loads no native code of its o
 reads the world with sdformat12, builds it with ``ConstructSdfWorld`` and steps it as Gazebo
 Fortress does: DiffDrive's wheel speeds (``gz::math::SpeedLimiter`` on the held command) go to
 the wheel joints through ``SetJointVelocityCommandFeature`` before every ``ForwardStep``; the
-pose is the rover's model frame (what PosePublisher publishes); rover–boulder contacts come from
-``GetContactsFromLastStepFeature``. The DiffDrive parameters are read here, by the same
+pose is the rover's model frame (what PosePublisher publishes); rover–boulder contacts are read
+from DART's collision result of each step (the list ``GetContactsFromLastStepFeature`` hands
+Gazebo's contact sensors). The DiffDrive parameters are read here, by the same
 :meth:`DiffDriveParams.from_plugin` the MuJoCo back end uses, and passed to the library.
 
+The world is configured as Gazebo Fortress configures it: dartsim's defaults (ODE collision
+detector, Dantzig LCP solver), unless the world's ``<physics><dart>`` names others
+(``collision_detector``, ``solver``), at the world's ``<max_step_size>``
+(``native/dart_plant/README.md`` says why each, and what is faster but not Gazebo's).
+
 The public interface is :class:`marsnav.sim.simulation.Simulation`'s (``apply``, ``advance``,
-``pose``, ``contacts``, ``contact_time_s``, ``trail``, ``time_s``, ``close``, ``scenario``),
-without ``render``. A handle is not thread-safe; separate handles run in parallel (the library
-releases the GIL while it steps).
+``pose``, ``contacts``, ``contact_time_s``, ``trail``, ``time_s``, ``close``, ``scenario``,
+``record_states``, ``states``, ``render_state``, ``render``). Frames are drawn by MuJoCo's
+renderer: the MuJoCo model of the same world (:meth:`Simulation.qpos_at`) placed at the link
+poses DART recorded, so a DART episode's video is the MuJoCo episode's, with DART's motion. A
+handle is not thread-safe; separate handles run in parallel (the library releases the GIL while
+it steps).
 
 The library is ``$MARSNAV_DART_LIBRARY``, else ``native/dart_plant/build/libmarsnav_dart.so`` in
 this repository; the dartsim plugin is ``$MARSNAV_DART_PLUGIN``, else the file Gazebo Fortress
@@ -30,11 +39,16 @@ from __future__ import annotations
 
 import ctypes
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+from numpy.typing import NDArray
+
+from marsnav.sdf.frames import Transform, rotation_quat
+from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits
 from marsnav.sdf.reader import Model, SdfError, World, parse_world, read_world
-from marsnav.sim.diff_drive import DiffDriveParams, SpeedLimits
 
 LIBRARY_ENV = "MARSNAV_DART_LIBRARY"
 PLUGIN_ENV = "MARSNAV_DART_PLUGIN"
@@ -43,12 +57,15 @@ BUILT_LIBRARY = REPO_ROOT / "native" / "dart_plant" / "build" / "libmarsnav_dart
 DEBIAN_PACKAGES = ("libignition-physics-dev", "libignition-physics5-dartsim-plugin5", "libsdformat-dev")
 BUILD_COMMAND = ("cmake -S native/dart_plant -B native/dart_plant/build -DCMAKE_BUILD_TYPE=Release"
                  " && cmake --build native/dart_plant/build -j")
-ABI_VERSION = 1
+ABI_VERSION = 2
 """Must equal ``MARSNAV_DART_ABI_VERSION`` in ``native/dart_plant/include/marsnav_dart.h``."""
 
 
-class DartUnavailable(RuntimeError):
-    """The DART back end cannot run here: library not built, or the dartsim plugin missing."""
+class DartUnavailable(OSError, RuntimeError):
+    """The DART back end cannot run here: library not built, or the dartsim plugin missing.
+
+    An ``OSError`` (a file of the installation is missing), so every command reports it as one
+    line naming the packages and ``make dart``, never as an unexpected failure."""
 
 
 @dataclass(frozen=True)
@@ -97,8 +114,9 @@ class _Contact(ctypes.Structure):
 
 def _unavailable(reason: str) -> DartUnavailable:
     return DartUnavailable(f"the DART physics back end is unavailable: {reason}; install the Debian "
-                           f"packages ({' '.join(DEBIAN_PACKAGES)}) and build it from the repository "
-                           f"root with `{BUILD_COMMAND}` (or point {LIBRARY_ENV} at the library)")
+                           f"packages ({' '.join(DEBIAN_PACKAGES)}) and build it with `make dart` "
+                           f"(from the repository root: `{BUILD_COMMAND}`; or point {LIBRARY_ENV} at "
+                           "the library)")
 
 
 def library_path() -> Path:
@@ -155,8 +173,17 @@ def _declare(lib: ctypes.CDLL) -> None:
         "contact_count": (c_size_t, [handle]),
         "get_contact": (c_int, [handle, c_size_t, ctypes.POINTER(_Contact)]),
         "contact_time": (c_double, [handle]),
+        "step_contacts": (c_size_t, [handle]),
+        "collision_detector": (c_char_p, [handle]),
+        "solver": (c_char_p, [handle]),
         "trail_count": (c_size_t, [handle]),
         "trail": (c_size_t, [handle, c_size_t, doubles, c_size_t]),
+        "link_count": (c_size_t, [handle]),
+        "link_name": (c_char_p, [handle, c_size_t]),
+        "link_poses": (c_int, [handle, doubles]),
+        "record_states": (c_int, [handle, c_double]),
+        "state_count": (c_size_t, [handle]),
+        "states": (c_size_t, [handle, c_size_t, doubles, c_size_t]),
     }
     for name, (restype, argtypes) in signatures.items():
         function = getattr(lib, f"marsnav_dart_{name}")
@@ -198,6 +225,13 @@ class DartPlant:
             _raise_last(lib)
         self._handle: int | None = handle
         self.step_s: float = lib.marsnav_dart_step_size(handle)
+        self.collision_detector: str = lib.marsnav_dart_collision_detector(handle).decode()
+        """The collision detector in use (``ode``, dartsim's default)."""
+        self.solver: str = lib.marsnav_dart_solver(handle).decode()
+        """The LCP solver in use (``DantzigBoxedLcpSolver``, dartsim's default)."""
+        self.link_names: tuple[str, ...] = tuple(
+            lib.marsnav_dart_link_name(handle, i).decode() for i in range(lib.marsnav_dart_link_count(handle)))
+        """The rover's links, in the order of :meth:`link_poses` and of the recorded states."""
 
     def _h(self) -> int:
         if self._handle is None:
@@ -247,6 +281,32 @@ class DartPlant:
                                tuple(float(v) for v in item.position), float(item.depth_m)))
         return out
 
+    def step_contacts(self) -> int:
+        """Every contact point DART found in the last step (wheels on the ground included)."""
+        return int(self._lib.marsnav_dart_step_contacts(self._h()))
+
+    def link_poses(self) -> NDArray[np.float64]:
+        """World pose of every rover link, ``(links, 7)``: ``x, y, z`` (m), ``qw, qx, qy, qz``."""
+        out = np.empty((len(self.link_names), 7))
+        self._check(self._lib.marsnav_dart_link_poses(self._h(), out.ctypes.data_as(ctypes.POINTER(ctypes.c_double))))
+        return out
+
+    def record_states(self, period_s: float) -> None:
+        """Keep a state every ``period_s`` of sim time from now on (and now)."""
+        self._check(self._lib.marsnav_dart_record_states(self._h(), float(period_s)))
+
+    def states_from(self, start: int) -> NDArray[np.float64]:
+        """The states recorded since the first ``start``, ``(n, 2 + 7·links)``: time (s), trail
+        length, then the link poses as :meth:`link_poses` gives them."""
+        lib, handle = self._lib, self._h()
+        width = 2 + 7 * len(self.link_names)
+        count = lib.marsnav_dart_state_count(handle) - start
+        out = np.empty((max(count, 0), width))
+        if count > 0:
+            got = lib.marsnav_dart_states(handle, start, out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), count)
+            out = out[:got]
+        return out
+
     def trail_from(self, start: int) -> list[tuple[float, float]]:
         """The trail points recorded since the first ``start``."""
         lib, handle = self._lib, self._h()
@@ -262,10 +322,12 @@ class DartPlant:
             self._lib.marsnav_dart_destroy(self._handle)
             self._handle = None
 
-    def __del__(self) -> None:
+    def __del__(self, _finalizing=sys.is_finalizing) -> None:  # bound now: at shutdown `sys` may be None
+        if getattr(self, "_handle", None) is None or _finalizing():
+            return  # closed, or the process is ending: its memory goes with it, no native teardown
         try:
             self.close()
-        except Exception:  # interpreter shutdown: ctypes may already be gone
+        except Exception:  # a half-built object (library() raised in __init__)
             pass
 
 
@@ -277,6 +339,12 @@ def _driven_model(world: World) -> Model:
         raise SdfError(f"{world.source}: expected exactly one model with a DiffDrive plugin, found "
                        f"{len(driven)} ({', '.join(m.name for m in driven) or 'none'})")
     return driven[0]
+
+
+def _link_transforms(names: tuple[str, ...], poses: NDArray[np.float64]) -> dict[str, Transform]:
+    """``{link: world pose}`` from rows ``x, y, z, qw, qx, qy, qz``."""
+    return {name: Transform(rotation_quat(p[4], p[5], p[6], p[3]), np.array(p[:3], dtype=np.float64))
+            for name, p in zip(names, poses)}
 
 
 class DartSimulation:
@@ -300,14 +368,23 @@ class DartSimulation:
             self._plant.close()
             raise
         self.timestep_s = self._plant.step_s
+        self.collision_detector = self._plant.collision_detector
+        """The collision detector in use (``ode``: dartsim's, so Gazebo Fortress's, default)."""
+        self.solver = self._plant.solver
+        """The LCP solver in use (``DantzigBoxedLcpSolver``: dartsim's default)."""
+        self.link_names = self._plant.link_names
         self._contacts: list[Contact] = []
         self._trail: list[tuple[float, float]] = []
+        self._raw_states = np.empty((0, 2 + 7 * len(self.link_names)))
+        self._states: list[tuple[float, NDArray[np.float64], int]] = []
+        self._viewer = None  # the MuJoCo Simulation of the same world, built for the first frame
         self._final: tuple[float, float, float, float, float] | None = None  # pose, time, contact time
 
     def _sync(self) -> None:
         if self._final is None:
             self._contacts += self._plant.contacts_from(len(self._contacts))
             self._trail += self._plant.trail_from(len(self._trail))
+            self._raw_states = np.concatenate([self._raw_states, self._plant.states_from(len(self._raw_states))])
 
     @property
     def time_s(self) -> float:
@@ -334,6 +411,10 @@ class DartSimulation:
         """The twist the wheels execute after DiffDrive's limiters: ``(m/s, rad/s)``."""
         return self._plant.limited()
 
+    def step_contacts(self) -> int:
+        """Every contact point DART found in the last step (wheels and caster on the ground included)."""
+        return self._plant.step_contacts()
+
     def contacts(self) -> tuple[Contact, ...]:
         """Every rover–boulder touch that started so far (one entry per link–boulder onset)."""
         self._sync()
@@ -350,22 +431,63 @@ class DartSimulation:
         self._sync()
         return self._trail
 
+    def link_poses(self) -> dict[str, Transform]:
+        """World pose of every rover link now, by link name."""
+        return _link_transforms(self.link_names, self._plant.link_poses())
+
+    # -- video: MuJoCo's renderer, placed at DART's poses ------------------------------------------
+    def record_states(self, period_s: float) -> None:
+        """Keep the rover's link poses every ``period_s`` from now on (and now), so that a video can
+        be rendered after the episode (:meth:`render_state`); ``period_s`` must be a positive
+        multiple of the timestep (else ``ValueError``). As :meth:`Simulation.record_states`."""
+        self._plant.record_states(period_s)
+
+    @property
+    def states(self) -> list[tuple[float, NDArray[np.float64], int]]:
+        """``(time_s, qpos, trail length)`` samples kept by :meth:`record_states`; ``qpos`` is the
+        MuJoCo model's of the same world (:meth:`Simulation.qpos_at` of DART's link poses), for
+        :meth:`render_state`."""
+        self._sync()
+        viewer = self._viewer_sim() if len(self._states) < len(self._raw_states) else None
+        for row in self._raw_states[len(self._states):]:
+            poses = _link_transforms(self.link_names, row[2:].reshape(-1, 7))
+            self._states.append((float(row[0]), viewer.qpos_at(poses), int(row[1])))
+        return self._states
+
+    def _viewer_sim(self):  # noqa: ANN202 - marsnav.sim.simulation.Simulation (imports MuJoCo)
+        if self._viewer is None:
+            from marsnav.sim.simulation import Simulation
+
+            self._viewer = Simulation(self.world)
+        return self._viewer
+
+    def render_state(self, qpos: NDArray[np.float64], trail: list[tuple[float, float]],
+                     width: int = 640, height: int = 480) -> NDArray[np.uint8]:
+        """An RGB frame ``(height, width, 3)`` of the map with the rover at ``qpos`` (from
+        :attr:`states`), drawn by MuJoCo's renderer."""
+        return self._viewer_sim().render_state(qpos, trail, width, height)
+
+    def render(self, width: int = 640, height: int = 480, trail: bool = True) -> NDArray[np.uint8]:
+        """An RGB frame ``(height, width, 3)`` of the whole map from above with the rover where DART
+        has it now, and its trail."""
+        viewer = self._viewer_sim()
+        return viewer.render_state(viewer.qpos_at(self.link_poses()), self.trail if trail else [], width, height)
+
     def scenario(self):  # noqa: ANN201 - marsnav.env.Scenario
         """The scenario this world describes (rover start, target, boulders)."""
         from marsnav.sdf.world import scenario_from_world
 
         return scenario_from_world(self.world)
 
-    def render(self, *args: object, **kwargs: object) -> None:
-        raise NotImplementedError("the DART back end does not render; render the trail with the "
-                                  "MuJoCo back end (marsnav.sim.load_world)")
-
     def close(self) -> None:
-        """Free the native world; the pose, time, trail and contacts stay readable."""
+        """Free the native world and the renderer; the pose, time, trail, contacts and recorded
+        states stay readable (and renderable)."""
         if self._final is None:
             self._sync()
             self._final = (*self._plant.pose(), self._plant.time_s(), self._plant.contact_time_s())
             self._plant.close()
+        if self._viewer is not None:
+            self._viewer.close()
 
     def __enter__(self) -> DartSimulation:
         return self

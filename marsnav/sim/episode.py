@@ -20,8 +20,9 @@ from marsnav.env.rules import Event, nearest_obstacle
 from marsnav.env.scenario import ScenarioBatch
 from marsnav.interfaces import Command, Policy
 from marsnav.loop.closed_loop import Cycle, run_closed_loop
+from marsnav.sdf.check import check_world
 from marsnav.sdf.reader import parse_world
-from marsnav.sdf.world import scenario_from_world
+from marsnav.sdf.schema import SdfError
 from marsnav.sim.plant import PhysicsPlant, engine_loader
 from marsnav.system.config import SystemConfig
 from marsnav.system.factory import build_stack
@@ -32,6 +33,11 @@ VIDEO_NAME = "episode.mp4"
 SUMMARY_NAME = "summary.json"
 ONE = np.array([0])
 """The rows of a plant of one rover."""
+
+
+class WorldMismatchError(SdfError):
+    """The world does not match the configuration (:func:`marsnav.sdf.check.check_world`):
+    nothing was driven."""
 
 
 def run_episode(world_path: str | os.PathLike[str], policy: Policy, out_dir: str | os.PathLike[str],
@@ -50,16 +56,27 @@ def run_episode(world_path: str | os.PathLike[str], policy: Policy, out_dir: str
             ``fps``, ``size = (width, height)`` pixels).
         plots: draw trajectory.png, orientation.png and obstacle_distance.png.
 
+    Raises:
+        SdfError: the world file cannot be read; :class:`WorldMismatchError` (before anything
+            is driven or written): it does not match ``config``.
+
     Returns:
         The summary (also written as ``summary.json``): event, cycles, time, contacts, clearance,
         physics speed and the paths written.
     """
     if frames_per_cycle < 1:
         raise ValueError(f"frames_per_cycle must be >= 1, got {frames_per_cycle}")
+    try:
+        text = Path(world_path).read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise SdfError(f"{world_path} is not a UTF-8 text file, so not an SDF world") from None
+    world = parse_world(text, str(world_path))  # SdfError: the file cannot be read as a world
+    try:
+        scenario = check_world(world, config)
+    except SdfError as error:
+        raise WorldMismatchError(str(error)) from None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    text = Path(world_path).read_text(encoding="utf-8")
-    scenario = scenario_from_world(parse_world(text, str(world_path)))
     plant = PhysicsPlant(1, config.env.dt_s, lambda _batch, _i: text, engine_loader(physics),
                          state_period_s=config.env.dt_s / frames_per_cycle if video else None)
     stack = build_stack(config, "F2")

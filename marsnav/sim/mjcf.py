@@ -10,11 +10,15 @@ Mapping:
   mass;
 * collision shapes are geoms in group 3 (hidden in renders) that collide; visual shapes are geoms
   in group 0 that do not; planes collide as infinite planes, as in Gazebo;
+* a DiffDrive wheel's cylinder meets the ground through a thin tyre disc on its centre plane
+  (group 4; :attr:`PhysicsOptions.wheel_ground_contact` says why) and everything else through
+  the whole cylinder;
 * each DiffDrive wheel joint gets a velocity servo; DiffDrive itself runs in Python
   (:mod:`marsnav.sim.diff_drive`).
 
 Names: body ``"<model>/<link>"``, joint ``"<model>/<joint>"``, geom ``"<model>/<link>/<shape>"``
-(collision shapes are prefixed ``c:``, visual ones ``v:``), actuator ``"<model>/<joint>"``.
+(collision shapes are prefixed ``c:``, visual ones ``v:``; a wheel's tyre disc is
+``"<model>/<link>/c:<shape>/tyre"``), actuator ``"<model>/<joint>"``.
 """
 
 from __future__ import annotations
@@ -28,28 +32,64 @@ import numpy as np
 from marsnav.sdf.frames import Transform
 from marsnav.sdf.reader import Geometry, Link, Model, SdfError, Shape, World
 
+WHEEL_GROUND_CONTACTS = ("centre_line", "cylinder")
+"""How a DiffDrive wheel's cylinder meets the ground (:attr:`PhysicsOptions.wheel_ground_contact`)."""
+
 
 @dataclass(frozen=True)
 class PhysicsOptions:
-    """The choices the SDF does not make (documented in :mod:`marsnav.sim`)."""
+    """The choices the SDF does not make, each calibrated so that the MuJoCo stand-in drives and
+    turns as Gazebo's own engine (DART, :mod:`marsnav.sim.dart`) does on the same world.
+
+    The reference is DART's contact model as ign-physics5 sets it up: rigid (LCP) contacts with
+    Coulomb friction over a pyramid of two tangent directions, ``μ`` from the SDF (``<mu>``,
+    default 1), no torsional or rolling friction, and each wheel joint held at DiffDrive's speed
+    by a velocity constraint of unlimited force. MuJoCo's contacts are soft; the fields below say
+    how each is chosen to behave like that. The measured agreement (``marsnav bench sim``) and
+    the alternatives that were tried are in ``results/f2/README.md``.
+    """
 
     timestep_s: float = 0.002
-    """MuJoCo step. 2 ms resolves the 20 ms wheel servo and the default contact time constant
-    (``solref`` 0.02 s needs ``dt ≤ 0.01 s``) with margin, and is 500 steps per 1 Hz cycle."""
+    """MuJoCo step (s). 2 ms resolves the wheel servo's time constant and MuJoCo's default contact
+    time constant (``solref`` 0.02 s needs ``dt ≤ 0.01 s``) with margin, at 500 steps per 1 Hz
+    cycle. DART runs the world's ``<max_step_size>``; halving this step changes the tracking far
+    less than the calibration tolerance and halves MuJoCo's speed, so MuJoCo keeps its own."""
     integrator: str = "implicitfast"
-    """Implicit in the velocity-dependent forces: the stiff wheel servo stays stable."""
+    """Implicit in the velocity-dependent forces, so that the wheel servo stays stable. (Euler,
+    explicit in the servo, lets the rover shudder while turning in place.)"""
     cone: str = "pyramidal"
-    """MuJoCo's friction cone approximation."""
+    """Friction cone: pyramidal, the shape of DART's (two tangent directions, four edges)."""
     noslip_iterations: int = 0
-    """Iterations of MuJoCo's no-slip post-solver (0 = off): it removes the slow creep that soft
-    contacts allow under a steady tangential load."""
+    """Iterations of MuJoCo's no-slip post-solver (0 = off). With the wheel's ground contact on
+    its centre line the tracking needs none, and every iteration costs speed."""
+    condim: int = 3
+    """Contact dimensions of every collision shape: 3 = normal and sliding friction, as DART's
+    point contacts (4 and 6 would add MuJoCo's torsional and rolling friction, which DART has
+    not)."""
     friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
-    """Sliding, torsional, rolling friction of every collision shape without ``<mu>``."""
-    wheel_kv: float = 200.0
-    """Velocity-servo gain of each DiffDrive wheel (N·m per rad/s). With the rover's inertia
-    reflected to a wheel (≈ 0.4 kg·m²) the servo's time constant is ≈ 2 ms, one physics step:
-    Gazebo sets the joint velocity outright, which this approaches (the implicit integrator keeps
-    it stable). A softer servo (20) turns 0.5° less over 90° and drives 2 cm less over 10 s."""
+    """Sliding, torsional, rolling friction of every collision shape without ``<mu>``: sliding
+    1, the SDF default DART applies; the other two only act with ``condim`` 4 or 6."""
+    wheel_ground_contact: str = "centre_line"
+    """How a DiffDrive wheel's cylinder meets the ground (planes):
+
+    * ``"centre_line"``: through a thin disc on the tyre's centre plane (half-width
+      :data:`TYRE_HALF_WIDTH_M`), while the whole cylinder still meets everything else (boulders).
+      DART's rigid cylinder rests on a single rim, either one (which one flips with the chassis'
+      micro-radian roll; the SDF's wheels are tilted by 96 µrad, roll −1.5707), so the two wheels'
+      contacts are always one wheel separation apart and the rover turns at DiffDrive's rate. The
+      centre line keeps that separation and is the mean of the two rims.
+    * ``"cylinder"``: MuJoCo's own cylinder–plane contacts. Soft contacts sink the cylinder
+      deeper than its tilt, so both rims of a wheel share the load; their scrub balances at an
+      effective track of ``(0.5² + 0.7²) / 0.6 = 1.233 m`` instead of 1.2 m, and the rover turns
+      more slowly than DART (and than DiffDrive commands).
+    """
+    wheel_kv: float = 50.0
+    """Velocity-servo gain of each DiffDrive wheel (N·m per rad/s). Gazebo holds the joint at the
+    commanded speed with a velocity constraint; with the rover's inertia reflected to a wheel
+    (≈ 0.4 kg·m²) this servo's time constant is ≈ 8 ms, four steps. A stiffer servo is not closer
+    to DART here: under ``implicitfast`` its damping enters the step's effective inertia, and at
+    every start the tyre creeps forward through the soft friction, so the rover covers more than
+    the wheels' turn (centimetres per start at 200, decimetres at 1000)."""
     wheel_max_torque_n_m: float = 20.0
     """Torque limit of each wheel servo (N·m): 50 N at the tyre, ten times the ≈ 5 N of friction
     a wheel's share of the rover's weight allows under Mars gravity, so it never limits driving
@@ -62,8 +102,17 @@ class PhysicsOptions:
         if self.integrator not in ("Euler", "implicit", "implicitfast", "RK4"):
             raise ValueError(f"PhysicsOptions.integrator must be Euler, implicit, implicitfast or RK4, "
                              f"got {self.integrator!r}")
+        if self.cone not in ("pyramidal", "elliptic"):
+            raise ValueError(f"PhysicsOptions.cone must be pyramidal or elliptic, got {self.cone!r}")
+        if self.condim not in (1, 3, 4, 6):
+            raise ValueError(f"PhysicsOptions.condim must be 1, 3, 4 or 6, got {self.condim!r}")
+        if self.wheel_ground_contact not in WHEEL_GROUND_CONTACTS:
+            raise ValueError(f"PhysicsOptions.wheel_ground_contact must be one of "
+                             f"{', '.join(WHEEL_GROUND_CONTACTS)}, got {self.wheel_ground_contact!r}")
         if self.wheel_kv <= 0 or self.wheel_max_torque_n_m <= 0:
             raise ValueError("PhysicsOptions.wheel_kv and wheel_max_torque_n_m must be > 0")
+        if self.noslip_iterations < 0:
+            raise ValueError("PhysicsOptions.noslip_iterations must be >= 0")
 
 
 DEFAULT_PHYSICS = PhysicsOptions()
@@ -112,20 +161,41 @@ def _geom_size(geometry: Geometry) -> tuple[str, str]:
     return "plane", _f((s[0] / 2, s[1] / 2, 1.0))
 
 
-def _geom(model: Model, link: Link, shape: Shape, options: PhysicsOptions) -> str:
+# Collision bitmasks (MuJoCo collides a pair when the contype of one and the conaffinity of the
+# other share a bit): planes (the ground) meet bit 2 only, wheel cylinders bit 1 only, tyres bit 2
+# only, every other shape both. So under "centre_line" a wheel meets the ground through its tyre
+# and everything else (boulders, other bodies) through its whole cylinder.
+_MASKS = {"plane": (0, 2), "other": (3, 1), "wheel": (1, 1), "tyre": (2, 0)}
+TYRE_HALF_WIDTH_M = 0.0005
+"""Half-width (m) of the thin disc that carries a DiffDrive wheel's ground contact on its centre
+plane (:attr:`PhysicsOptions.wheel_ground_contact` ``"centre_line"``)."""
+
+
+def _geom(model: Model, link: Link, shape: Shape, options: PhysicsOptions, wheel: bool = False) -> list[str]:
+    """The geom lines of one shape (a wheel's collision cylinder may add its tyre disc)."""
     kind, size = _geom_size(shape.geometry)
     pose = shape.pose_in_link
     if kind == "plane":
         pose = pose @ _z_to(shape.geometry.normal)
     name = f"{model.name}/{link.name}/{'c' if shape.role == 'collision' else 'v'}:{shape.name}"
     attrs = f'name={quoteattr(name)} type="{kind}" size="{size}" {_pose_attrs(pose)}'
-    if shape.role == "collision":
-        mu = shape.friction if shape.friction is not None else options.friction[0]
-        return (f'<geom {attrs} group="3" contype="1" conaffinity="1" '
-                f'friction="{_f((mu, *options.friction[1:]))}" rgba="0.5 0.5 0.5 0.3"/>')
-    rgba = shape.rgba or (0.7, 0.7, 0.7, 1.0)
-    material = ' material="grid"' if kind == "plane" else ""
-    return f'<geom {attrs} group="0" contype="0" conaffinity="0" rgba="{_f(rgba)}"{material}/>'
+    if shape.role == "visual":
+        rgba = shape.rgba or (0.7, 0.7, 0.7, 1.0)
+        material = ' material="grid"' if kind == "plane" else ""
+        return [f'<geom {attrs} group="0" contype="0" conaffinity="0" rgba="{_f(rgba)}"{material}/>']
+    mu = shape.friction if shape.friction is not None else options.friction[0]
+    contact = f'condim="{options.condim}" friction="{_f((mu, *options.friction[1:]))}"'
+    tyre = wheel and kind == "cylinder" and options.wheel_ground_contact == "centre_line"
+    role = "plane" if kind == "plane" else "wheel" if tyre else "other"
+    lines = [f'<geom {attrs} group="3" contype="{_MASKS[role][0]}" conaffinity="{_MASKS[role][1]}" '
+             f'{contact} rgba="0.5 0.5 0.5 0.3"/>']
+    if tyre:
+        radius = shape.geometry.size[0]
+        lines.append(f'<geom name={quoteattr(name + "/tyre")} type="cylinder" '
+                     f'size="{_f((radius, TYRE_HALF_WIDTH_M))}" {_pose_attrs(pose)} group="4" '
+                     f'contype="{_MASKS["tyre"][0]}" conaffinity="{_MASKS["tyre"][1]}" {contact} '
+                     'rgba="0.5 0.5 0.5 0.3"/>')
+    return lines
 
 
 def _inertial(link: Link) -> str:
@@ -168,7 +238,7 @@ def _tree(model: Model) -> tuple[list[str], dict[str, list[str]], dict[str, str]
 
 def _body(model: Model, name: str, parent_pose: Transform, children: dict[str, list[str]],
           parent_joint: dict[str, str], options: PhysicsOptions, out: list[str], built: BuiltModel,
-          indent: str, free_root: bool = True) -> None:
+          indent: str, free_root: bool = True, wheels: frozenset[str] = frozenset()) -> None:
     link = model.links[name]
     body = f"{model.name}/{name}"
     built.body_of_link[(model.name, name)] = body
@@ -198,12 +268,12 @@ def _body(model: Model, name: str, parent_pose: Transform, children: dict[str, l
             # fixed: no joint, the child body is welded to its parent
     out.append(inner + _inertial(link))
     for shape in (*link.collisions, *link.visuals):
-        out.append(inner + _geom(model, link, shape, options))
+        out.extend(inner + line for line in _geom(model, link, shape, options, name in wheels))
         if shape.role == "collision":
             built.collision_geoms.setdefault(model.name, []).append(
                 f"{model.name}/{link.name}/c:{shape.name}")
     for child in children[name]:
-        _body(model, child, link.pose, children, parent_joint, options, out, built, inner)
+        _body(model, child, link.pose, children, parent_joint, options, out, built, inner, wheels=wheels)
     out.append(f"{indent}</body>")
 
 
@@ -241,6 +311,8 @@ def build_mjcf(world: World, options: PhysicsOptions = DEFAULT_PHYSICS,
         if not model.links:
             continue
         roots, children, parent_joint = _tree(model)
+        wheels = frozenset(model.joints[j].child for j in (wheel_joints or {}).get(model.name, ())
+                           if j in model.joints)
         for root in roots:
             if root in parent_joint:  # attached to the world by a joint: a body under the world
                 joint = model.joints[parent_joint[root]]
@@ -249,10 +321,10 @@ def build_mjcf(world: World, options: PhysicsOptions = DEFAULT_PHYSICS,
                                    "supported as a fixed joint")
                 below = {k: v for k, v in parent_joint.items() if k != root}
                 _body(model, root, Transform.identity(), children, below, options, body_lines,
-                      built, "    ", free_root=False)
+                      built, "    ", free_root=False, wheels=wheels)
             else:
                 _body(model, root, Transform.identity(), children, parent_joint, options, body_lines,
-                      built, "    ")
+                      built, "    ", wheels=wheels)
     lines += body_lines
     lines.append("  </worldbody>")
     actuators = []

@@ -4,7 +4,8 @@ Each row's world is generated from its scenario (:func:`marsnav.sdf.world_sdf` w
 configuration's DiffDrive limits) and read back by the SDF reader, so F2 runs exactly the file
 Gazebo would. The engine is MuJoCo (:mod:`marsnav.sim.simulation`) or Gazebo's own DART through
 ign-physics (:mod:`marsnav.sim.dart`); both offer ``apply``, ``advance``, ``pose``, ``trail``,
-``contacts`` and ``close``. Physical contacts do not end an episode (nothing stops a real rover
+``contacts``, ``close`` and, for the video, ``record_states``, ``states`` and ``render_state``
+(DART's frames are drawn by MuJoCo's renderer at DART's link poses). Physical contacts do not end an episode (nothing stops a real rover
 that touched a rock): they are counted and reported in ``extras``.
 """
 
@@ -35,6 +36,7 @@ class PhysicsSimulation(Protocol):
     def pose(self) -> tuple[float, float, float]: ...
     def contacts(self) -> Sequence[Any]: ...
     def close(self) -> None: ...
+    def record_states(self, period_s: float) -> None: ...
 
 
 Loader = Callable[[str, str], PhysicsSimulation]
@@ -62,8 +64,8 @@ class PhysicsPlant:
         dt_s: the control period (s).
         world_text: the SDF text of a row's world from its scenario.
         load: builds a simulation from SDF text.
-        state_period_s: keep each simulation's joint states this often, for a video rendered
-            after the episode (MuJoCo only; None: keep none).
+        state_period_s: keep each simulation's states this often (s), for a video rendered after
+            the episode (either engine; None: keep none).
     """
 
     def __init__(self, n: int, dt_s: float, world_text: Callable[[ScenarioBatch, int], str],

@@ -98,8 +98,10 @@ class MapCamera:
 
 
 def simplify(points: NDArray[np.float64], tolerance_m: float) -> NDArray[np.float64]:
-    """The polyline ``points (n, 2)`` with the points that lie within ``tolerance_m`` of the line
-    between their kept neighbours removed (Ramer-Douglas-Peucker; the ends are kept)."""
+    """The polyline ``points (n, 2)`` with the points that lie within ``tolerance_m`` of the
+    segment between their kept neighbours removed (Ramer-Douglas-Peucker; the ends are kept).
+    The distance is to the segment, not to its line, so a trail that turns back on itself keeps
+    its turning point."""
     if len(points) < 3:
         return points
     keep = np.zeros(len(points), dtype=bool)
@@ -111,12 +113,11 @@ def simplify(points: NDArray[np.float64], tolerance_m: float) -> NDArray[np.floa
             continue
         a, b = points[first], points[last]
         chord = b - a
-        length = float(np.hypot(*chord))
+        length2 = float(chord @ chord)
         inner = points[first + 1:last] - a
-        if length > 0:
-            distance = np.abs(chord[0] * inner[:, 1] - chord[1] * inner[:, 0]) / length
-        else:
-            distance = np.hypot(inner[:, 0], inner[:, 1])
+        t = np.clip(inner @ chord / length2, 0.0, 1.0) if length2 > 0 else np.zeros(len(inner))
+        offset = inner - t[:, None] * chord
+        distance = np.hypot(offset[:, 0], offset[:, 1])
         worst = int(np.argmax(distance))
         if distance[worst] > tolerance_m:
             split = first + 1 + worst

@@ -10,26 +10,23 @@ the previous step's ``PostUpdate``) drive the wheel servos, MuJoCo integrates, t
 limits the held command into new wheel speeds and PosePublisher publishes when its period is
 due. Rover–boulder contacts are checked every step while a boulder is within reach.
 
-Tuning (:class:`~marsnav.sim.mjcf.PhysicsOptions`, DiffDrive limits in
-:mod:`marsnav.sdf.rover_spec`), measured on the shipped world (``tests/test_sim.py``):
+The stand-in is calibrated against Gazebo's own engine, DART through ign-physics5
+(:mod:`marsnav.sim.dart`): :class:`~marsnav.sim.mjcf.PhysicsOptions` documents each choice (the
+tyre's ground contact on its centre line, sliding friction only, a soft-enough wheel servo) and
+why; ``marsnav bench sim`` measures both engines' tracking and speed side by side, and
+``results/f2/README.md`` keeps the measured calibration table. The heading controller closes the
+loop on the measured yaw, so a residual tracking error never accumulates over an episode.
 
-* 0.5 m/s for 10 s covers 4.89 m (−2.2 %: the 0.5 s start ramp at 1 m/s² costs 0.125 m, which
-  the braking ramp returns: 5.00 m once stopped); lateral drift < 1 cm, yaw < 0.05°.
-* 10°/s for 9 s turns 88.0° (−2.0°). Why not 90: each 0.2 m wide tyre touches the ground at
-  both rims, 0.5 m and 0.7 m from the turn centre, and under MuJoCo's soft (velocity-
-  proportional) friction their scrub balances at an effective track of ``(0.5² + 0.7²)/0.6 =
-  1.233 m`` instead of DiffDrive's 1.2 m, so the rover turns ≈ 2.7 % slower than commanded —
-  the same physics a wide tyre shows in Gazebo. The heading controller closes the loop on the
-  measured yaw, so the error never accumulates.
-* Speed: the bare MuJoCo loop runs ≈ 120–150× real time on one core at the 2 ms step; the
-  emulation ≈ 95× (driving or turning) and a whole closed-loop episode ≈ 60–90×, near
-  boulders where contacts are checked every step included (``python -m marsnav.sim.bench``).
+Videos are rendered after the episode from states kept by :meth:`Simulation.record_states`;
+:meth:`Simulation.qpos_at` places the same model at link poses recorded elsewhere (DART), so a
+DART episode is drawn by the same renderer.
 """
 
 from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,11 +35,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from marsnav.sdf.frames import Transform
+from marsnav.sdf.plugins import DiffDriveParams, PosePublisherParams
 from marsnav.sdf.reader import Model, SdfError, World, parse_world, read_world
 from marsnav.sdf.world import BOULDER_PREFIX, scenario_from_world
-from marsnav.sim.diff_drive import DiffDrive, DiffDriveParams
+from marsnav.sim.diff_drive import DiffDrive
 from marsnav.sim.mjcf import DEFAULT_PHYSICS, BuiltModel, PhysicsOptions, build_mjcf
-from marsnav.sim.pose_publisher import PosePublisher, PosePublisherParams, PoseSample
+from marsnav.sim.pose_publisher import PosePublisher, PoseSample
 
 TRAIL_PERIOD_S = 0.1
 """The reference point is recorded this often for the video's trail (10 Hz)."""
@@ -229,6 +227,7 @@ class Simulation:
                     self._check_contacts()
             remaining -= count
             self._after_steps()
+        mujoco.mj_kinematics(model, data)  # pose() after advance() is the pose at its end
 
     def record_states(self, period_s: float) -> None:
         """Keep the joint positions every ``period_s`` from now on (and now), so that a video can
@@ -256,14 +255,20 @@ class Simulation:
     def _after_steps(self) -> None:
         """PosePublisher, the trail and the boulder-proximity flag, at their sample times."""
         time_ns = self._step * self._step_ns
-        if self._step % self._trail_every == 0:
+        trail_due = self._step % self._trail_every == 0
+        state_due = bool(self._state_every) and self._step % self._state_every == 0
+        publisher = self.pose_publisher
+        pose_due = publisher is not None and publisher.due(time_ns)
+        if trail_due or state_due or pose_due:
+            # mj_step leaves the link poses of the step's start; the samples are of its end.
+            mujoco.mj_kinematics(self.model, self.data)
+        if trail_due:
             x, y, _ = self.pose()
             self.trail.append((x, y))
             self._near = self._near_boulder(x, y)
-        if self._state_every and self._step % self._state_every == 0:
+        if state_due:
             self._keep_state()
-        publisher = self.pose_publisher
-        if publisher is not None and publisher.due(time_ns):
+        if pose_due:
             if publisher.params.publishes_model_pose:
                 publisher.publish(time_ns, *self.pose())
             else:
@@ -329,6 +334,44 @@ class Simulation:
                 self._renderer.close()
             self._renderer = MapCamera(self.model, width, height, self.world)
         return self._renderer.frame(self.data, self.trail if trail else [])
+
+    def qpos_at(self, link_poses: Mapping[str, Transform]) -> NDArray[np.float64]:
+        """Joint positions (``(nq,)``) that put the rover's links at ``link_poses`` (world poses
+        by link name, e.g. recorded in another engine); the other models keep their rest
+        positions. The free joint takes its link's pose; a hinge its angle, a slide its
+        displacement and a ball joint its rotation, each from its link's pose relative to its
+        parent link's, against the SDF's rest pose."""
+        model, qpos = self.model, self.model.qpos0.copy()
+        prefix = f"{self.rover.name}/"
+        link_of_body = {body: link for (m, link), body in self.built.body_of_link.items() if m == self.rover.name}
+        missing = sorted(set(link_of_body.values()) - set(link_poses))
+        if missing:
+            raise ValueError(f"qpos_at: no pose for link(s) {', '.join(missing)} of '{self.rover.name}'")
+        for j in range(model.njnt):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+            if not name.startswith(prefix):
+                continue
+            body = model.jnt_bodyid[j]
+            child = link_of_body[mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)]
+            adr, kind, current = model.jnt_qposadr[j], model.jnt_type[j], link_poses[child]
+            if kind == mujoco.mjtJoint.mjJNT_FREE:
+                qpos[adr:adr + 3] = current.translation
+                qpos[adr + 3:adr + 7] = current.quaternion_wxyz()
+                continue
+            parent = link_of_body[mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.body_parentid[body])]
+            links = self.rover.links
+            rest = links[parent].pose.inverse() @ links[child].pose
+            delta = rest.inverse() @ link_poses[parent].inverse() @ current  # the joint's motion
+            axis = model.jnt_axis[j]
+            if kind == mujoco.mjtJoint.mjJNT_HINGE:
+                r = delta.rotation
+                sine = 0.5 * float(axis @ [r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+                qpos[adr] = math.atan2(sine, 0.5 * (np.trace(r) - 1.0))
+            elif kind == mujoco.mjtJoint.mjJNT_SLIDE:
+                qpos[adr] = float(axis @ delta.translation)
+            else:  # ball
+                qpos[adr:adr + 4] = delta.quaternion_wxyz()
+        return qpos
 
     def render_state(self, qpos: NDArray[np.float64], trail: list[tuple[float, float]],
                      width: int = 640, height: int = 480) -> NDArray[np.uint8]:

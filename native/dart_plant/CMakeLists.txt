@@ -17,7 +17,11 @@ set(CMAKE_CXX_EXTENSIONS OFF)
 # pkg-config rather than the ignition CMake configs: these .pc files are what the Debian
 # packages promise, and they need no ignition-cmake at configure time.
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(GZ REQUIRED IMPORTED_TARGET ignition-physics5 ignition-plugin1-loader sdformat12)
+# ignition-physics5-dartsim: the dartsim plugin's RetrieveWorld feature and the DART headers (the
+# contacts of a step are read from DART's collision result).
+# ode: DART's collision detector, whose error handlers the library replaces (its defaults abort).
+pkg_check_modules(GZ REQUIRED IMPORTED_TARGET ignition-physics5 ignition-physics5-dartsim
+                  ignition-plugin1-loader sdformat12 ode)
 
 add_library(marsnav_dart SHARED src/marsnav_dart.cpp)
 target_include_directories(marsnav_dart PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

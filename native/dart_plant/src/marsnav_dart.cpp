@@ -2,13 +2,20 @@
 // Fortress steps it for this project's rover (gz-sim ign-gazebo6: systems/physics/Physics.cc,
 // systems/diff_drive/DiffDrive.cc, systems/pose_publisher), behind the C ABI of marsnav_dart.h.
 //
+// The world is configured as Gazebo Fortress configures it (README.md, "What Gazebo Fortress
+// configures"): dartsim's defaults (ODE collision detector, Dantzig boxed-LCP solver, up to 10000
+// contacts, planes as 2100 m boxes), overridden only by the world's own
+// <physics><dart><collision_detector> and <dart><solver><solver_type>, which gz-sim passes to
+// the CollisionDetector and Solver features; the step is the world's <max_step_size>.
+//
 // One physics step, in Gazebo's system order:
 //   PreUpdate   DiffDrive writes the wheel speeds it computed last PostUpdate as joint
 //               velocity commands (SetJointVelocityCommandFeature: a DART servo per wheel);
 //   Update      Physics steps the world by <max_step_size> (ForwardStep);
 //   PostUpdate  DiffDrive passes the held cmd_vel through gz::math::SpeedLimiter (linear and
-//               angular) into new wheel speeds; rover-boulder contacts of the step are read
-//               (GetContactsFromLastStepFeature); the 10 Hz trail point is recorded.
+//               angular) into new wheel speeds; rover-boulder contacts of the step are read from
+//               DART's collision result of the step (the list GetContactsFromLastStepFeature
+//               converts); the 10 Hz trail point and, when recording, the rover's link poses.
 
 #include "marsnav_dart.h"
 
@@ -27,10 +34,24 @@
 #include <unordered_map>
 #include <vector>
 
+#include <cstdarg>
+#include <cstdio>
+
 #include <cxxabi.h>
 #include <dlfcn.h>
 
 #include <Eigen/Geometry>
+
+#include <dart/collision/CollisionObject.hpp>
+#include <dart/collision/CollisionResult.hpp>
+#include <dart/constraint/ConstraintSolver.hpp>
+#include <dart/dynamics/BodyNode.hpp>
+#include <dart/dynamics/ShapeFrame.hpp>
+#include <dart/dynamics/ShapeNode.hpp>
+#include <dart/dynamics/Skeleton.hpp>
+#include <dart/simulation/World.hpp>
+
+#include <ode/error.h>
 
 #include <ignition/math/Pose3.hh>
 #include <ignition/math/SpeedLimiter.hh>
@@ -38,16 +59,18 @@
 #include <ignition/physics/FindFeatures.hh>
 #include <ignition/physics/ForwardStep.hh>
 #include <ignition/physics/FrameSemantics.hh>
-#include <ignition/physics/GetContacts.hh>
 #include <ignition/physics/GetEntities.hh>
 #include <ignition/physics/Joint.hh>
 #include <ignition/physics/RequestEngine.hh>
+#include <ignition/physics/World.hh>
 #include <ignition/physics/config.hh>
+#include <ignition/physics/dartsim/World.hh>
 #include <ignition/physics/sdf/ConstructWorld.hh>
 #include <ignition/plugin/Loader.hh>
 #include <ignition/plugin/PluginPtr.hh>
 
 #include <sdf/Console.hh>
+#include <sdf/Element.hh>
 #include <sdf/Joint.hh>
 #include <sdf/Link.hh>
 #include <sdf/Model.hh>
@@ -59,32 +82,40 @@ namespace {
 
 namespace gp = ignition::physics;
 
-// Exactly what this file uses; RequestEngine names the ones a plugin lacks.
+// Exactly what this file uses; RequestEngine names the ones a plugin lacks. CollisionDetector
+// and Solver are the features gz-sim's Physics system sets from the world's <dart> element;
+// RetrieveWorld (the dartsim plugin's own) gives the DART world whose collision result of each
+// step the contacts are read from.
 using Features = gp::FeatureList<
     gp::sdf::ConstructSdfWorld,
     gp::GetModelFromWorld,
     gp::GetLinkFromModel,
     gp::GetJointFromModel,
-    gp::GetShapeFromLink,
     gp::GetBasicJointProperties,
     gp::LinkFrameSemantics,
     gp::SetJointVelocityCommandFeature,
     gp::ForwardStep,
-    gp::GetContactsFromLastStepFeature>;
+    gp::CollisionDetector,
+    gp::Solver,
+    gp::dartsim::RetrieveWorld>;
 using Policy = gp::FeaturePolicy3d;
 using EnginePtr = gp::EnginePtr<Policy, Features>;
 using WorldPtr = gp::WorldPtr<Policy, Features>;
 using ModelPtr = gp::ModelPtr<Policy, Features>;
 using LinkPtr = gp::LinkPtr<Policy, Features>;
 using JointPtr = gp::JointPtr<Policy, Features>;
-using ContactPoint = gp::World<Policy, Features>::ContactPoint;
-using ExtraContactData = gp::GetContactsFromLastStepFeature::ExtraContactDataT<Policy>;
+using ShapeNodeKey = const dart::dynamics::ShapeNode *;
 
 constexpr double kTrailPeriodS = 0.1;  // the video's trail, as Simulation.TRAIL_PERIOD_S
 constexpr double kContactGapS = 0.5;   // as Simulation.CONTACT_GAP_S: a pushing rover makes and
                                        // breaks contact points every few steps
 constexpr const char *kBoulderPrefix = "boulder_";
+constexpr std::size_t kPoseDoubles = 7;  // x, y, z, qw, qx, qy, qz of one link
 constexpr const char *kPluginEnv = "MARSNAV_DART_PLUGIN";
+// A rover this far from the world origin has left any world (the ground box is 2100 m wide):
+// the step is refused before ODE's collision pass sees it, because ODE aborts the process on a
+// huge bounding box (its hash space's "aabbBound" assertion) rather than reporting an error.
+constexpr double kMaxDistanceM = 1.0e4;
 
 // A failure with its status; caught at the ABI boundary and turned into the thread's error.
 struct Failure : std::runtime_error {
@@ -114,6 +145,30 @@ int guarded(Body &&body) {
   } catch (...) {
     return record(MARSNAV_DART_EPHYSICS, "internal error: unknown exception");
   }
+}
+
+// ODE reports an internal error (a failed dIASSERT, e.g. a non-finite or huge bounding box) by
+// calling its error or debug handler, whose default calls abort(): one bad step would kill the
+// whole Python process. These handlers throw instead; the exception unwinds through ODE and DART
+// (both C++, built with unwind tables) to guarded(), which turns it into EPHYSICS, and the
+// world is marked failed (it may be inconsistent mid-step). The handlers are process-wide; this
+// library is the only ODE user in a marsnav process.
+[[noreturn]] void odeFailure(const char *kind, int number, const char *format, va_list args) {
+  char text[512];
+  std::vsnprintf(text, sizeof text, format ? format : "", args);
+  throw Failure(MARSNAV_DART_EPHYSICS, std::string("ODE (DART's collision detector) ") + kind + " " +
+                                           std::to_string(number) + ": " + text);
+}
+void odeError(int number, const char *format, va_list args) { odeFailure("error", number, format, args); }
+void odeDebug(int number, const char *format, va_list args) {
+  odeFailure("internal error", number, format, args);
+}
+void installOdeHandlers() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    dSetErrorHandler(odeError);
+    dSetDebugHandler(odeDebug);
+  });
 }
 
 // The ABI promises one line of reasonable length; sdformat can quote a whole world in one error.
@@ -250,6 +305,14 @@ struct marsnav_dart {
   gp::ForwardStep::State state;
   gp::ForwardStep::Input input;
 
+  dart::simulation::WorldPtr dartWorld;
+  dart::dynamics::SkeletonPtr roverSkeleton;  // for the per-step sanity check
+  // Set when a step failed: the world is never stepped again. `inconsistent` when the failure
+  // unwound through DART's step (an ODE error): such a world is never freed (that could crash).
+  std::string failure;
+  bool inconsistent = false;
+  std::string collisionDetector, solver;  // in use, as the features report them
+
   std::string source;
   std::string roverName;
   std::vector<std::string> sdfJointNames;  // for error messages (dartsim adds a free joint)
@@ -267,10 +330,13 @@ struct marsnav_dart {
   Twist target, last0, last1;
   double leftSpeed = 0.0, rightSpeed = 0.0;
 
-  // Contacts: collision shapes by engine entity id. The name vectors are filled once in
-  // create and never grow, so the c_str() pointers handed out in contacts stay valid.
-  std::unordered_map<std::size_t, std::size_t> roverLinkOfShape, boulderOfShape;
+  // Contacts: collision shapes (DART shape nodes) of the rover's links and of the boulders. The
+  // name vectors are filled once in create and never grow, so the c_str() pointers handed out
+  // in contacts stay valid.
+  std::unordered_map<ShapeNodeKey, std::size_t> roverLinkOfShape, boulderOfShape;
   std::vector<std::string> linkNames, boulderNames;
+  std::vector<LinkPtr> roverLinks;  // in linkNames' order
+  std::size_t lastStepContacts = 0;  // every contact point of the last step (all pairs)
   std::vector<int64_t> lastTouch;  // step of the last touch per (link, boulder); -1: never
   int64_t gapSteps = 1, contactSteps = 0;
   std::vector<marsnav_dart_contact> contacts;
@@ -278,19 +344,30 @@ struct marsnav_dart {
   int64_t trailEvery = 1;
   std::vector<double> trail;  // x0, y0, x1, y1, ...
 
+  // Recorded states for video: every stateEvery steps (0: off), time, trail length and the
+  // kPoseDoubles of every rover link.
+  int64_t stateEvery = 0;
+  std::vector<double> states;
+
   // text == nullptr: read the file `path`; else parse text, naming it `path` in errors.
   void load(const std::string &path, const char *text, const std::string &rover,
             const std::string &pluginFile);
   void loadEngine(const std::string &pluginFile);
-  void indexShapes(const ModelPtr &model, bool isRover, std::size_t boulder);
+  void configureWorld(const sdf::Physics *physics);
+  void indexShapes();
   void setDrive(const std::vector<std::string> &left, const std::vector<std::string> &right,
                 const marsnav_dart_drive &drive);
   std::vector<JointPtr> findJoints(const std::vector<std::string> &names, const char *side);
   void command(double linear, double angular);
   void advance(double seconds);
   void stepOnce();
+  void checkState() const;
   void updateDrive();
   void checkContacts();
+  void recordStates(double periodS);
+  void keepState();
+  std::size_t stateSize() const { return 2 + kPoseDoubles * roverLinks.size(); }
+  void linkPoses(double *out) const;
   Eigen::Isometry3d modelPose() const;
   void pose(double out[3]) const;
 };
@@ -388,10 +465,16 @@ void marsnav_dart::load(const std::string &path, const char *text, const std::st
   if (!poseErrors.empty()) throw Failure(MARSNAV_DART_EWORLD, describe(path, poseErrors));
   modelInCanonical = ignition::math::eigen3::convert(linkInModel).inverse();
 
-  // 2. The engine, then the world built in it.
+  // 2. The engine, then the world built in it, configured as gz-sim configures it.
   loadEngine(pluginFile);
   world = engine->ConstructWorld(*sdfWorld);
   if (!world) throw Failure(MARSNAV_DART_EWORLD, path + ": dartsim could not construct the world");
+  dartWorld = world->GetDartsimWorld();
+  if (!dartWorld) throw Failure(MARSNAV_DART_EENGINE, path + ": the plugin returned no DART world");
+  roverSkeleton = dartWorld->getSkeleton(rover);
+  if (!roverSkeleton)
+    throw Failure(MARSNAV_DART_EENGINE, path + ": dartsim built no skeleton '" + rover + "'");
+  configureWorld(physics);
 
   ModelPtr model = world->GetModel(rover);
   if (!model) throw Failure(MARSNAV_DART_EWORLD, path + ": dartsim built no model '" + rover + "'");
@@ -400,18 +483,13 @@ void marsnav_dart::load(const std::string &path, const char *text, const std::st
     throw Failure(MARSNAV_DART_EWORLD,
                   path + ": dartsim built no canonical link '" + sdfCanonical->Name() + "'");
   }
+  for (std::size_t l = 0; l < model->GetLinkCount(); ++l) {
+    roverLinks.push_back(model->GetLink(l));
+    linkNames.push_back(roverLinks.back()->GetName());
+  }
 
   // 3. Which collision shapes are the rover's links and which are boulders.
-  for (std::size_t i = 0; i < world->GetModelCount(); ++i) {
-    ModelPtr m = world->GetModel(i);
-    const std::string &name = m->GetName();
-    if (name == rover) {
-      indexShapes(m, true, 0);
-    } else if (name.rfind(kBoulderPrefix, 0) == 0) {
-      boulderNames.push_back(name);
-      indexShapes(m, false, boulderNames.size() - 1);
-    }
-  }
+  indexShapes();
   lastTouch.assign(linkNames.size() * boulderNames.size(), -1);
   gapSteps = std::max<int64_t>(1, std::llround(kContactGapS / stepS));
   trailEvery = std::max<int64_t>(1, std::llround(kTrailPeriodS / stepS));
@@ -421,16 +499,63 @@ void marsnav_dart::load(const std::string &path, const char *text, const std::st
   trail = {p[0], p[1]};
 }
 
-void marsnav_dart::indexShapes(const ModelPtr &model, bool isRover, std::size_t boulder) {
-  for (std::size_t l = 0; l < model->GetLinkCount(); ++l) {
-    LinkPtr link = model->GetLink(l);
-    if (isRover) linkNames.push_back(link->GetName());
-    for (std::size_t s = 0; s < link->GetShapeCount(); ++s) {
-      const std::size_t id = link->GetShape(s)->EntityID();
-      if (isRover)
-        roverLinkOfShape[id] = linkNames.size() - 1;
-      else
-        boulderOfShape[id] = boulder;
+void marsnav_dart::configureWorld(const sdf::Physics *physics) {
+  // gz-sim (SdfEntityCreator.cc) reads <physics><dart><collision_detector> and
+  // <dart><solver><solver_type> into components, and Physics.cc hands them to these features;
+  // without them dartsim keeps what its ConstructEmptyWorld chose (ODE, Dantzig). A name dartsim
+  // does not know is refused here (Gazebo would log it and keep the default).
+  const sdf::ElementPtr element = physics ? physics->Element() : nullptr;
+  if (element && element->HasElement("dart")) {
+    const sdf::ElementPtr dart = element->GetElement("dart");
+    if (dart->HasElement("collision_detector")) {
+      const std::string wanted = dart->Get<std::string>("collision_detector");
+      if (wanted != "ode" && wanted != "bullet" && wanted != "fcl" && wanted != "dart") {
+        throw Failure(MARSNAV_DART_EWORLD, source + ": <dart><collision_detector> '" + wanted +
+                                               "' is not one dartsim offers (ode, bullet, fcl, dart)");
+      }
+      world->SetCollisionDetector(wanted);
+    }
+    if (dart->HasElement("solver") && dart->GetElement("solver")->HasElement("solver_type")) {
+      const std::string wanted = dart->GetElement("solver")->Get<std::string>("solver_type");
+      if (wanted != "dantzig" && wanted != "DantzigBoxedLcpSolver" && wanted != "pgs" &&
+          wanted != "PgsBoxedLcpSolver") {
+        throw Failure(MARSNAV_DART_EWORLD, source + ": <dart><solver><solver_type> '" + wanted +
+                                               "' is not one dartsim offers (dantzig, pgs)");
+      }
+      world->SetSolver(wanted);
+    }
+  }
+  collisionDetector = world->GetCollisionDetector();
+  solver = world->GetSolver();
+}
+
+void marsnav_dart::indexShapes() {
+  // dartsim names each model's skeleton after the model and each link's body node after the
+  // link; the collision shapes are the shape nodes with a CollisionAspect.
+  for (std::size_t i = 0; i < dartWorld->getNumSkeletons(); ++i) {
+    const dart::dynamics::SkeletonPtr skeleton = dartWorld->getSkeleton(i);
+    const std::string &name = skeleton->getName();
+    const bool isRover = name == roverName;
+    if (!isRover && name.rfind(kBoulderPrefix, 0) != 0) continue;
+    if (!isRover) boulderNames.push_back(name);
+    for (std::size_t b = 0; b < skeleton->getNumBodyNodes(); ++b) {
+      const dart::dynamics::BodyNode *body = skeleton->getBodyNode(b);
+      std::size_t link = 0;
+      if (isRover) {
+        const auto found = std::find(linkNames.begin(), linkNames.end(), body->getName());
+        if (found == linkNames.end()) {
+          throw Failure(MARSNAV_DART_EENGINE, source + ": dartsim body '" + body->getName() +
+                                                  "' is no link of model '" + roverName + "'");
+        }
+        link = static_cast<std::size_t>(found - linkNames.begin());
+      }
+      for (const dart::dynamics::ShapeNode *shape :
+           body->getShapeNodesWith<dart::dynamics::CollisionAspect>()) {
+        if (isRover)
+          roverLinkOfShape[shape] = link;
+        else
+          boulderOfShape[shape] = boulderNames.size() - 1;
+      }
     }
   }
 }
@@ -509,25 +634,87 @@ void marsnav_dart::stepOnce() {
     for (auto &joint : leftJoints) joint->SetVelocityCommand(0, leftSpeed);
     for (auto &joint : rightJoints) joint->SetVelocityCommand(0, rightSpeed);
   }
-  world->Step(output, state, input);
+  try {
+    world->Step(output, state, input);
+  } catch (...) {
+    inconsistent = true;
+    throw;
+  }
   ++steps;
+  checkState();
   if (driven) updateDrive();
-  if (!boulderOfShape.empty()) checkContacts();
+  checkContacts();
   if (steps % trailEvery == 0) {
     double p[3];
     pose(p);
     trail.push_back(p[0]);
     trail.push_back(p[1]);
   }
+  if (stateEvery && steps % stateEvery == 0) keepState();
+}
+
+void marsnav_dart::checkState() const {
+  // Before the next step's collision pass: non-finite or far-off states are refused here, with a
+  // message, instead of reaching DART's assertions or ODE's (both abort the process).
+  const Eigen::VectorXd q = roverSkeleton->getPositions(), v = roverSkeleton->getVelocities();
+  double worst = 0.0;
+  for (std::size_t b = 0; b < roverSkeleton->getNumBodyNodes(); ++b)
+    worst = std::max(worst, roverSkeleton->getBodyNode(b)->getWorldTransform().translation().norm());
+  if (q.allFinite() && v.allFinite() && worst <= kMaxDistanceM) return;
+  std::ostringstream out;
+  out << "the simulation diverged at t = " << static_cast<double>(steps) * stepS << " s: the rover's "
+      << (!q.allFinite() || !v.allFinite() ? std::string("state is not finite")
+                                           : "links are " + std::to_string(worst) +
+                                                 " m from the origin (limit " +
+                                                 std::to_string(kMaxDistanceM) + " m)")
+      << "; check the commands and the world's DiffDrive limits";
+  throw Failure(MARSNAV_DART_EPHYSICS, out.str());
+}
+
+void marsnav_dart::recordStates(double periodS) {
+  const double exact = periodS / stepS;
+  const double whole = std::round(exact);
+  if (!std::isfinite(exact) || whole < 1 || std::abs(exact - whole) > 1e-6) {
+    std::ostringstream out;
+    out << "record_states(" << periodS << ") must be a positive multiple of the " << stepS
+        << " s timestep";
+    throw Failure(MARSNAV_DART_EINVAL, out.str());
+  }
+  stateEvery = static_cast<int64_t>(whole);
+  keepState();
+}
+
+void marsnav_dart::keepState() {
+  const std::size_t at = states.size();
+  states.resize(at + stateSize());
+  states[at] = static_cast<double>(steps) * stepS;
+  states[at + 1] = static_cast<double>(trail.size() / 2);
+  linkPoses(states.data() + at + 2);
+}
+
+void marsnav_dart::linkPoses(double *out) const {
+  for (const LinkPtr &link : roverLinks) {
+    const Eigen::Isometry3d t = link->FrameDataRelativeToWorld().pose;
+    const Eigen::Quaterniond q(t.rotation());
+    const double values[kPoseDoubles] = {t.translation().x(), t.translation().y(),
+                                         t.translation().z(), q.w(), q.x(), q.y(), q.z()};
+    out = std::copy(values, values + kPoseDoubles, out);
+  }
 }
 
 void marsnav_dart::checkContacts() {
-  const auto all = world->GetContactsFromLastStep();
+  // The contacts of this step as DART's constraint solver found them: the list that dartsim's
+  // GetContactsFromLastStep converts one by one into ign-physics contacts (with a CompositeData
+  // each), read in place. Shape-node pointers identify the rover links and boulders exactly.
+  const dart::collision::CollisionResult &result = dartWorld->getLastCollisionResult();
+  lastStepContacts = result.getNumContacts();
+  if (boulderOfShape.empty()) return;
   const std::size_t firstNew = contacts.size();
   bool touching = false;
-  for (const auto &contact : all) {
-    const ContactPoint &point = contact.Get<ContactPoint>();
-    const std::size_t a = point.collision1->EntityID(), b = point.collision2->EntityID();
+  for (std::size_t i = 0; i < lastStepContacts; ++i) {
+    const dart::collision::Contact &contact = result.getContact(i);
+    const ShapeNodeKey a = contact.collisionObject1->getShapeFrame()->asShapeNode();
+    const ShapeNodeKey b = contact.collisionObject2->getShapeFrame()->asShapeNode();
     auto link = roverLinkOfShape.find(a);
     auto boulder = boulderOfShape.find(b);
     if (link == roverLinkOfShape.end() || boulder == boulderOfShape.end()) {
@@ -544,22 +731,24 @@ void marsnav_dart::checkContacts() {
     out.time_s = static_cast<double>(steps) * stepS;
     out.boulder = boulderNames[boulder->second].c_str();
     out.link = linkNames[link->second].c_str();
-    for (int i = 0; i < 3; ++i) out.position[i] = point.point[i];
-    // dartsim always fills ExtraContactData; other engines may not.
-    const auto *extra = contact.Query<ExtraContactData>();
-    out.depth_m = extra ? std::max(0.0, extra->depth) : 0.0;
+    for (int k = 0; k < 3; ++k) out.position[k] = contact.point[k];
+    out.depth_m = std::max(0.0, contact.penetrationDepth);
     contacts.push_back(out);
   }
   // The engine's contact order follows memory layout, which differs from run to run; sort one
   // step's onsets by name so that the same run reports the same list.
-  std::sort(contacts.begin() + firstNew, contacts.end(), [](const auto &a, const auto &b) {
-    const int byLink = std::strcmp(a.link, b.link);
-    return byLink != 0 ? byLink < 0 : std::strcmp(a.boulder, b.boulder) < 0;
+  std::sort(contacts.begin() + firstNew, contacts.end(), [](const auto &x, const auto &y) {
+    const int byLink = std::strcmp(x.link, y.link);
+    return byLink != 0 ? byLink < 0 : std::strcmp(x.boulder, y.boulder) < 0;
   });
   if (touching) ++contactSteps;
 }
 
 void marsnav_dart::advance(double seconds) {
+  if (!failure.empty()) {
+    throw Failure(MARSNAV_DART_EPHYSICS,
+                  "this world failed earlier and cannot step again (" + failure + "); build a new one");
+  }
   const double exact = seconds / stepS;
   const double whole = std::round(exact);
   if (!std::isfinite(exact) || exact < 0 || std::abs(exact - whole) > 1e-6) {
@@ -568,7 +757,15 @@ void marsnav_dart::advance(double seconds) {
         << " s timestep";
     throw Failure(MARSNAV_DART_EINVAL, out.str());
   }
-  for (int64_t i = 0, n = static_cast<int64_t>(whole); i < n; ++i) stepOnce();
+  try {
+    for (int64_t i = 0, n = static_cast<int64_t>(whole); i < n; ++i) stepOnce();
+  } catch (const std::exception &error) {
+    failure = error.what();
+    throw;
+  } catch (...) {
+    failure = "unknown exception";
+    throw;
+  }
   double p[3];
   pose(p);
   if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
@@ -608,12 +805,16 @@ std::vector<std::string> names(const char *const *items, size_t n, const char *w
 
 marsnav_dart *create(const char *source, const char *text, const char *rover,
                      const char *plugin) {
-  std::unique_ptr<marsnav_dart> sim;
-  const int status = guarded([&] {
-    sim = std::make_unique<marsnav_dart>();
+  marsnav_dart *out = nullptr;
+  guarded([&] {
+    installOdeHandlers();
+    // A world that failed to load is freed inside guarded(), so its teardown cannot throw
+    // across the ABI either.
+    auto sim = std::make_unique<marsnav_dart>();
     sim->load(source, text, rover, pluginPath(plugin));
+    out = sim.release();
   });
-  return status == MARSNAV_DART_OK ? sim.release() : nullptr;
+  return out;
 }
 
 }  // namespace
@@ -651,10 +852,8 @@ marsnav_dart *marsnav_dart_create_text(const char *sdf_text, const char *source_
 }
 
 void marsnav_dart_destroy(marsnav_dart *sim) {
-  try {
-    delete sim;
-  } catch (...) {  // a destructor that throws must still not cross the ABI
-  }
+  // A world whose step failed inside the engine is left allocated (marsnav_dart::inconsistent).
+  if (sim && !sim->inconsistent) delete sim;
 }
 
 int marsnav_dart_set_drive(marsnav_dart *sim, const char *const *left_joints, size_t n_left,
@@ -716,6 +915,14 @@ double marsnav_dart_contact_time(const marsnav_dart *sim) {
   return sim ? static_cast<double>(sim->contactSteps) * sim->stepS : NAN;
 }
 
+size_t marsnav_dart_step_contacts(const marsnav_dart *sim) { return sim ? sim->lastStepContacts : 0; }
+
+const char *marsnav_dart_collision_detector(const marsnav_dart *sim) {
+  return sim ? sim->collisionDetector.c_str() : "";
+}
+
+const char *marsnav_dart_solver(const marsnav_dart *sim) { return sim ? sim->solver.c_str() : ""; }
+
 size_t marsnav_dart_trail_count(const marsnav_dart *sim) { return sim ? sim->trail.size() / 2 : 0; }
 
 size_t marsnav_dart_trail(const marsnav_dart *sim, size_t start, double *xy, size_t max_points) {
@@ -724,6 +931,45 @@ size_t marsnav_dart_trail(const marsnav_dart *sim, size_t start, double *xy, siz
   if (start >= count) return 0;
   const size_t n = std::min(max_points, count - start);
   std::copy_n(sim->trail.data() + 2 * start, 2 * n, xy);
+  return n;
+}
+
+size_t marsnav_dart_link_count(const marsnav_dart *sim) { return sim ? sim->roverLinks.size() : 0; }
+
+const char *marsnav_dart_link_name(const marsnav_dart *sim, size_t index) {
+  if (!sim) {
+    nullHandle();
+    return nullptr;
+  }
+  if (index >= sim->linkNames.size()) {
+    record(MARSNAV_DART_EINVAL, "link index " + std::to_string(index) + " out of range (" +
+                                    std::to_string(sim->linkNames.size()) + " links)");
+    return nullptr;
+  }
+  return sim->linkNames[index].c_str();
+}
+
+int marsnav_dart_link_poses(const marsnav_dart *sim, double *out) {
+  if (!sim) return nullHandle();
+  if (!out) return record(MARSNAV_DART_EINVAL, "marsnav_dart_link_poses: NULL output");
+  return guarded([&] { sim->linkPoses(out); });
+}
+
+int marsnav_dart_record_states(marsnav_dart *sim, double period_s) {
+  if (!sim) return nullHandle();
+  return guarded([&] { sim->recordStates(period_s); });
+}
+
+size_t marsnav_dart_state_count(const marsnav_dart *sim) {
+  return sim ? sim->states.size() / sim->stateSize() : 0;
+}
+
+size_t marsnav_dart_states(const marsnav_dart *sim, size_t start, double *out, size_t max_states) {
+  if (!sim || !out) return 0;
+  const size_t size = sim->stateSize(), count = sim->states.size() / size;
+  if (start >= count) return 0;
+  const size_t n = std::min(max_states, count - start);
+  std::copy_n(sim->states.data() + start * size, n * size, out);
   return n;
 }
 
