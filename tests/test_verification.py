@@ -15,7 +15,7 @@ import marsnav.policy
 from marsnav.cli import main
 from marsnav.controllers import StraightLinePolicy
 from marsnav.env import sample_scenarios
-from marsnav.env.observation import ASSIGNMENT_OBSERVATION
+from marsnav.env.observation import ASSIGNMENT_OBSERVATION, HEADING_OBSERVATION
 from marsnav.loop.tracker import EpisodeTracker
 from marsnav.system import SystemConfig, build_filter, rollout
 from marsnav.verification import plots, shard, store
@@ -412,3 +412,35 @@ def test_learned_policy_rows_use_their_training_filter(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="model changed"):
         run_campaign(spec, tmp_path / "other", workers=1, progress=False, plots=False)
     shard._load_learned.cache_clear()
+
+
+def test_default_campaign_runs_every_shipped_policy_and_no_f0_row_for_a_heading_policy(tmp_path) -> None:
+    """``marsnav verify`` with no ``--policies``: the baselines and every shipped model; a policy
+    that reads its heading gets F1 rows only (F0 has no heading)."""
+    import argparse
+
+    from marsnav.verification.cli import DEFAULT_POLICIES, add_arguments, build_spec
+    from marsnav.verification.spec import LEARNED_POLICIES
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--config", default=None)
+    add_arguments(parser)
+    spec = build_spec(parser.parse_args(["--fidelity", "F0", "F1", "--filter", "on"]))
+    assert set(LEARNED_POLICIES) <= set(DEFAULT_POLICIES) and "tangent" in DEFAULT_POLICIES
+    keys = {row.key for row in spec.rows}
+    assert {f"F1-{name}-training" for name in ("ppo_cbf", "ppo_cbf_f1")} <= keys
+    assert "F0-ppo_cbf-training" in keys and not any(k.startswith("F0-ppo_cbf_f1") for k in keys)
+    heading = next(row.policy for row in spec.rows if row.policy.name == "ppo_cbf_f1")
+    assert heading.needs_heading and heading.observation == HEADING_OBSERVATION
+
+
+def test_a_policy_trained_at_f0_executes_by_the_campaigns_rule() -> None:
+    """Training at F0 fixes no execution rule: its F1 rows take the campaign's ``rover`` section
+    (and the margin derived from it); a policy trained at F1 keeps its own."""
+    trained = SystemConfig()
+    campaign = SystemConfig().replace(**{"rover.execution": "assignment", "rover.align_tolerance_deg": 1.0})
+    for fidelity, expected in (("F0", campaign.rover), ("F1", trained.rover)):
+        policy = PolicySpec("p", "p.npz", "a" * 64, trained.to_dict(), trained_fidelity=fidelity)
+        config = row_config(Row(policy, "F1", filter_kind_for(policy, "F1")), campaign)
+        assert config.rover == expected and config.filter == trained.filter
+    assert campaign.derived.guarded_radius_m > trained.derived.guarded_radius_m  # the heading term
