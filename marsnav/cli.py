@@ -217,11 +217,15 @@ def command_parser(name: str) -> tuple[argparse.ArgumentParser, Any]:
     module_name, help_text = COMMANDS[name]
     module = importlib.import_module(module_name)
     command = CommandParser(prog=f"marsnav {name}", description=help_text)
-    command.add_argument("--config", type=Path, default=None, metavar="FILE",
-                         help="system configuration (YAML or JSON: sections env, rover, filter); "
-                              "default: the policy's own where there is one, else the defaults "
-                              "(`marsnav config show` prints them)")
+    config_help = ("system configuration (YAML or JSON: sections env, rover, filter); default: the "
+                   "policy's own where there is one, else the defaults (`marsnav config show` prints them)")
+    command.add_argument("--config", type=Path, default=None, metavar="FILE", help=config_help)
     module.add_arguments(command)
+    for action in command._actions:  # a command with its own subcommands (analyze heading | f1-cost)
+        if isinstance(action, argparse._SubParsersAction):
+            for subcommand in action.choices.values():  # --config after the subcommand's name too
+                subcommand.add_argument("--config", type=Path, default=argparse.SUPPRESS, metavar="FILE",
+                                        help=config_help)
     _check_shared_flags(command)
     return command, module
 

@@ -33,9 +33,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       "in a --config file")
     cost.add_argument("--out", type=Path, default=Path("runs/analysis/f1_cost"),
                       help="output directory (default: runs/analysis/f1_cost)")
-    for analysis in (heading, cost):  # --config after the analysis's name, like every command's
-        analysis.add_argument("--config", type=Path, default=argparse.SUPPRESS, metavar="FILE",
-                              help="system configuration (YAML or JSON), as before the analysis's name")
 
 
 def run(args: argparse.Namespace) -> int:

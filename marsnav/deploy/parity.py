@@ -77,6 +77,13 @@ def _counts(labels: Iterable[str]) -> dict[str, int]:
     return counts
 
 
+def _events_compared(rows: list[dict[str, Any]], left: str, right: str) -> dict[str, Any]:
+    """``same_events`` and ``event_mismatches`` (scenario numbers) of the rows' ``{left}_event``
+    against their ``{right}_event``."""
+    mismatches = [r["scenario"] for r in rows if r[f"{left}_event"] != r[f"{right}_event"]]
+    return {"same_events": not mismatches, "event_mismatches": mismatches}
+
+
 def _policy_name(policy: str | os.PathLike[str]) -> str:
     return _display(Path(policy)) if Path(policy).is_file() else str(policy)
 
@@ -112,9 +119,7 @@ def f3_vs_f2(out_dir: str | os.PathLike[str], config: SystemConfig, n: int = 20,
     summary = {
         "episodes": len(rows), "requested": n, "seed": seed, "policy": _policy_name(policy),
         "backend": backend, "f2_fidelity": F2_OF_BACKEND[backend],
-        "config": config.to_dict(), "interrupted": interrupted,
-        "same_events": all(r["f2_event"] == r["f3_event"] for r in rows),
-        "event_mismatches": [r["scenario"] for r in rows if r["f2_event"] != r["f3_event"]],
+        "config": config.to_dict(), "interrupted": interrupted, **_events_compared(rows, "f2", "f3"),
         "f3_events": _counts(r["f3_event"] for r in rows),
         "f2_events": _counts(r["f2_event"] for r in rows),
         "f3_contacts": sum(r["f3_contacts"] for r in rows),
@@ -168,8 +173,7 @@ def free_running_vs_lockstep(out_dir: str | os.PathLike[str], config: SystemConf
         "episodes": len(rows), "requested": n, "seed": seed, "policy": _policy_name(policy), "backend": backend,
         "config": config.to_dict(), "interrupted": interrupted, "real_time_factor": real_time_factor,
         "command_latency_ms": {"min": min(latency), "max": max(latency)},
-        "same_events": all(r["free_event"] == r["lockstep_event"] for r in rows),
-        "event_mismatches": [r["scenario"] for r in rows if r["free_event"] != r["lockstep_event"]],
+        **_events_compared(rows, "free", "lockstep"),
         "free_running_events": _counts(r["free_event"] for r in rows),
         "lockstep_events": _counts(r["lockstep_event"] for r in rows),
         "free_running_contacts": sum(r["free_contacts"] for r in rows),

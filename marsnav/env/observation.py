@@ -22,6 +22,12 @@ HEADING_OBSERVATION: tuple[str, ...] = ASSIGNMENT_OBSERVATION + ("cos_yaw", "sin
 LAYOUTS: dict[str, tuple[str, ...]] = {"assignment": ASSIGNMENT_OBSERVATION, "heading": HEADING_OBSERVATION}
 
 
+def reads_heading(names: tuple[str, ...] | list[str]) -> bool:
+    """Whether a policy of observation layout ``names`` reads the rover's heading (so it runs on
+    a plant that has one, F1–F3, not the holonomic F0)."""
+    return tuple(names) == HEADING_OBSERVATION
+
+
 def layout_name(names: tuple[str, ...] | list[str]) -> str:
     """``assignment`` or ``heading`` for a list of observation names; ``ValueError`` otherwise."""
     for name, layout in LAYOUTS.items():

@@ -190,18 +190,27 @@ def reward(
     return value
 
 
+def segment_distance(start: ArrayLike, end: ArrayLike, points: ArrayLike) -> FloatArray:
+    """Distance (m) of each of ``points`` to the straight segment ``start → end`` (not its line).
+
+    Shapes: ``start``, ``end`` ``(2,)`` or ``(N, 2)``; ``points`` ``(k, 2)`` or ``(N, k, 2)``;
+    the result ``(k,)`` or ``(N, k)``. A zero-length segment is its point.
+    """
+    start = np.asarray(start, dtype=np.float64)
+    end = np.asarray(end, dtype=np.float64)
+    points = np.asarray(points, dtype=np.float64)
+    seg = (end - start)[..., None, :]
+    rel = points - start[..., None, :]
+    length2 = np.sum(seg * seg, axis=-1)
+    t = np.clip(np.sum(rel * seg, axis=-1) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+    closest = rel - t[..., None] * seg
+    return np.hypot(closest[..., 0], closest[..., 1])
+
+
 def segment_clearance(start: ArrayLike, end: ArrayLike, boulders: ArrayLike, boulder_radius: float = 1.0) -> FloatArray:
     """Smallest distance from the straight segment ``start → end`` to a boulder edge (m).
 
     The assignment judges safety at the 1 Hz samples; this is the continuous check between two
     samples. Shapes as :func:`nearest_obstacle` (``start`` and ``end`` alike).
     """
-    start = np.asarray(start, dtype=np.float64)
-    end = np.asarray(end, dtype=np.float64)
-    boulders = np.asarray(boulders, dtype=np.float64)
-    seg = (end - start)[..., None, :]
-    rel = boulders - start[..., None, :]
-    length2 = np.sum(seg * seg, axis=-1)
-    t = np.clip(np.sum(rel * seg, axis=-1) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
-    closest = rel - t[..., None] * seg
-    return np.min(np.hypot(closest[..., 0], closest[..., 1]), axis=-1) - boulder_radius
+    return np.min(segment_distance(start, end, boulders), axis=-1) - boulder_radius

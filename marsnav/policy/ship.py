@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from marsnav.env.observation import HEADING_OBSERVATION
+from marsnav.env.observation import reads_heading
 from marsnav.policy.evaluation import held_out
 from marsnav.policy.export import export_policy
 from marsnav.policy.loading import load_policy
@@ -46,7 +46,7 @@ def ship(run_dir: Path, name: str, models_dir: Path, episodes: int, seed: int) -
     runs = [("F0", "off")]
     if config.filter.mode != "none":
         runs = [("F0", "on"), ("F1", "on"), ("F0", "off")]
-    if tuple(policy.observation_names) == HEADING_OBSERVATION:  # F0 has no heading: its plant is F1
+    if reads_heading(policy.observation_names):  # F0 has no heading: its plant is F1
         runs = [("F1", "on"), ("F1", "off")]
     evaluations: dict[str, Any] = {}
     for fidelity, mode in runs:

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from marsnav.env.rules import segment_distance
+
 TRAIL_RGBA = np.array([1.0, 0.95, 0.1, 1.0], dtype=np.float32)
 TRAIL_WIDTH_M = 0.08
 TRAIL_HEIGHT_M = 0.03
@@ -111,13 +113,7 @@ def simplify(points: NDArray[np.float64], tolerance_m: float) -> NDArray[np.floa
         first, last = stack.pop()
         if last - first < 2:
             continue
-        a, b = points[first], points[last]
-        chord = b - a
-        length2 = float(chord @ chord)
-        inner = points[first + 1:last] - a
-        t = np.clip(inner @ chord / length2, 0.0, 1.0) if length2 > 0 else np.zeros(len(inner))
-        offset = inner - t[:, None] * chord
-        distance = np.hypot(offset[:, 0], offset[:, 1])
+        distance = segment_distance(points[first], points[last], points[first + 1:last])
         worst = int(np.argmax(distance))
         if distance[worst] > tolerance_m:
             split = first + 1 + worst

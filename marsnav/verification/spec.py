@@ -16,7 +16,7 @@ from typing import Any
 
 from numpy.typing import NDArray
 
-from marsnav.env.observation import ASSIGNMENT_OBSERVATION, HEADING_OBSERVATION
+from marsnav.env.observation import ASSIGNMENT_OBSERVATION, reads_heading
 from marsnav.system.config import SystemConfig
 from marsnav.system.factory import FIDELITIES
 
@@ -66,7 +66,7 @@ class PolicySpec:
     @property
     def needs_heading(self) -> bool:
         """Whether the policy reads the rover's heading, which the holonomic F0 plant lacks."""
-        return self.observation == HEADING_OBSERVATION
+        return reads_heading(self.observation)
 
     @property
     def learned(self) -> bool:
