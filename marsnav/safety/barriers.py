@@ -34,7 +34,9 @@ WALL_NAMES: tuple[str, ...] = ("x_min", "x_max", "y_min", "y_max")
 # barrier equally well, so the normal falls back to +x (the same convention as nearest_obstacle)
 # and the length is floored to keep every number finite.
 _MIN_OFFSET_M = 1e-12
-_WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+"""Inward unit normal of each wall, in the order :data:`WALL_NAMES` (:func:`wall_barrier` is
+``WALL_NORMALS · x`` minus each wall's offset)."""
 
 
 def _as_problem(position: ArrayLike, boulders: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -89,7 +91,7 @@ def wall_constraints(position: ArrayLike, map_size_m: float, wall_margin_m: floa
                      dt_s: float) -> tuple[FloatArray, FloatArray]:
     """Rows of the exact wall CBF condition: ``a`` shape ``(..., 4, 2)`` (s), ``b`` ``(..., 4)`` (m)."""
     h = wall_barrier(position, map_size_m, wall_margin_m)
-    a = np.broadcast_to(dt_s * _WALL_NORMALS, h.shape + (2,)).copy()
+    a = np.broadcast_to(dt_s * WALL_NORMALS, h.shape + (2,)).copy()
     return a, -gamma * h
 
 
@@ -121,7 +123,7 @@ def normalized_rows(position: ArrayLike, boulders: ArrayLike, guarded_radius_m: 
     b_hat = (-gamma * h) / ((2.0 * dt_s) * norm)
     # Wall rows divided by their norm Δt: exactly the unit normals and (−γh)/Δt.
     h_w = wall_barrier(position, map_size_m, wall_margin_m)
-    a_w = np.broadcast_to(_WALL_NORMALS, h_w.shape + (2,))
+    a_w = np.broadcast_to(WALL_NORMALS, h_w.shape + (2,))
     return (np.concatenate([a_hat, a_w], axis=-2),
             np.concatenate([b_hat, (-gamma * h_w) / dt_s], axis=-1))
 

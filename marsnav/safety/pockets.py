@@ -23,10 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from marsnav.safety.barriers import WALL_NORMALS, wall_barrier
+from marsnav.safety.cbf_filter import CBFFilter
 
-# Inward normal of each wall and the offset c of its line n·x = c (x_min, x_max, y_min, y_max).
-_WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+FloatArray = NDArray[np.float64]
 
 
 def escape_pockets(position: FloatArray, boulders: FloatArray, w_nom: FloatArray, guarded_radius_m: float,
@@ -38,8 +38,7 @@ def escape_pockets(position: FloatArray, boulders: FloatArray, w_nom: FloatArray
         return w
     # Cheap screen first (the rule concerns a few rovers in a thousand): a rover near a disk
     # that reaches into some wall's margin band.
-    low, high = wall_margin_m + guarded_radius_m, map_size_m - wall_margin_m - guarded_radius_m
-    closes = np.any((boulders < low) | (boulders > high), axis=-1)
+    closes = np.any(wall_barrier(boulders, map_size_m, wall_margin_m) < guarded_radius_m, axis=-1)
     gap = np.hypot(position[:, None, 0] - boulders[..., 0], position[:, None, 1] - boulders[..., 1]) - guarded_radius_m
     rows = np.flatnonzero(np.any(closes & (gap < near_m), axis=1))
     if rows.size:
@@ -52,13 +51,13 @@ def _escape(position: FloatArray, boulders: FloatArray, w: FloatArray, guarded_r
             wall_margin_m: float, map_size_m: float, near_m: float) -> FloatArray:
     """The rule itself, for the rows the screen kept (``w`` is modified and returned)."""
     speed = np.hypot(w[:, 0], w[:, 1])
-    offsets = np.array([wall_margin_m, -(map_size_m - wall_margin_m), wall_margin_m, -(map_size_m - wall_margin_m)])
     p = position[:, None, :] - boulders  # (N, k, 2) from each boulder centre to the rover
     gap_to_circle = np.hypot(p[..., 0], p[..., 1]) - guarded_radius_m
-    for normal, offset in zip(_WALL_NORMALS, offsets):
-        # Height of each boulder centre above this wall's margin line, and of the rover.
-        centre_height = boulders @ normal - offset  # (N, k)
-        rover_height = position @ normal - offset  # (N,)
+    # Height above each wall's margin line (the wall barrier) of each boulder centre and the rover.
+    centre_heights = wall_barrier(boulders, map_size_m, wall_margin_m)  # (N, k, 4)
+    rover_heights = wall_barrier(position, map_size_m, wall_margin_m)  # (N, 4)
+    for wall, normal in enumerate(WALL_NORMALS):
+        centre_height, rover_height = centre_heights[..., wall], rover_heights[:, wall]
         closed = centre_height < guarded_radius_m  # the disk reaches into the margin band
         wall_side = rover_height[:, None] < centre_height
         near = gap_to_circle < near_m
@@ -98,11 +97,10 @@ class PocketRule:
     """How close to the guarded circle the rule acts."""
 
     @classmethod
-    def for_filter(cls, safety_filter: object, near_m: float) -> PocketRule:
+    def for_filter(cls, safety_filter: CBFFilter, near_m: float) -> PocketRule:
         """The rule for a :class:`marsnav.safety.CBFFilter`'s barriers."""
-        return cls(radius_m=safety_filter.barrier_radius_m,  # type: ignore[attr-defined]
-                   wall_margin_m=safety_filter.barrier_wall_margin_m,  # type: ignore[attr-defined]
-                   map_size_m=safety_filter.map_size_m, near_m=near_m)  # type: ignore[attr-defined]
+        return cls(radius_m=safety_filter.barrier_radius_m, wall_margin_m=safety_filter.barrier_wall_margin_m,
+                   map_size_m=safety_filter.map_size_m, near_m=near_m)
 
     def apply(self, position: FloatArray, boulders: FloatArray, w_nom: FloatArray) -> FloatArray:
         """``w_nom`` with the rule applied (shapes of :func:`escape_pockets`)."""
