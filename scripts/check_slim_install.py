@@ -9,8 +9,10 @@ z3 cannot be imported; every marsnav module the nodes in ``ros_nodes/marsnav_ros
 and one control cycle runs: the policy loaded from its ``.npz`` (``load_deployed_policy``), the
 world read and checked (``marsnav.sdf``, ``check_world``), the obstacle reading, ``MotionCore``
 (policy -> exact CBF filter -> heading controller) and one line of the TXT log written and read
-back. Prints one JSON line with what it found (``marsnav``: where it was imported from); exit
-status 1 and one line naming the first problem otherwise. Run it with the Python of the install.
+back. With the DART library (``$MARSNAV_DART_LIBRARY``), the sim node's ``dart`` backend also
+drives the rover for one second of the world, without MuJoCo. Prints one JSON line with what it
+found (``marsnav``: where it was imported from; ``dart``: null without the library); exit status
+1 and one line naming the first problem otherwise. Run it with the Python of the install.
 """
 
 from __future__ import annotations
@@ -96,6 +98,25 @@ def one_cycle(policy_path: Path, world_path: Path) -> dict[str, object]:
             "policy": type(policy).__name__}
 
 
+def one_dart_second(world_path: Path) -> dict[str, float] | None:
+    """One second at 0.5 m/s on the sim node's DART backend; where the rover went (None: the
+    DART library is not there)."""
+    from marsnav.deploy.simcore import make_backend
+    from marsnav.sim.dart import DartUnavailable
+    from marsnav.system.config import SystemConfig
+
+    try:
+        rover = make_backend("dart", str(world_path), SystemConfig())
+    except DartUnavailable:
+        return None
+    x0, y0, _ = rover.pose()
+    rover.apply(0.5, 0.0)
+    rover.advance(1.0)
+    x, y, _ = rover.pose()
+    rover.close()
+    return {"moved_m": math.hypot(x - x0, y - y0)}
+
+
 def check(policy_path: Path, world_path: Path) -> dict[str, object]:
     found = installed_distributions()
     if found != SLIM:
@@ -110,11 +131,12 @@ def check(policy_path: Path, world_path: Path) -> dict[str, object]:
     for module in modules:
         importlib.import_module(module)
     cycle = one_cycle(policy_path, world_path)
+    dart = one_dart_second(world_path)
     loaded = sorted(name for name in HEAVY if name in sys.modules)
     if loaded:
         raise SlimError(f"the node path imported {loaded}")
     return {"distributions": sorted(found), "marsnav": marsnav.__file__, "node_imports": modules,
-            "cycle": cycle}
+            "cycle": cycle, "dart": dart}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,6 +27,7 @@ from marsnav.env import Scenario  # noqa: E402
 from marsnav.env.rules import Event  # noqa: E402
 from marsnav.env.scenario import ScenarioBatch  # noqa: E402
 from marsnav.sdf import SHIPPED_WORLD, SdfError, world_sdf  # noqa: E402
+from marsnav.sdf.world import PHYSICS_STEP_S  # noqa: E402
 from marsnav.sim.bench import TEN_DEG_S, TRACKING_RUNS, TRACKING_TOLERANCE, agreement, track  # noqa: E402
 from marsnav.sim.dart import (  # noqa: E402
     DartPlant,
@@ -114,13 +115,16 @@ def gz_math_limit(v, v0, v1, dt, lim):
 
 def test_jerk_limit_is_gz_math_s(tmp_path):
     """With a jerk limit, the library follows gz-math (jerk·dt² per step); note that
-    marsnav.sim.diff_drive allows twice that (ROS's ``2·dt²`` form)."""
+    marsnav.sim.diff_drive allows twice that (ROS's ``2·dt²`` form). At a 1 ms step, so that the
+    200 steps end inside the jerk-limited phase."""
     text = SHIPPED_WORLD.read_text().replace(
         "<max_linear_acceleration>1</max_linear_acceleration>",
         "<max_linear_acceleration>1</max_linear_acceleration>"
-        "<min_linear_jerk>-5</min_linear_jerk><max_linear_jerk>5</max_linear_jerk>")
+        "<min_linear_jerk>-5</min_linear_jerk><max_linear_jerk>5</max_linear_jerk>").replace(
+        f"<max_step_size>{PHYSICS_STEP_S:g}<", "<max_step_size>0.001<")
     with load_dart_world_text(text, "jerk.sdf") as sim:
         lim, dt = sim.drive_params.linear, sim.timestep_s
+        assert dt == 0.001
         sim.apply(0.5, 0.0)
         v0 = v1 = 0.0
         for _ in range(4):
@@ -160,20 +164,22 @@ def test_driving_into_a_boulder_reports_the_contact(tmp_path):
         for pair in {(c.link, c.boulder) for c in contacts}:
             times = [c.time_s for c in contacts if (c.link, c.boulder) == pair]
             assert all(b - a > 0.5 for a, b in zip(times, times[1:]))
-        assert 4.0 < sim.contact_time_s <= 8.0 - first.time_s + sim.timestep_s  # pushing ever since
+        assert 4.0 < sim.contact_time_s <= 8.0 - first.time_s + sim.timestep_s + 1e-9  # pushing ever since
         assert sim.pose()[0] < AHEAD[0] - 1.0 - 1.4  # the boulder stopped it
         assert sim.scenario().boulders.tolist() == [list(AHEAD), [22.0, 3.0]]
 
 
 def test_step_is_the_world_s_max_step_size_and_pose_the_model_frame():
     with load_dart_world(SHIPPED_WORLD) as sim:
-        assert sim.timestep_s == 0.001
+        assert sim.timestep_s == PHYSICS_STEP_S
         # The model frame (axle midpoint on the ground), not the chassis at (0.5, 0, 0.4) in it.
         model = sim.rover.pose
         assert sim.pose() == pytest.approx((*model.translation[:2], 0.0), abs=1e-9)
         sim.advance(0.5)  # settling on the wheels moves it by far less than the chassis offset
         assert sim.pose() == pytest.approx((*model.translation[:2], 0.0), abs=1e-3)
-    text = SHIPPED_WORLD.read_text().replace("<max_step_size>0.001<", "<max_step_size>0.002<")
+    shipped = f"<max_step_size>{PHYSICS_STEP_S:g}<"
+    assert shipped in SHIPPED_WORLD.read_text()
+    text = SHIPPED_WORLD.read_text().replace(shipped, "<max_step_size>0.002<")
     with load_dart_world_text(text, "two_ms.sdf") as sim:
         assert sim.timestep_s == 0.002
         with pytest.raises(ValueError, match="0.002 s timestep"):
@@ -259,8 +265,8 @@ def test_bad_commands_and_durations_are_value_errors():
         sim.apply(0.5, 0.0)
         with pytest.raises(ValueError, match="must be finite"):
             sim.apply(float("nan"), 0.0)
-        for seconds in (0.0005, -1.0, float("inf")):
-            with pytest.raises(ValueError, match="multiple of the 0.001 s timestep"):
+        for seconds in (PHYSICS_STEP_S / 2, -1.0, float("inf")):
+            with pytest.raises(ValueError, match=f"multiple of the {PHYSICS_STEP_S:g} s timestep"):
                 sim.advance(seconds)
         x0 = sim.pose()[0]
         sim.advance(1.0)
@@ -399,7 +405,7 @@ def test_dartsim_defaults_are_gazebo_fortress_s():
     """No <dart> element: what dartsim's ConstructEmptyWorld chooses, so what Gazebo runs."""
     with load_dart_world(SHIPPED_WORLD) as sim:
         assert (sim.collision_detector, sim.solver) == ("ode", "DantzigBoxedLcpSolver")
-        sim.advance(0.01)
+        sim.advance(0.1)
         # ODE's cylinder-box test gives two points per wheel (on the 2100 m ground box), the
         # caster one: the contacts DART's LCP solves every step.
         assert sim.step_contacts() == 5
@@ -431,8 +437,8 @@ def test_an_unknown_dart_setting_is_refused_with_one_line(xml, message):
 
 def test_recorded_states_place_the_mujoco_model_at_dart_s_link_poses():
     sim = load_dart_world(SHIPPED_WORLD)
-    with pytest.raises(ValueError, match=r"record_states\(0.0005\) must be a positive multiple of the 0.001 s"):
-        sim.record_states(0.0005)
+    with pytest.raises(ValueError, match=rf"record_states\({PHYSICS_STEP_S / 2:g}\) must be a positive multiple of the {PHYSICS_STEP_S:g} s"):
+        sim.record_states(PHYSICS_STEP_S / 2)
     sim.record_states(0.5)
     sim.apply(0.5, TEN_DEG_S)
     sim.advance(3.0)

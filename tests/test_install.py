@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from marsnav.sim.dart import BUILT_LIBRARY
+
 ROOT = Path(__file__).resolve().parents[1]
 MARKER = "<!-- tests/test_install.py runs this block -->"
 HEAVY = ("torch", "stable_baselines3", "mujoco", "ray", "gymnasium", "scipy", "matplotlib")
@@ -56,6 +58,9 @@ def test_slim_install_holds_only_numpy_and_pyyaml_and_runs_the_node_path(tmp_pat
     env = {key: value for key, value in os.environ.items()
            if key not in ("VIRTUAL_ENV", "PYTHONPATH", "PYTHONHOME", "PIP_REQUIRE_VIRTUALENV")}
     env.update(VENV=str(venv), SRC=str(project_copy(tmp_path / "src")), PIP_DISABLE_PIP_VERSION_CHECK="1")
+    dart_built = BUILT_LIBRARY.is_file()
+    if dart_built:  # the sim node's DART backend must run without MuJoCo too
+        env["MARSNAV_DART_LIBRARY"] = str(BUILT_LIBRARY)
     done = subprocess.run(["bash", "-euo", "pipefail", "-c", documented_block()], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
@@ -64,6 +69,8 @@ def test_slim_install_holds_only_numpy_and_pyyaml_and_runs_the_node_path(tmp_pat
     assert Path(report["marsnav"]).resolve().is_relative_to(venv.resolve())  # the install, not the tree
     assert {"marsnav.deploy.core", "marsnav.deploy.params", "marsnav.telemetry.log"} <= set(report["node_imports"])
     assert report["cycle"]["policy"] == "NumpyMLPPolicy"  # models/ppo_cbf.npz, not the fallback
+    if dart_built:  # 1 s at 0.5 m/s from rest, ramped at 1 m/s²
+        assert report["dart"]["moved_m"] == pytest.approx(0.375, abs=0.01)
     # The same cycle as the full install computes here, to the bit.
     assert report["cycle"] == check_script().one_cycle(ROOT / "models" / "ppo_cbf.npz", ROOT / "sdf" / "mars_world.sdf")
     # And independently of the script: each heavy package fails to import in that venv.

@@ -42,8 +42,13 @@ SHIPPED_WORLD_SEED = 10
 """Seed of the shipped world: ``sample_scenario(default_rng(10))``. Chosen (among seeds 0–19)
 because the straight line from the start to the target passes a boulder, so the default demo
 shows the safety filter at work instead of a plain straight drive."""
-PHYSICS_STEP_S = 0.001
-"""Gazebo's default step; written out so that the file says what it runs at."""
+PHYSICS_STEP_S = 0.004
+"""The world's ``<max_step_size>`` (s), which Gazebo and the DART plant step by. Not Gazebo's
+1 ms default: DART's cost per step is fixed, so 4 ms runs it four times as fast, while the
+tracking runs of ``marsnav bench sim`` end within 1 mm and 0.02° of the 1 ms world's, and the
+step still resolves DiffDrive's ramps (25 steps from rest to 10°/s) and a 2 mm advance per step at
+0.5 m/s (``results/f2/README.md``). The MuJoCo stand-in keeps its own step
+(``marsnav.sim.mjcf.PhysicsOptions.timestep_s``)."""
 
 
 @dataclass(frozen=True)
@@ -318,7 +323,7 @@ def world_sdf(scenario: Scenario, gazebo: str = "harmonic", config: SystemConfig
               f"read back from the model poses (marsnav.sdf.read_scenario).")
     w.open("sdf", version=SDF_VERSION)
     w.open("world", name=WORLD_NAME)
-    w.open("physics", name="1ms", type="ignored")
+    w.open("physics", name=f"{PHYSICS_STEP_S * 1000:g}ms", type="ignored")
     w.leaf("max_step_size", _num(PHYSICS_STEP_S))
     w.leaf("real_time_factor", "1")
     w.close("physics")

@@ -3,13 +3,27 @@
 Public entry points: :func:`load_world` (→ :class:`Simulation` with ``apply``, ``advance``,
 ``pose``, ``contacts``, ``render``, ``close``), :class:`PhysicsPlant` (F2's plant of the closed
 loop) and :func:`run_episode` (one episode with log, plots and MP4).
+
+The names are imported on first use, so that the DART engine (:mod:`marsnav.sim.dart`, a native
+library) runs without MuJoCo installed: only the MuJoCo engine and the videos need it.
 """
 
-from marsnav.sim import _gl  # noqa: F401  (first: MuJoCo reads MUJOCO_GL when it is imported)
-from marsnav.sim.episode import run_episode
-from marsnav.sim.mjcf import DEFAULT_PHYSICS, PhysicsOptions, build_mjcf
-from marsnav.sim.plant import PHYSICS_ENGINES, PhysicsPlant, physics_plant
-from marsnav.sim.simulation import Contact, Simulation, load_world, load_world_text
+from importlib import import_module
+from typing import Any
 
-__all__ = ["DEFAULT_PHYSICS", "PHYSICS_ENGINES", "Contact", "PhysicsOptions", "PhysicsPlant", "Simulation",
-           "build_mjcf", "load_world", "load_world_text", "physics_plant", "run_episode"]
+from marsnav.sim import _gl  # noqa: F401  (first: MuJoCo reads MUJOCO_GL when it is imported)
+
+_HOMES = {
+    "run_episode": "episode",
+    "DEFAULT_PHYSICS": "mjcf", "PhysicsOptions": "mjcf", "build_mjcf": "mjcf",
+    "PHYSICS_ENGINES": "plant", "PhysicsPlant": "plant", "physics_plant": "plant",
+    "Contact": "simulation", "Simulation": "simulation", "load_world": "simulation",
+    "load_world_text": "simulation",
+}
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str) -> Any:  # noqa: ANN401 - whatever the named module holds
+    if name not in _HOMES:
+        raise AttributeError(f"module 'marsnav.sim' has no attribute {name!r}")
+    return getattr(import_module(f"marsnav.sim.{_HOMES[name]}"), name)
