@@ -34,6 +34,7 @@ from marsnav.env.scenario import Scenario, ScenarioBatch
 from marsnav.interfaces import Command
 from marsnav.loop.plants import UnicyclePlant
 from marsnav.loop.tracker import EpisodeBatch, EpisodeTracker
+from marsnav.sim.timestep import whole_steps
 from marsnav.system.config import SystemConfig
 
 BACKENDS = ("physics", "dart", "kinematic")
@@ -87,7 +88,7 @@ class KinematicRover:
         self._plant.apply(ONE, Command(None, np.array([linear_m_s]), np.array([angular_rad_s])))
 
     def advance(self, seconds: float) -> None:
-        for _ in range(_ticks(seconds, self.tick_s)):
+        for _ in range(whole_steps("advance", seconds, self.tick_s)):
             self._plant.advance(ONE)
         # Under one command the path is straight (or a turn in place): its end is enough.
         self.trail.append(self._xy())
@@ -142,13 +143,6 @@ class PhysicsRover:
 
     def close(self) -> None:
         self.sim.close()
-
-
-def _ticks(seconds: float, tick_s: float) -> int:
-    count = seconds / tick_s
-    if not math.isfinite(count) or count < 0 or abs(count - round(count)) > 1e-6:
-        raise ValueError(f"{seconds!r} s is not a whole number of {tick_s} s steps")
-    return round(count)
 
 
 def make_backend(backend: str, world_file: str | None, config: SystemConfig, states_per_s: float = 0.0) -> Rover:
@@ -211,7 +205,7 @@ class SimCore:
                  command_timeout_s: float | None = None, latency_s: float = 0.0) -> None:
         self.rover, self.scenario, self.config = rover, scenario, config
         self.tick_s = rover.tick_s
-        self.ticks_per_period = _ticks(config.env.dt_s, self.tick_s)
+        self.ticks_per_period = whole_steps("env.dt_s", config.env.dt_s, self.tick_s)
         if latency_s < 0 or not math.isfinite(latency_s):
             raise ValueError(f"command latency must be finite and >= 0 s, got {latency_s}")
         self.latency_ticks = math.ceil(latency_s / self.tick_s - 1e-9)

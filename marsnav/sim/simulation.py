@@ -41,6 +41,7 @@ from marsnav.sdf.world import BOULDER_PREFIX, scenario_from_world
 from marsnav.sim.diff_drive import DiffDrive
 from marsnav.sim.mjcf import DEFAULT_PHYSICS, BuiltModel, PhysicsOptions, build_mjcf
 from marsnav.sim.pose_publisher import PosePublisher, PoseSample
+from marsnav.sim.timestep import whole_steps
 
 TRAIL_PERIOD_S = 0.1
 """The reference point is recorded this often for the video's trail (10 Hz)."""
@@ -201,14 +202,10 @@ class Simulation:
         are constant, so MuJoCo runs the steps up to the next trail or pose sample in one call —
         the same physics, without Python between the steps.
         """
-        steps = seconds / self.options.timestep_s
-        if not math.isfinite(steps) or steps < 0 or abs(steps - round(steps)) > 1e-6:
-            raise ValueError(f"advance({seconds!r}) must be a non-negative multiple of the "
-                             f"{self.options.timestep_s} s timestep")
+        remaining = whole_steps("advance", seconds, self.options.timestep_s)
         model, data, drive = self.model, self.data, self.diff_drive
         ctrl, left, right = data.ctrl, self._left, self._right
         dt = self.options.timestep_s
-        remaining = round(steps)
         while remaining > 0:
             ctrl[left] = drive.left_speed_rad_s
             ctrl[right] = drive.right_speed_rad_s
@@ -232,11 +229,7 @@ class Simulation:
     def record_states(self, period_s: float) -> None:
         """Keep the joint positions every ``period_s`` from now on (and now), so that a video can
         be rendered after the episode (:meth:`render_state`) instead of inside the control loop."""
-        every = round(period_s / self.options.timestep_s)
-        if every < 1 or abs(every * self.options.timestep_s - period_s) > 1e-9:
-            raise ValueError(f"record_states({period_s!r}) must be a positive multiple of the "
-                             f"{self.options.timestep_s} s timestep")
-        self._state_every = every
+        self._state_every = whole_steps("record_states", period_s, self.options.timestep_s, at_least=1)
         self._keep_state()
 
     def _keep_state(self) -> None:

@@ -292,6 +292,21 @@ struct Twist {
   double ang = 0.0;
 };
 
+// `seconds` as a whole number of `stepS` steps, at least `atLeast` (0 or 1); otherwise the
+// EINVAL naming the call, as marsnav.sim.timestep.whole_steps words it.
+int64_t wholeSteps(const char *call, double seconds, double stepS, int64_t atLeast) {
+  const double exact = seconds / stepS;
+  const double whole = std::round(exact);
+  if (!std::isfinite(exact) || exact < 0 || whole < static_cast<double>(atLeast) ||
+      std::abs(exact - whole) > 1e-6) {
+    std::ostringstream out;
+    out << call << "(" << seconds << ") must be a " << (atLeast > 0 ? "positive" : "non-negative")
+        << " multiple of the " << stepS << " s timestep";
+    throw Failure(MARSNAV_DART_EINVAL, out.str());
+  }
+  return static_cast<int64_t>(whole);
+}
+
 }  // namespace
 
 struct marsnav_dart {
@@ -672,15 +687,7 @@ void marsnav_dart::checkState() const {
 }
 
 void marsnav_dart::recordStates(double periodS) {
-  const double exact = periodS / stepS;
-  const double whole = std::round(exact);
-  if (!std::isfinite(exact) || whole < 1 || std::abs(exact - whole) > 1e-6) {
-    std::ostringstream out;
-    out << "record_states(" << periodS << ") must be a positive multiple of the " << stepS
-        << " s timestep";
-    throw Failure(MARSNAV_DART_EINVAL, out.str());
-  }
-  stateEvery = static_cast<int64_t>(whole);
+  stateEvery = wholeSteps("record_states", periodS, stepS, 1);
   keepState();
 }
 
@@ -749,16 +756,9 @@ void marsnav_dart::advance(double seconds) {
     throw Failure(MARSNAV_DART_EPHYSICS,
                   "this world failed earlier and cannot step again (" + failure + "); build a new one");
   }
-  const double exact = seconds / stepS;
-  const double whole = std::round(exact);
-  if (!std::isfinite(exact) || exact < 0 || std::abs(exact - whole) > 1e-6) {
-    std::ostringstream out;
-    out << "advance(" << seconds << ") must be a non-negative multiple of the " << stepS
-        << " s timestep";
-    throw Failure(MARSNAV_DART_EINVAL, out.str());
-  }
+  const int64_t n = wholeSteps("advance", seconds, stepS, 0);
   try {
-    for (int64_t i = 0, n = static_cast<int64_t>(whole); i < n; ++i) stepOnce();
+    for (int64_t i = 0; i < n; ++i) stepOnce();
   } catch (const std::exception &error) {
     failure = error.what();
     throw;
