@@ -36,11 +36,18 @@ def escape_pockets(position: FloatArray, boulders: FloatArray, w_nom: FloatArray
     w = np.array(w_nom, dtype=np.float64, copy=True)
     if boulders.shape[1] == 0:
         return w
-    # Cheap screen first (the rule concerns a few rovers in a thousand): a rover near a disk
-    # that reaches into some wall's margin band.
-    closes = np.any(wall_barrier(boulders, map_size_m, wall_margin_m) < guarded_radius_m, axis=-1)
-    gap = np.hypot(position[:, None, 0] - boulders[..., 0], position[:, None, 1] - boulders[..., 1]) - guarded_radius_m
-    rows = np.flatnonzero(np.any(closes & (gap < near_m), axis=1))
+    # Cheap screens first (the rule concerns a few rovers in a thousand). Squared distances pick
+    # the rovers within reach of some disk (a superset: the bound is widened by 1e-12); on those
+    # alone, the exact test: a rover near a disk that reaches into some wall's margin band.
+    offset = position[:, None, :] - boulders
+    reach_m = (guarded_radius_m + near_m) * (1.0 + 1e-12)
+    candidates = np.flatnonzero(np.any(np.einsum("nkj,nkj->nk", offset, offset) < reach_m * reach_m, axis=1))
+    if candidates.size == 0:
+        return w
+    near_boulders = boulders[candidates]
+    closes = np.any(wall_barrier(near_boulders, map_size_m, wall_margin_m) < guarded_radius_m, axis=-1)
+    gap = np.hypot(offset[candidates, :, 0], offset[candidates, :, 1]) - guarded_radius_m
+    rows = candidates[np.any(closes & (gap < near_m), axis=1)]
     if rows.size:
         w[rows] = _escape(position[rows], boulders[rows], w[rows], guarded_radius_m, wall_margin_m,
                           map_size_m, near_m)
