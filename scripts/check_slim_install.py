@@ -99,18 +99,19 @@ def one_cycle(policy_path: Path, world_path: Path) -> dict[str, object]:
 
 
 def one_dart_second(world_path: Path) -> dict[str, float] | None:
-    """One second at 0.5 m/s on the sim node's DART backend; where the rover went (None: the
+    """One second at top speed on the sim node's DART backend; where the rover went (None: the
     DART library is not there)."""
     from marsnav.deploy.simcore import make_backend
     from marsnav.sim.dart import DartUnavailable
     from marsnav.system.config import SystemConfig
 
+    config = SystemConfig()
     try:
-        rover = make_backend("dart", str(world_path), SystemConfig())
+        rover = make_backend("dart", str(world_path), config)
     except DartUnavailable:
         return None
     x0, y0, _ = rover.pose()
-    rover.apply(0.5, 0.0)
+    rover.apply(config.env.speed_m_s, 0.0)
     rover.advance(1.0)
     x, y, _ = rover.pose()
     rover.close()

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import tempfile
 from pathlib import Path
 
 from marsnav.sdf.world import PHYSICS_STEP_S, SHIPPED_WORLD
@@ -31,12 +30,10 @@ def world_at(step_s: float) -> str:
 
 def sweep(steps: list[float], repeats: int) -> list[dict]:
     rows = []
-    with tempfile.TemporaryDirectory() as scratch:
-        for step_s in steps:
-            text = world_at(step_s)
-            name = str(Path(scratch) / f"world_{step_s:g}.sdf")
-            runs, speed = tracking(lambda text=text, name=name: load_dart_world_text(text, name), repeats)
-            rows.append({"step_s": step_s, "tracking": runs, **speed})
+    for step_s in steps:
+        text, name = world_at(step_s), f"{SHIPPED_WORLD.name} at {step_s:g} s"
+        runs, speed = tracking(lambda text=text, name=name: load_dart_world_text(text, name), repeats)
+        rows.append({"step_s": step_s, "tracking": runs, **speed})
     return rows
 
 

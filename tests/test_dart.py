@@ -28,7 +28,7 @@ from marsnav.env.rules import Event  # noqa: E402
 from marsnav.env.scenario import ScenarioBatch  # noqa: E402
 from marsnav.sdf import SHIPPED_WORLD, SdfError, world_sdf  # noqa: E402
 from marsnav.sdf.world import PHYSICS_STEP_S  # noqa: E402
-from marsnav.sim.bench import TEN_DEG_S, TRACKING_RUNS, TRACKING_TOLERANCE, agreement, track  # noqa: E402
+from marsnav.sim.bench import TRACKING_RUNS, TRACKING_TOLERANCE, TURN_RAD_S, agreement, track  # noqa: E402
 from marsnav.sim.dart import (  # noqa: E402
     DartPlant,
     DartUnavailable,
@@ -74,7 +74,7 @@ def test_straight_line_covers_the_ramped_ideal(dart_runs, params):
 
 
 def test_turn_in_place_covers_the_ramped_ideal(dart_runs, params):
-    ideal = math.degrees(ideal_distance(TEN_DEG_S, params.angular.max_acceleration, 9.0))  # 89.5°
+    ideal = math.degrees(ideal_distance(TURN_RAD_S, params.angular.max_acceleration, 9.0))  # 89.5°
     assert ideal == pytest.approx(89.5)
     r = dart_runs["turn"]
     assert r["turn_deg"] == pytest.approx(ideal, abs=0.5)
@@ -83,7 +83,7 @@ def test_turn_in_place_covers_the_ramped_ideal(dart_runs, params):
 
 
 def test_turn_after_a_drive_and_a_ramped_stop(dart_runs, params):
-    ideal = math.degrees(ideal_distance(TEN_DEG_S, params.angular.max_acceleration, 9.0))
+    ideal = math.degrees(ideal_distance(TURN_RAD_S, params.angular.max_acceleration, 9.0))
     r = dart_runs["drive_stop_turn"]
     assert r["turn_deg"] == pytest.approx(ideal, abs=1.0)
     # 2.5 m: the braking ramp gives back the start ramp's 0.125 m (the turn then moves it ≈ -7 cm).
@@ -114,9 +114,9 @@ def gz_math_limit(v, v0, v1, dt, lim):
 
 
 def test_jerk_limit_is_gz_math_s(tmp_path):
-    """With a jerk limit, the library follows gz-math (jerk·dt² per step); note that
-    marsnav.sim.diff_drive allows twice that (ROS's ``2·dt²`` form). At a 1 ms step, so that the
-    200 steps end inside the jerk-limited phase."""
+    """With a jerk limit, the library follows gz-math (jerk·dt² per step), as
+    marsnav.sdf.plugins.SpeedLimits does for MuJoCo. At a 1 ms step, so that the 200 steps end
+    inside the jerk-limited phase."""
     text = SHIPPED_WORLD.read_text().replace(
         "<max_linear_acceleration>1</max_linear_acceleration>",
         "<max_linear_acceleration>1</max_linear_acceleration>"
@@ -440,7 +440,7 @@ def test_recorded_states_place_the_mujoco_model_at_dart_s_link_poses():
     with pytest.raises(ValueError, match=rf"record_states\({PHYSICS_STEP_S / 2:g}\) must be a positive multiple of the {PHYSICS_STEP_S:g} s"):
         sim.record_states(PHYSICS_STEP_S / 2)
     sim.record_states(0.5)
-    sim.apply(0.5, TEN_DEG_S)
+    sim.apply(0.5, TURN_RAD_S)
     sim.advance(3.0)
     poses = sim.link_poses()
     states = sim.states

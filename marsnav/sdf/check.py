@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from marsnav.env.scenario import Scenario
-from marsnav.sdf.plugins import DiffDriveParams, PosePublisherParams
+from marsnav.sdf.plugins import DiffDriveParams, PosePublisherParams, driven_model
 from marsnav.sdf.reader import World
 from marsnav.sdf.schema import SdfError
 from marsnav.sdf.world import BOULDER_PREFIX, scenario_from_world
@@ -97,10 +97,7 @@ def _check_boulders(world: World, config: SystemConfig) -> None:
 
 
 def _check_rover_plugins(world: World, config: SystemConfig) -> None:
-    driven = [m for m in world.models.values() if m.plugin("DiffDrive") is not None]
-    if len(driven) != 1:
-        raise SdfError(f"{world.source}: expected exactly one model with a DiffDrive plugin, found {len(driven)}")
-    rover = driven[0]
+    rover = driven_model(world)
     drive = DiffDriveParams.from_plugin(rover.plugin("DiffDrive"))
     limits = config.derived.diff_drive
     for kind, got, want in (("linear_velocity", drive.linear.max_velocity, limits.linear_velocity_m_s),

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from marsnav.sdf.schema import Plugin, SdfError
+from marsnav.sdf.schema import Model, Plugin, SdfError, World
 
 
 @dataclass(frozen=True)
@@ -100,3 +100,12 @@ class PosePublisherParams:
         nested = plugin.flag("publish_nested_model_pose", False)
         model = plugin.flag("publish_model_pose", nested)
         return PosePublisherParams(period, nested and model, f"/model/{model_name}/pose")
+
+
+def driven_model(world: World) -> Model:
+    """The world's rover: its one model with a DiffDrive plugin (else :class:`SdfError`)."""
+    driven = [m for m in world.models.values() if m.plugin("DiffDrive") is not None]
+    if len(driven) != 1:
+        raise SdfError(f"{world.source}: expected exactly one model with a DiffDrive plugin, found "
+                       f"{len(driven)} ({', '.join(m.name for m in driven) or 'none'})")
+    return driven[0]

@@ -25,7 +25,6 @@ import argparse
 import json
 import math
 import statistics
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -33,11 +32,18 @@ from typing import Any
 
 import numpy as np
 
-TEN_DEG_S = math.radians(10.0)
+from marsnav.cli import UsageError
+from marsnav.sim.plant import PHYSICS_ENGINES
+from marsnav.system.config import SystemConfig
+
+DRIVE_M_S = SystemConfig().env.speed_m_s
+"""Speed of the drives (m/s): the default configuration's top speed (0.5 m/s)."""
+TURN_RAD_S = SystemConfig().rover.max_turn_rate_rad_s
+"""Rate of the turns in place (rad/s): the default configuration's turn rate (10°/s)."""
 TRACKING_RUNS: dict[str, tuple[tuple[float, float, float], ...]] = {
-    "straight": ((0.5, 0.0, 10.0),),
-    "turn": ((0.0, TEN_DEG_S, 9.0),),
-    "drive_stop_turn": ((0.5, 0.0, 5.0), (0.0, 0.0, 2.0), (0.0, TEN_DEG_S, 9.0)),
+    "straight": ((DRIVE_M_S, 0.0, 10.0),),
+    "turn": ((0.0, TURN_RAD_S, 9.0),),
+    "drive_stop_turn": ((DRIVE_M_S, 0.0, 5.0), (0.0, 0.0, 2.0), (0.0, TURN_RAD_S, 9.0)),
 }
 """The open-loop tracking runs, from rest: ``(linear m/s, angular rad/s, seconds)`` commands held in
 turn. The turn of a run is measured over its last command."""
@@ -150,7 +156,7 @@ def agreement(mujoco: dict[str, Any], dart: dict[str, Any]) -> dict[str, Any]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=3, help="speed runs per engine (median)")
     parser.add_argument("--world", type=Path, default=None, help="SDF world (default: the shipped world)")
-    parser.add_argument("--engines", nargs="+", choices=("mujoco", "dart"), default=["mujoco", "dart"])
+    parser.add_argument("--engines", nargs="+", choices=PHYSICS_ENGINES, default=list(PHYSICS_ENGINES))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -160,16 +166,14 @@ def run(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     world = Path(args.world) if args.world is not None else SHIPPED_WORLD
     if not world.is_file():
-        print(f"marsnav bench sim: world file {world} does not exist", file=sys.stderr)
-        return 2
+        raise UsageError(f"world file {world} does not exist")
     if "dart" in args.engines:
         from marsnav.sim.dart import DartUnavailable, library
 
         try:
             library()
         except DartUnavailable as error:
-            print(f"marsnav bench sim: {error} (or pass --engines mujoco)", file=sys.stderr)
-            return 2
+            raise UsageError(f"{error} (or pass --engines mujoco)") from None
     result: dict[str, Any] = {"benchmark": "sim", "world": str(world), "repeats": args.repeats}
     figures = {"mujoco": mujoco_figures, "dart": dart_figures}
     for engine in args.engines:

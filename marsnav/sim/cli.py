@@ -21,6 +21,7 @@ from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.interfaces import Policy
 from marsnav.policy.loading import load_policy
 from marsnav.sdf.world import SHIPPED_WORLD
+from marsnav.sim.plant import PHYSICS_ENGINES
 from marsnav.system.config import FILTER_MODES, SystemConfig
 from marsnav.system.io import resolve_config
 
@@ -34,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="exported .npz (or its .json), an SB3 .zip, or 'straight' for the "
                              "straight-line baseline")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
-    parser.add_argument("--physics", choices=("mujoco", "dart"), default="mujoco",
+    parser.add_argument("--physics", choices=PHYSICS_ENGINES, default="mujoco",
                         help="physics engine: MuJoCo, or Gazebo's own DART through ign-physics")
     parser.add_argument("--filter", choices=FILTER_CHOICES, default="auto",
                         help="auto: the configuration's filter; none; assignment: guard the env's "
@@ -73,7 +74,6 @@ def video_size(text: str) -> tuple[int, int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from marsnav.sim.dart import DartUnavailable
     from marsnav.sim.episode import WorldMismatchError, run_episode
 
     output_dir(args.out)
@@ -86,8 +86,6 @@ def run(args: argparse.Namespace) -> int:
                               fps=args.fps, size=args.size)
     except WorldMismatchError as error:
         raise UsageError(f"{error}") from None
-    except DartUnavailable as error:  # the library of an installation step not taken: its message says which
-        raise OSError(str(error)) from None
     print(json.dumps({k: v for k, v in summary.items() if k not in ("contact_events", "config")}))
     if summary["event"] != "reached_target":
         print(f"marsnav sim: the episode ended in {summary['event']} after {summary['cycles']} cycles "

@@ -47,8 +47,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from marsnav.sdf.frames import Transform, rotation_quat
-from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits
-from marsnav.sdf.reader import Model, SdfError, World, parse_world, read_world
+from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits, driven_model
+from marsnav.sdf.reader import SdfError, World, parse_world, read_world
 
 LIBRARY_ENV = "MARSNAV_DART_LIBRARY"
 PLUGIN_ENV = "MARSNAV_DART_PLUGIN"
@@ -333,14 +333,6 @@ class DartPlant:
 
 # --- the Simulation interface ----------------------------------------------------------------------
 
-def _driven_model(world: World) -> Model:
-    driven = [m for m in world.models.values() if m.plugin("DiffDrive") is not None]
-    if len(driven) != 1:
-        raise SdfError(f"{world.source}: expected exactly one model with a DiffDrive plugin, found "
-                       f"{len(driven)} ({', '.join(m.name for m in driven) or 'none'})")
-    return driven[0]
-
-
 def _link_transforms(names: tuple[str, ...], poses: NDArray[np.float64]) -> dict[str, Transform]:
     """``{link: world pose}`` from rows ``x, y, z, qw, qx, qy, qz``."""
     return {name: Transform(rotation_quat(p[4], p[5], p[6], p[3]), np.array(p[:3], dtype=np.float64))
@@ -359,7 +351,7 @@ class DartSimulation:
 
     def __init__(self, world: World, plugin: str | None = None, text: str | None = None) -> None:
         self.world = world
-        self.rover = _driven_model(world)
+        self.rover = driven_model(world)
         self.drive_params = DiffDriveParams.from_plugin(self.rover.plugin("DiffDrive"))
         self._plant = DartPlant(world.source, self.rover.name, plugin, text)
         try:
@@ -375,7 +367,7 @@ class DartSimulation:
         self.link_names = self._plant.link_names
         self._contacts: list[Contact] = []
         self._trail: list[tuple[float, float]] = []
-        self._raw_states = np.empty((0, 2 + 7 * len(self.link_names)))
+        self._raw_states: list[NDArray[np.float64]] = []  # rows of states_from, kept past close()
         self._states: list[tuple[float, NDArray[np.float64], int]] = []
         self._viewer = None  # the MuJoCo Simulation of the same world, built for the first frame
         self._final: tuple[float, float, float, float, float] | None = None  # pose, time, contact time
@@ -384,7 +376,7 @@ class DartSimulation:
         if self._final is None:
             self._contacts += self._plant.contacts_from(len(self._contacts))
             self._trail += self._plant.trail_from(len(self._trail))
-            self._raw_states = np.concatenate([self._raw_states, self._plant.states_from(len(self._raw_states))])
+            self._raw_states.extend(self._plant.states_from(len(self._raw_states)))
 
     @property
     def time_s(self) -> float:

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from marsnav.sdf.frames import Transform
-from marsnav.sdf.plugins import DiffDriveParams, PosePublisherParams
+from marsnav.sdf.plugins import DiffDriveParams, PosePublisherParams, driven_model
 from marsnav.sdf.reader import Model, SdfError, World, parse_world, read_world
 from marsnav.sdf.world import BOULDER_PREFIX, scenario_from_world
 from marsnav.sim.diff_drive import DiffDrive
@@ -145,13 +145,10 @@ class Simulation:
     # -- setup ----------------------------------------------------------------------------------
     @staticmethod
     def _driven_model(world: World) -> Model:
-        driven = [m for m in world.models.values() if m.plugin("DiffDrive") is not None]
-        if len(driven) != 1:
-            raise SdfError(f"{world.source}: expected exactly one model with a DiffDrive plugin, found "
-                           f"{len(driven)} ({', '.join(m.name for m in driven) or 'none'})")
-        if driven[0].static:
-            raise SdfError(f"{world.source}: <model name='{driven[0].name}'>: a DiffDrive model cannot be static")
-        return driven[0]
+        rover = driven_model(world)
+        if rover.static:
+            raise SdfError(f"{world.source}: <model name='{rover.name}'>: a DiffDrive model cannot be static")
+        return rover
 
     def _id(self, kind: mujoco.mjtObj, name: str) -> int:
         index = mujoco.mj_name2id(self.model, kind, name)

@@ -766,13 +766,7 @@ void marsnav_dart::advance(double seconds) {
     failure = "unknown exception";
     throw;
   }
-  double p[3];
-  pose(p);
-  if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
-    std::ostringstream out;
-    out << "the simulation diverged (non-finite rover pose) by t = " << steps * stepS << " s";
-    throw Failure(MARSNAV_DART_EPHYSICS, out.str());
-  }
+  // No pose check here: checkState() has refused any non-finite state after each step.
 }
 
 Eigen::Isometry3d marsnav_dart::modelPose() const {
