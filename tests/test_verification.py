@@ -139,7 +139,7 @@ def test_worst_episodes_figure_shows_the_trajectories_the_shards_stored(serial_r
         arrays = load_row(out, row_shards)
         assert worst_episodes(arrays, 1) == [index]  # the row's worst, not only its shard's
         (holder,) = [s for s in row_shards if s.lo <= index < s.hi]
-        stored = store.read_shard(out, holder)
+        stored = store.load_shard(out, holder)
         assert len(stored["worst_index"]) == WORST_PER_SHARD
         (j,) = np.flatnonzero(stored["worst_index"] == index)
         np.testing.assert_array_equal(item["trajectory"], stored[f"worst_trajectory_{j}"])

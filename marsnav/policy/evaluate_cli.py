@@ -20,7 +20,7 @@ import json
 import sys
 from pathlib import Path
 
-from marsnav.cli import UsageError, non_negative_int, output_file, positive_int
+from marsnav.cli import UsageError, output_file
 from marsnav.policy.evaluation import held_out
 from marsnav.policy.loading import load_policy
 from marsnav.system.factory import FIDELITIES
@@ -30,8 +30,8 @@ from marsnav.system.io import resolve_config
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", type=Path, required=True,
                         help="exported .npz (or its .json), or an SB3 .zip")
-    parser.add_argument("--episodes", type=positive_int, default=10_000, help="number of scenarios")
-    parser.add_argument("--seed", type=non_negative_int, default=12_345,
+    parser.add_argument("--episodes", type=int, default=10_000, help="number of scenarios")
+    parser.add_argument("--seed", type=int, default=12_345,
                         help="scenario seed: default_rng(seed); must differ from the training seed")
     parser.add_argument("--filter", choices=("on", "off"), default="on",
                         help="on: the configuration's safety filter (the policy's own unless --config); "

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from marsnav.env.observation import HEADING_OBSERVATION
+from marsnav.env.observation import reads_heading
 from marsnav.policy.loading import (
     INTEGRITY,
     PolicyFileError,
@@ -107,7 +107,7 @@ def export_policy(model_path: str | Path, out: str | Path | None = None, check_s
 
     rng = np.random.default_rng(seed)
     map_size = (trained.config or SystemConfig()).env.map_size_m
-    obs = random_observations(rng, check_samples, map_size, heading=names == HEADING_OBSERVATION)
+    obs = random_observations(rng, check_samples, map_size, heading=reads_heading(names))
     error = 0.0
     if check_samples:
         theirs = sb3_predictor(trained.metadata, state, str(model_path)).predict(obs, deterministic=True)[0]

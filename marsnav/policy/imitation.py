@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from marsnav.interfaces import Policy
+from marsnav.policy.train import PredictPolicy
 
 
 @dataclass(frozen=True)
@@ -78,23 +79,12 @@ def fit_actor(policy, obs: NDArray[np.float32], targets: NDArray[np.float64], ep
     return loss_value
 
 
-class _Student:
-    """The SB3 model's deterministic action as a :class:`~marsnav.interfaces.Policy`."""
-
-    def __init__(self, model, observation_names: tuple[str, ...]) -> None:  # noqa: ANN001
-        self.model = model
-        self.observation_names = observation_names
-
-    def act(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
-        return self.model.predict(obs, deterministic=True)[0]
-
-
 def clone(model, env, teacher: Policy, observation_names: tuple[str, ...], rounds: int,  # noqa: ANN001
           steps_per_round: int, action_norm: float, epochs: int, seed: int) -> CloningReport:
     """DAgger: ``rounds`` rounds of ``steps_per_round`` vector steps of ``env``, whose observation
     layout is ``observation_names`` (see the module docstring); the model's actor ends as the
     clone. The teacher reads the leading columns it names."""
-    student = _Student(model, observation_names)
+    student = PredictPolicy(model, observation_names)
     all_obs: list[NDArray[np.float32]] = []
     all_labels: list[NDArray[np.float64]] = []
     transitions, losses = [], []

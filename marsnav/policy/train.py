@@ -272,10 +272,11 @@ def policy_metadata(settings: TrainSettings, config: SystemConfig) -> dict[str, 
 # ---------------------------------------------------------------------------------------------
 # 4. Periodic held-out evaluation (an SB3 callback).
 # ---------------------------------------------------------------------------------------------
-class _PredictPolicy:
-    """``.act(obs)`` = SB3's ``predict(obs, deterministic=True)`` (what deployment runs)."""
+class PredictPolicy:
+    """An SB3 model as a :class:`~marsnav.interfaces.Policy`: ``.act(obs)`` = its
+    ``predict(obs, deterministic=True)`` (what deployment runs)."""
 
-    def __init__(self, model, observation_names: tuple[str, ...]) -> None:
+    def __init__(self, model, observation_names: tuple[str, ...]) -> None:  # noqa: ANN001
         self.model = model
         self.observation_names = observation_names
 
@@ -303,7 +304,7 @@ def _make_eval_callback(scenarios: ScenarioBatch, settings: TrainSettings, confi
 
         def _evaluate(self) -> None:
             self.last_eval = self.num_timesteps
-            policy = _PredictPolicy(self.model, settings.observation_names)
+            policy = PredictPolicy(self.model, settings.observation_names)
             summary = evaluate(policy, scenarios, config, settings.fidelity)
             row = {"timesteps": self.num_timesteps, "time_s": time.time() - self.start_time,
                    **{k: summary[k] for k in self.keys}}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -114,6 +115,7 @@ def summarise(spec: CampaignSpec, out_dir: Path) -> dict[str, Any]:
     """The campaign's figures from its shard files (pure function of the files)."""
     shards = campaign_shards(spec)
 
+    @functools.cache  # rows that guard the same radius share one oracle (10^6-episode shards)
     def oracle_at(radius: float | None) -> Arrays:
         if radius is not None and radius == spec.oracle_radius:
             radius = None

@@ -228,14 +228,6 @@ def load_shard(out_dir: Path, shard: Shard, spec: CampaignSpec | None = None) ->
     return arrays
 
 
-def read_shard(out_dir: Path, shard: Shard, spec: CampaignSpec | None = None) -> Arrays | None:
-    """A finished shard's checked arrays, or None when it is missing or refused."""
-    try:
-        return load_shard(out_dir, shard, spec)
-    except ShardRejected:
-        return None
-
-
 def reject(out_dir: Path, shard: Shard) -> Path:
     """Move a refused shard file to ``shards/rejected/`` (kept for inspection, never counted);
     returns its new path."""
