@@ -107,7 +107,7 @@ def one_dart_second(world_path: Path) -> dict[str, float] | None:
 
     config = SystemConfig()
     try:
-        rover = make_backend("dart", str(world_path), config)
+        rover = make_backend("dart", str(world_path))
     except DartUnavailable:
         return None
     x0, y0, _ = rover.pose()

@@ -284,7 +284,7 @@ def test_kinematic_backend_is_f1() -> None:
             scenario = sample_scenario(np.random.default_rng(seed))
             expected = rollout("F1", StraightLinePolicy(), ScenarioBatch.stack([scenario]), system,
                                record_trajectories=True)
-            sim = SimCore(make_backend("kinematic", None, system), scenario, system)
+            sim = SimCore(make_backend("kinematic", None), scenario, system)
             detector = ObstacleDetector(scenario.boulders, system.env.boulder_radius_m)
             c = MotionCore(StraightLinePolicy(), scenario.target, scenario.boulders, system)
             event = Event.NONE
@@ -303,7 +303,7 @@ def test_kinematic_backend_is_f1() -> None:
 
 def test_sim_holds_the_last_command_like_diff_drive() -> None:
     scenario = sample_scenario(np.random.default_rng(0))
-    sim = SimCore(make_backend("kinematic", None, DEFAULT), scenario, DEFAULT)
+    sim = SimCore(make_backend("kinematic", None), scenario, DEFAULT)
     x0, y0, _ = sim.pose()
     sim.step((0.5, 0.0))
     sim.step(None)  # no new command: the rover keeps driving
@@ -317,9 +317,9 @@ def test_sim_holds_the_last_command_like_diff_drive() -> None:
 def test_backends_need_their_inputs() -> None:
     assert BACKENDS == ("physics", "dart", "kinematic")
     with pytest.raises(ValueError, match="unknown sim backend"):
-        make_backend("gazebo", "w.sdf", DEFAULT)
+        make_backend("gazebo", "w.sdf")
     with pytest.raises(ValueError, match="needs a world file"):
-        make_backend("physics", "", DEFAULT)
+        make_backend("physics", "")
 
 
 def test_pose_faults_drop_a_fraction_and_delay() -> None:
@@ -356,7 +356,7 @@ def test_sim_judges_with_the_f1_time_limit() -> None:
     limit = system.derived.f1_max_cycles
     assert limit == 1 * 3 + 18
     scenario = sample_scenario(np.random.default_rng(0))
-    sim = SimCore(make_backend("kinematic", None, system), scenario, system)
+    sim = SimCore(make_backend("kinematic", None), scenario, system)
     events = [sim.step((0.0, 0.0)) for _ in range(limit)]  # standing still at the start
     assert events == [Event.NONE] * (limit - 1) + [Event.TIMEOUT]
     result = sim.result()
@@ -384,7 +384,7 @@ def test_filter_guards_every_known_boulder_not_only_the_nearest():
 
 def kinematic_sim(**kwargs) -> SimCore:
     scenario = sample_scenario(np.random.default_rng(0))
-    return SimCore(make_backend("kinematic", None, DEFAULT), scenario, DEFAULT, **kwargs)
+    return SimCore(make_backend("kinematic", None), scenario, DEFAULT, **kwargs)
 
 
 def test_the_default_timeout_is_one_period_plus_the_grace_at_most_1_2_s() -> None:
@@ -452,7 +452,7 @@ def test_physics_tick_by_tick_is_the_same_as_a_period_at_once() -> None:
     from marsnav.sdf import read_scenario
 
     scenario = read_scenario(DEFAULT_WORLD)
-    sims = [SimCore(make_backend("physics", str(DEFAULT_WORLD), DEFAULT), scenario, DEFAULT,
+    sims = [SimCore(make_backend("physics", str(DEFAULT_WORLD)), scenario, DEFAULT,
                     command_timeout_s=1.2) for _ in range(2)]
     assert sims[0].tick_s == 0.002
     for command in [(0.5, 0.0), (0.5, 0.0), None]:

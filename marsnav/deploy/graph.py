@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from marsnav.deploy.params import NODE_EXECUTABLES, to_ros_args
+from marsnav.deploy.params import EPISODE_STARTED, NODE_EXECUTABLES, to_ros_args
 
 ROOT = Path(__file__).resolve().parents[2]
 ROS_NODES_DIR = ROOT / "ros_nodes"
@@ -40,8 +40,6 @@ PACKAGE_DATA = ("sdf/mars_world*.sdf", "models/*.npz", "models/*.json")
 """Repository files the package installs besides its sources (a change rebuilds it)."""
 DOMAIN_IDS = range(1, 101)
 """ROS domains a deployment picks from: the range safe for every DDS vendor."""
-EPISODE_STARTED = "episode started"
-"""What the sim node logs once the episode runs (ros_nodes/marsnav_ros/sim.py says the same)."""
 PARENT_DEATH_SIGNAL = signal.SIGTERM
 """What a child gets when the deployment dies: the nodes shut down as on Ctrl-C (zero Twist,
 logs closed)."""
@@ -373,13 +371,12 @@ class Graph:
     it writes the result of whatever ran)."""
 
     def __init__(self, install: Path, parameters: Mapping[str, Mapping[str, Any]], log_dir: Path,
-                 domain_id: int, start_sim: bool = True, env: Mapping[str, str] | None = None) -> None:
+                 domain_id: int, env: Mapping[str, str] | None = None) -> None:
         self.install = install
         self.parameters = parameters
         self.log_dir = log_dir
         self.env = ros_environment(domain_id, env)
         self.nodes: dict[str, NodeProcess] = {}
-        self.start_sim = start_sim
 
     def start(self, name: str) -> NodeProcess:
         node = NodeProcess(self.install, name, self.parameters[name], self.env, self.log_dir)
@@ -391,7 +388,7 @@ class Graph:
     def __enter__(self) -> Graph:
         try:
             for name in NODE_EXECUTABLES:
-                if name in self.parameters and (name != "sim" or self.start_sim):
+                if name in self.parameters:
                     self.start(name)
         except BaseException:
             self.__exit__()

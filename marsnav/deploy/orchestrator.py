@@ -30,7 +30,7 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from marsnav.deploy.core import STRAIGHT_LINE, checked_scenario, load_deployed_policy
+from marsnav.deploy.core import STRAIGHT_LINE, load_deployed_policy, scenario_of
 from marsnav.deploy.graph import (
     DeployInterrupted,
     Graph,
@@ -45,7 +45,6 @@ from marsnav.deploy.graph import (
 from marsnav.deploy.params import SIM_DEFAULTS, graph_parameters
 from marsnav.deploy.video import render_command
 from marsnav.env.scenario import Scenario
-from marsnav.sdf.check import check_scenario
 from marsnav.sdf.world import SHIPPED_WORLD
 from marsnav.system.config import SystemConfig
 from marsnav.system.io import resolve_config
@@ -131,10 +130,7 @@ def _check_inputs(world: Path | None, policy: str, scenario_json: Path | None, c
     if policy != STRAIGHT_LINE and not Path(policy).is_file():
         raise FileNotFoundError(f"policy model file not found: {policy}")
     # The nodes refuse such a world too; refusing it here says so before anything starts.
-    if world is not None:
-        checked_scenario(str(world), config)
-    else:
-        check_scenario(Scenario.from_dict(json.loads(scenario_json.read_text())), config, str(scenario_json))
+    scenario_of(str(world) if world is not None else "", str(scenario_json or ""), config)
 
 
 def deployment_config(policy: str | os.PathLike[str], config_path: str | os.PathLike[str] | None = None,

@@ -27,6 +27,9 @@ from marsnav.system.config import SystemConfig
 
 NODE_EXECUTABLES = ("obstacle_detector", "motion_command", "command_watchdog", "sim")
 """The package's nodes (node name = executable name), in the order ``marsnav deploy`` starts them."""
+EPISODE_STARTED = "episode started"
+"""What the sim node logs once the graph is up and the first command came back; ``marsnav deploy``
+waits for it in the sim's log."""
 
 TOPICS = {
     "pose": rover_spec.POSE_TOPIC,

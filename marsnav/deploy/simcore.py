@@ -145,10 +145,10 @@ class PhysicsRover:
         self.sim.close()
 
 
-def make_backend(backend: str, world_file: str | None, config: SystemConfig, states_per_s: float = 0.0) -> Rover:
+def make_backend(backend: str, world_file: str | None, state_period_s: float | None = None) -> Rover:
     """The rover of a sim-node backend. Physics back ends load ``world_file`` itself (a
     hand-edited or Gazebo world runs as written; check it with :func:`marsnav.sdf.check.check_world`
-    first); ``states_per_s > 0`` records that many MuJoCo states per sim second for a video."""
+    first); with ``state_period_s`` they record a state that often (sim s) for a video."""
     if backend == "kinematic":
         return KinematicRover()
     if backend not in BACKENDS:
@@ -159,10 +159,9 @@ def make_backend(backend: str, world_file: str | None, config: SystemConfig, sta
 
     text = Path(world_file).read_text(encoding="utf-8")
     sim = engine_loader("mujoco" if backend == "physics" else "dart")(text, str(world_file))
-    tick_s = float(sim.options.timestep_s if backend == "physics" else sim.timestep_s)
-    if states_per_s > 0 and backend == "physics":
-        sim.record_states(1.0 / states_per_s)
-    return PhysicsRover(sim, tick_s)
+    if state_period_s is not None:
+        sim.record_states(state_period_s)
+    return PhysicsRover(sim, float(sim.timestep_s))
 
 
 @dataclass
@@ -238,11 +237,6 @@ class SimCore:
     def _pose_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         x, y, yaw = self.rover.pose()
         return np.array([[x, y]]), np.array([yaw])
-
-    @property
-    def at_sample(self) -> bool:
-        """The clock is at a control-period boundary (where poses are published)."""
-        return self.tick % self.ticks_per_period == 0
 
     # --- commands -------------------------------------------------------------------------------
     def receive(self, command: tuple[float, float], source: str = "controller") -> None:

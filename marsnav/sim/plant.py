@@ -30,6 +30,7 @@ class PhysicsSimulation(Protocol):
 
     trail: list[tuple[float, float]]
     contact_time_s: float
+    timestep_s: float
 
     def apply(self, linear_m_s: float, angular_rad_s: float) -> None: ...
     def advance(self, seconds: float) -> None: ...

@@ -184,6 +184,11 @@ class Simulation:
         """Sim time (s)."""
         return self._step * self._step_ns * 1e-9
 
+    @property
+    def timestep_s(self) -> float:
+        """The physics step (s): :attr:`PhysicsOptions.timestep_s` (DART's is the world's)."""
+        return self.options.timestep_s
+
     def apply(self, linear_m_s: float, angular_rad_s: float) -> None:
         """Publish a Twist to DiffDrive (``linear.x`` m/s, ``angular.z`` rad/s); held until the next.
 

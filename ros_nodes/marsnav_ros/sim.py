@@ -42,8 +42,9 @@ from geometry_msgs.msg import Pose, Twist
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from marsnav.deploy.core import checked_scenario, quaternion_from_yaw
+from marsnav.deploy.core import quaternion_from_yaw, scenario_of
 from marsnav.deploy.params import (
+    EPISODE_STARTED,
     SIM_DEFAULTS,
     TOPICS,
     command_timeout_s,
@@ -53,15 +54,11 @@ from marsnav.deploy.params import (
 )
 from marsnav.deploy.simcore import Pacer, PoseFaults, SimCore, contact_dict, make_backend
 from marsnav.env.rules import Event
-from marsnav.env.scenario import Scenario
-from marsnav.sdf.check import check_scenario
 from marsnav_ros.common import StopRequest, declare_parameters, one_line, reader_node, run, take_all
 
 SPIN_AHEAD_S = 0.001
 """A free-running sim runs the physics steps due within this much wall time (s) back to back,
 publishing /clock after each, then waits for the next ones, taking the commands that arrive."""
-EPISODE_STARTED = "episode started"
-"""Logged once the graph is up and the first command came back (``marsnav deploy`` reads it)."""
 CLOCK_REPEAT_S = 0.05
 """Lockstep: while the sim waits for a command, it re-publishes its clock this often (wall s)."""
 POLL_S = 0.0005
@@ -80,19 +77,11 @@ class SimNode(Node):
         validate_sim(p)
         self.p = p
         config = config_of(p)
-        if p["world_file"]:
-            self.scenario = checked_scenario(p["world_file"], config)
-        else:
-            path = Path(p["scenario_json"])
-            if not path.is_file():
-                raise FileNotFoundError(f"scenario file not found: {path}")
-            self.scenario = Scenario.from_dict(json.loads(path.read_text()))
-            check_scenario(self.scenario, config, str(path))
+        self.scenario = scenario_of(p["world_file"], p["scenario_json"], config)
         self.period_s = config.env.dt_s
         self.timeout_s = command_timeout_s(p)
         recording = bool(p["video_path"] or p["states_path"])
-        rover = make_backend(p["backend"], p["world_file"], config,
-                             states_per_s=1.0 / video_state_period_s(p) if recording else 0.0)
+        rover = make_backend(p["backend"], p["world_file"], video_state_period_s(p) if recording else None)
         self.core = SimCore(rover, self.scenario, config, p["initial_yaw_rad"], command_timeout_s=self.timeout_s,
                             latency_s=p["command_latency_ms"] / 1000.0)
         self.faults = PoseFaults(p["drop_fraction"], p["delay_cycles"], p["fault_seed"])
@@ -368,7 +357,7 @@ class SimNode(Node):
             from marsnav.deploy.video import save_states
 
             if not states:
-                self.get_logger().warning("no video: only the MuJoCo physics backend records states")
+                self.get_logger().warning("no video: the kinematic backend records no states")
             elif self.p["states_path"]:
                 result["states"] = str(save_states(self.p["states_path"], states, self.core.rover.trail))
         if self.p["result_path"]:
