@@ -46,6 +46,7 @@ from marsnav_ros.common import (
     reader_node,
     run,
     take_all,
+    unread,
 )
 
 
@@ -58,7 +59,7 @@ class CommandWatchdogNode(Node):
         self.core = CommandWatchdog(period_s, command_timeout_s(params) - period_s)
         self.stop_pub = self.create_publisher(Twist, TOPICS["stop_cmd_vel"], 10)
         self.inbox = reader_node(self, "inbox")
-        self.cmd_sub = self.inbox.create_subscription(Twist, TOPICS["cmd_vel"], _ignore, 10)
+        self.cmd_sub = self.inbox.create_subscription(Twist, TOPICS["cmd_vel"], unread, 10)
         self.clock = PolledClock(self)  # polled by check()
         self.get_logger().info(f"stops the rover on {TOPICS['stop_cmd_vel']} after {self.core.limit_s:.2f} s "
                                f"without a fresh command on {TOPICS['cmd_vel']}")
@@ -92,10 +93,6 @@ class CommandWatchdogNode(Node):
     def destroy_node(self) -> None:
         self.inbox.destroy_node()
         super().destroy_node()
-
-
-def _ignore(*_args: object) -> None:
-    pass  # never called: the inbox node is never spun
 
 
 def main(args: list[str] | None = None) -> None:

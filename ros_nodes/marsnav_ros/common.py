@@ -69,8 +69,9 @@ def detach_clock(node: Node) -> Any:
     return source
 
 
-def _ignore(*_args: Any) -> None:
-    pass  # never called: the reader node is never spun
+def unread(*_args: Any) -> None:
+    """The callback of a :func:`reader_node`'s subscriptions: never called (that node is never
+    spun; :func:`take_all` reads its queue)."""
 
 
 def reader_node(node: Node, suffix: str, context: rclpy.Context | None = None) -> Node:
@@ -130,7 +131,7 @@ class PolledClock:
             rclpy.init(args=[], context=self._context, signal_handler_options=SignalHandlerOptions.NO)
             self._reader = reader_node(node, "clock", self._context)
             self._subscription = self._reader.create_subscription(
-                ClockMsg, TOPICS["clock"], _ignore, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+                ClockMsg, TOPICS["clock"], unread, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         if poll_period_s is not None:
             node.create_timer(poll_period_s, self._timed_poll, clock=steady_clock())
 

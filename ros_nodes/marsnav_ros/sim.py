@@ -54,7 +54,15 @@ from marsnav.deploy.params import (
 )
 from marsnav.deploy.simcore import Pacer, PoseFaults, SimCore, contact_dict, make_backend
 from marsnav.env.rules import Event
-from marsnav_ros.common import StopRequest, declare_parameters, one_line, reader_node, run, take_all
+from marsnav_ros.common import (
+    StopRequest,
+    declare_parameters,
+    one_line,
+    reader_node,
+    run,
+    take_all,
+    unread,
+)
 
 SPIN_AHEAD_S = 0.001
 """A free-running sim runs the physics steps due within this much wall time (s) back to back,
@@ -92,7 +100,7 @@ class SimNode(Node):
         # but the loop's own, see marsnav_ros.common.reader_node).
         self.inbox_node = reader_node(self, "inbox")
         # Who sent a command is the topic it came on: the controller's, or the watchdog's stops.
-        self.cmd_subs = {source: self.inbox_node.create_subscription(Twist, TOPICS[topic], _ignore, 10)
+        self.cmd_subs = {source: self.inbox_node.create_subscription(Twist, TOPICS[topic], unread, 10)
                          for source, topic in (("controller", "cmd_vel"), ("watchdog", "stop_cmd_vel"))}
         # Commands taken from the subscription, not yet handed to the core.
         self.inbox: deque[tuple[str, float, float]] = deque()
@@ -381,10 +389,6 @@ class SimNode(Node):
         from marsnav.deploy.video import render_sim_states
 
         render_sim_states(self.core.rover.sim, Path(self.p["video_path"]), float(self.p["video_fps"]))
-
-
-def _ignore(*_args: object) -> None:
-    pass  # never called: the inbox node is never spun
 
 
 def main(args: list[str] | None = None) -> None:
