@@ -12,7 +12,8 @@ fix; never a traceback (``MARSNAV_DEBUG=1`` re-raises unexpected exceptions for 
   collided or left the map);
 * 1: a run that ended badly (a collision, leaving the map or a timeout in ``sim``; a collision or
   leaving the map in ``evaluate``), an input file that is missing, unreadable or refused (a
-  policy that is not a plain export, a corrupt shard), or an unexpected failure;
+  policy that is not a plain export or, with trusted keys, not signed by one: ``policy file
+  refused: ...``; a corrupt shard), or an unexpected failure;
 * 2: a usage or configuration error: a bad command line (``marsnav`` alone, an unknown flag, a
   value out of range such as ``--seed -1``), a configuration that cannot run
   (:class:`~marsnav.env.config.ConfigError`), a world that does not match the configuration, an
@@ -25,10 +26,12 @@ fix; never a traceback (``MARSNAV_DEBUG=1`` re-raises unexpected exceptions for 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import math
 import os
 import signal
+import stat
 import sys
 import tempfile
 from collections.abc import Callable
@@ -36,7 +39,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, NoReturn
 
-from marsnav.env.config import ConfigError
+from marsnav.env.config import ConfigError, clip, quote
 
 DEBUG_ENV = "MARSNAV_DEBUG"
 """Set to 1 to get the traceback of an unexpected exception instead of its one-line summary."""
@@ -47,6 +50,7 @@ FAILURE_EXIT = 1
 COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("marsnav.policy.train_cli", "train a PPO policy (safety filter in the loop by default)"),
     "export": ("marsnav.policy.export_cli", "export an SB3 .zip to the torch-free .npz deployment form"),
+    "keygen": ("marsnav.policy.keygen_cli", "make an Ed25519 key pair to sign exported policies"),
     "evaluate": ("marsnav.policy.evaluate_cli", "evaluate a policy on seeded scenarios (JSON summary)"),
     "verify": ("marsnav.verification.cli", "Monte Carlo verification campaign with confidence bounds"),
     "world": ("marsnav.sdf.cli", "write the Gazebo SDF world for a scenario"),
@@ -65,6 +69,7 @@ OPTIONAL_MODULES: dict[str, tuple[str, ...]] = {
     "train": ("torch", "stable_baselines3", "gymnasium", "tensorboard"),
     "verify": ("scipy", "osqp", "cvxpy", "z3", "control", "ray", "tqdm"),
     "sim": ("mujoco", "imageio", "imageio_ffmpeg"),
+    "sign": ("cryptography",),
     "ros": ("rclpy", "std_msgs", "geometry_msgs", "rosgraph_msgs", "rmw_fastrtps_cpp", "ament_package",
             "colcon_core", "colcon_ros", "colcon_python_setup_py"),
 }
@@ -106,17 +111,25 @@ def _converted(text: str, convert: Callable[[str], Any], kind: str) -> Any:
     try:
         return convert(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be {kind}, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"must be {kind}, got {quote(text)}") from None
 
 
-def _integer(minimum: int) -> Callable[[str], int]:
+def _integer(minimum: int, maximum: int | None = None, why: str = "") -> Callable[[str], int]:
     def parse(text: str) -> int:
         value = _converted(text, int, "an integer")
         if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {quote(value)}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum:,}" + (f" ({why})" if why else "")
+                                             + f", got {quote(value)}")
         return value
 
     return parse
+
+
+def bounded_int(minimum: int, maximum: int, why: str) -> Callable[[str], int]:
+    """argparse ``type=``: an integer in ``[minimum, maximum]``; the error says ``why`` the bound."""
+    return _integer(minimum, maximum, why)
 
 
 def _number(minimum: float, strict: bool) -> Callable[[str], float]:
@@ -124,7 +137,7 @@ def _number(minimum: float, strict: bool) -> Callable[[str], float]:
         value = _converted(text, float, "a number")
         if not math.isfinite(value) or value < minimum or (strict and value == minimum):
             relation = ">" if strict else ">="
-            raise argparse.ArgumentTypeError(f"must be a finite number {relation} {minimum:g}, got {text}")
+            raise argparse.ArgumentTypeError(f"must be a finite number {relation} {minimum:g}, got {clip(text)}")
         return value
 
     return parse
@@ -155,32 +168,79 @@ def _check_shared_flags(parser: argparse.ArgumentParser) -> None:
             action.type = FLAG_RULES[action.dest]
 
 
+NAME_MAX_BYTES = 255
+"""The longest file or folder name Linux file systems take (``NAME_MAX``), for the message when
+the system's own limit cannot be asked (the folder does not exist yet)."""
+
+
+def _os_reason(error: OSError, path: Path) -> str:
+    """Why ``path`` cannot be used, in words (the longest name when a name is too long)."""
+    if error.errno == errno.ENAMETOOLONG:
+        longest = max(path.parts or (str(path),), key=lambda part: len(os.fsencode(part)))
+        size = len(os.fsencode(longest))
+        if size > NAME_MAX_BYTES:
+            return f"the name {clip(longest, 60)} is {size} bytes, more than a file system takes ({NAME_MAX_BYTES})"
+        return f"the path is {len(os.fsencode(path))} bytes, longer than the system takes"
+    if error.errno == errno.ENOTDIR:
+        return "a part of it is a file, not a folder"
+    return error.strerror or str(error)
+
+
+def _stat(path: Path, flag: str) -> os.stat_result | None:
+    """``os.stat(path)``, None when nothing is there, or :class:`UsageError` naming ``flag``."""
+    try:
+        return os.stat(path)
+    except FileNotFoundError:
+        return None
+    except OSError as error:
+        raise UsageError(f"{flag} {clip(str(path))} cannot be used ({_os_reason(error, path)})") from None
+
+
 def output_dir(path: Path, flag: str = "--out") -> Path:
     """``path`` as an output folder that exists and can be written, or :class:`UsageError`
-    naming ``flag`` (checked before any work, so that no result is computed and then lost)."""
-    if path.exists() and not path.is_dir():
-        raise UsageError(f"{flag} {path} is a file, not a folder; give a folder (it is created if missing)")
+    naming ``flag`` and the reason (a file, a name too long, not writable), checked before any
+    work, so that no result is computed and then lost."""
+    info = _stat(path, flag)
+    if info is not None and not stat.S_ISDIR(info.st_mode):
+        kind = "a file" if stat.S_ISREG(info.st_mode) else _kind(info.st_mode)
+        raise UsageError(f"{flag} {clip(str(path))} is {kind}, not a folder; give a folder (it is created "
+                         "if missing)")
     try:
         path.mkdir(parents=True, exist_ok=True)
         # Try a real write: permission bits alone say nothing for root or on a read-only mount.
         with tempfile.TemporaryFile(dir=path):
             pass
     except OSError as error:
-        raise UsageError(f"{flag} {path} cannot be written ({error.strerror or error}); choose a "
-                         "writable folder") from None
+        raise UsageError(f"{flag} {clip(str(path))} cannot be written ({_os_reason(error, path)}); "
+                         "choose a writable folder") from None
     return path
 
 
 def output_file(path: Path, flag: str = "--out", suffix: str | None = None) -> Path:
     """``path`` as a file that can be written (its folder is created), or :class:`UsageError`
     naming ``flag``; with ``suffix`` (``".sdf"``) the name must end in it."""
-    if path.is_dir():
-        raise UsageError(f"{flag} {path} is a folder; give a file name"
+    info = _stat(path, flag)
+    if info is not None and stat.S_ISDIR(info.st_mode):
+        raise UsageError(f"{flag} {clip(str(path))} is a folder; give a file name"
                          + (f" ending in {suffix}" if suffix else ""))
+    if info is not None and not stat.S_ISREG(info.st_mode):
+        raise UsageError(f"{flag} {clip(str(path))} is {_kind(info.st_mode)}, not a file; give a file name")
     if suffix is not None and path.suffix.lower() != suffix:
-        raise UsageError(f"{flag} {path} must end in {suffix}")
+        raise UsageError(f"{flag} {clip(str(path))} must end in {suffix}")
+    size = len(os.fsencode(path.name))
+    if size > NAME_MAX_BYTES:
+        raise UsageError(f"{flag} {clip(str(path))} cannot be written (the name {clip(path.name, 60)} is "
+                         f"{size} bytes, more than a file system takes ({NAME_MAX_BYTES}))")
     output_dir(path.parent if str(path.parent) else Path("."), flag=f"the folder of {flag}")
     return path
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISSOCK, "a socket"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device")):
+        if test(mode):
+            return name
+    return "not a regular file"
 
 
 class CommandParser(argparse.ArgumentParser):
@@ -190,10 +250,17 @@ class CommandParser(argparse.ArgumentParser):
         self.exit(USAGE_EXIT, f"{self.prog}: error: {one_line(message)} (see `{self.prog} --help`)\n")
 
 
+MAX_LINE_CHARS = 2000
+"""The longest error line printed: messages quote user values through
+:func:`marsnav.env.config.quote` (a few hundred characters); this cut is the backstop for a
+message that quotes something else a user made (an argparse choice, an exception's text)."""
+
+
 def one_line(text: str) -> str:
-    """``text`` on one line (a multi-line message's lines joined with ``; ``)."""
+    """``text`` on one line (a multi-line message's lines joined with ``; ``), at most
+    :data:`MAX_LINE_CHARS` characters."""
     lines = [line.strip() for line in str(text).splitlines() if line.strip()]
-    return "; ".join(lines) if lines else ""
+    return clip("; ".join(lines), MAX_LINE_CHARS) if lines else ""
 
 
 # -- the command -----------------------------------------------------------------------------
@@ -218,7 +285,9 @@ def command_parser(name: str) -> tuple[argparse.ArgumentParser, Any]:
     module = importlib.import_module(module_name)
     command = CommandParser(prog=f"marsnav {name}", description=help_text)
     config_help = ("system configuration (YAML or JSON: sections env, rover, filter); default: the "
-                   "policy's own where there is one, else the defaults (`marsnav config show` prints them)")
+                   "defaults (`marsnav config show` prints them). A policy's training configuration "
+                   "may only make its safety settings more conservative, and fills in the settings "
+                   "the file leaves out")
     command.add_argument("--config", type=Path, default=None, metavar="FILE", help=config_help)
     module.add_arguments(command)
     for action in command._actions:  # a command with its own subcommands (analyze heading | f1-cost)

@@ -50,9 +50,10 @@ def episodes_stage(out: Path, policy_path: Path, seed: int) -> dict[str, Any]:
     from marsnav.env.render import MapRenderer
     from marsnav.policy import load_policy
     from marsnav.system import rollout
+    from marsnav.system.io import resolve_config
 
     policy = load_policy(policy_path)
-    config = policy.config
+    config = resolve_config(None, policy.config)  # a policy's metadata may only add conservatism
     scenarios = sample_scenarios(np.random.default_rng(seed), 4, config.env)
     rows = []
     unfiltered = config.replace(**{"filter.mode": "none"})
@@ -89,15 +90,16 @@ def campaign_stage(out: Path, seed: int, episodes: int) -> dict[str, Any]:
 def physics_stage(out: Path, world: Path, policy_path: Path) -> dict[str, Any]:
     from marsnav.policy import load_policy
     from marsnav.sim import run_episode
+    from marsnav.system.io import resolve_config
 
     policy = load_policy(policy_path)
-    return run_episode(world, policy, out / "physics", policy.config, video=True)
+    return run_episode(world, policy, out / "physics", resolve_config(None, policy.config), video=True)
 
 
 def deploy_stage(out: Path, world: Path, policy_path: Path) -> dict[str, Any]:
     from marsnav.deploy import run_deployment
 
-    return run_deployment(world, policy_path, out / "deploy")
+    return run_deployment(world, policy_path, out / "deploy").to_dict()
 
 
 def report_stage(out: Path) -> dict[str, Any]:
@@ -112,8 +114,9 @@ def report_stage(out: Path) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    out: Path = args.out.resolve()
-    out.mkdir(parents=True, exist_ok=True)
+    from marsnav.cli import output_dir
+
+    out: Path = output_dir(args.out).resolve()  # one line naming --out (exit 2) if unusable
     for required in (args.policy, args.f0_policy, args.world):
         if not required.is_file():
             raise FileNotFoundError(f"{required} is missing; it ships with the repository")

@@ -4,10 +4,15 @@ video, closed-loop episodes at ``F2-dart``, and the MuJoCo stand-in calibrated a
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import re
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -241,7 +246,7 @@ DIVERGE = textwrap.dedent("""
         try:
             sim.advance(1.0)
         except RuntimeError as error:
-            print(attempt, error)
+            print(attempt, type(error).__name__, error)
     sim.close()
     print("alive")
 """)
@@ -254,9 +259,10 @@ def test_a_diverging_world_is_an_error_not_an_abort():
                           cwd=dart.REPO_ROOT)
     assert done.returncode == 0, done.stderr[-2000:]
     first, again, alive = done.stdout.strip().splitlines()[-3:]
-    assert first.startswith("first the simulation diverged at t = ") and "from the origin" in first
+    # A physics fault of its own kind (issue 22), not an unexpected RuntimeError.
+    assert first.startswith("first PhysicsDivergence the simulation diverged at t = ") and "from the origin" in first
     assert "\n" not in first and "DiffDrive limits" in first
-    assert again.startswith("again this world failed earlier and cannot step again")
+    assert again.startswith("again PhysicsFault this world failed earlier and cannot step again")
     assert alive == "alive"
 
 
@@ -271,6 +277,147 @@ def test_bad_commands_and_durations_are_value_errors():
         x0 = sim.pose()[0]
         sim.advance(1.0)
         assert sim.pose()[0] - x0 > 0.3  # the previous command stayed in force
+
+
+def test_advance_refuses_what_it_cannot_step():
+    """``advance(1e17)`` used to overflow the native step count and silently do nothing."""
+    with load_dart_world(SHIPPED_WORLD) as sim:
+        with pytest.raises(ValueError, match=r"advance\(1e\+17\) is 2\.5e\+19 steps of the 0\.004 s timestep, "
+                                             r"more than the 1000000 one call may run"):
+            sim.advance(1e17)
+        with pytest.raises(ValueError, match="non-negative multiple of the 0.004 s timestep"):
+            sim.advance(float("nan"))
+        # The C ABI refuses the same, for callers that bypass the wrapper, and steps nothing.
+        plant = sim._plant
+        lib, handle = plant._lib, plant._h()
+        for seconds, words in ((1e17, b"more than the 1000000 one call may run"),
+                               (float("nan"), b"non-negative multiple")):
+            assert lib.marsnav_dart_advance(handle, seconds) == dart._EINVAL
+            assert words in lib.marsnav_dart_last_error()
+        assert lib.marsnav_dart_advance_steps(handle, 1_000_001) == dart._EINVAL
+        assert lib.marsnav_dart_advance_steps(handle, -1) == dart._EINVAL
+        assert sim.time_s == 0.0
+        sim.advance(0.4)
+        assert sim.time_s == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize(("step", "words"), [("1e-9", "1e-09 s is outside [0.0001, 0.01] s"),
+                                             ("0.05", "0.05 s is outside [0.0001, 0.01] s")])
+def test_a_step_out_of_bounds_is_refused_when_the_world_loads(step, words):
+    """1e-9 s used to load and then hang the first advance (a billion native steps per second)."""
+    text = SHIPPED_TEXT.replace(f"<max_step_size>{PHYSICS_STEP_S:g}<", f"<max_step_size>{step}<")
+    with pytest.raises(SdfError, match=rf"^tiny\.sdf: <physics><max_step_size> {re.escape(words)}"):
+        DartPlant("tiny.sdf", "rover_blue", text=text)
+
+
+LIGHT = textwrap.dedent(r"""
+    import re
+    from marsnav.sdf import SHIPPED_WORLD
+    from marsnav.sim.dart import load_dart_world_text
+    text = re.sub(r'(<link name="caster">.*?<mass>)[^<]*(</mass>)', r'\g<1>1e-9\g<2>',
+                  SHIPPED_WORLD.read_text(), flags=re.S)
+    try:
+        sim = load_dart_world_text(text, "light.sdf")
+        sim.apply(0.5, 0.1)
+        sim.advance(5.0)
+    except Exception as error:
+        print(type(error).__name__, error)
+""")
+
+
+def test_a_link_too_light_for_the_solver_is_refused_not_an_abort():
+    """A 1e-9 kg caster used to abort the process in the first seconds (an assertion of DART's
+    LCP solver on its ill-conditioned matrix). In a child process, so a regression cannot abort
+    the suite."""
+    done = subprocess.run([sys.executable, "-c", LIGHT], capture_output=True, text=True, timeout=300,
+                          cwd=dart.REPO_ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == ("SdfError light.sdf: model 'rover_blue' link 'caster': mass 1e-09 kg, "
+                                   "smallest principal moment 0.016 kg m^2; a moving link needs at least "
+                                   "0.001 kg and 1e-06 kg m^2, or the physics solver breaks down")
+
+
+def test_every_obstacle_counts_for_contacts_whatever_its_name():
+    """A box called rock_7 ahead of the rover: before, only models named boulder_* counted, so
+    the rover drove into it with no contact reported."""
+    text = world_sdf(Scenario(START, [20.0, 12.5], [[22.0, 22.0], [22.0, 3.0]])).replace(
+        "</world>", "<model name='rock_7'><static>true</static><pose>9 12.5 1 0 0 0</pose><link name='l'>"
+                    "<collision name='c'><geometry><box><size>2 2 2</size></box></geometry></collision>"
+                    "</link></model></world>")
+    with load_dart_world_text(text, "rock.sdf") as sim:
+        sim.apply(0.5, 0.0)
+        sim.advance(8.0)
+        contacts = sim.contacts()
+        assert contacts and {c.boulder for c in contacts} == {"rock_7"}
+        assert contacts[0].time_s == pytest.approx(3.25, abs=0.05)  # 1.5 m to the box's face
+        assert sim.pose()[0] < 8.0 - 1.4  # the box stopped it
+        assert sim.contact_time_s > 4.0
+
+
+LISTENERS = textwrap.dedent("""
+    import json, os
+    from marsnav.sdf import SHIPPED_WORLD
+    from marsnav.sim.dart import load_dart_world
+    sim = load_dart_world(SHIPPED_WORLD)
+    sim.advance(0.1)  # the first step starts the profiler, if the plugin has one
+    import time; time.sleep(0.2)
+    inodes = set()
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            target = os.readlink(f"/proc/self/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    found = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in open(table).read().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] == "0A" and fields[9] in inodes:  # 0A: LISTEN
+                address, port = fields[1].split(":")
+                found.append([address, int(port, 16)])
+    print(json.dumps(found))
+""")
+
+
+def test_the_engine_s_profiler_listens_on_loopback_only():
+    """Debian's dartsim plugin starts ign-common's Remotery profiler, which listened on
+    0.0.0.0:17815: the library binds it to 127.0.0.1 (and a port of the kernel's choosing)."""
+    done = subprocess.run([sys.executable, "-c", LISTENERS], capture_output=True, text=True, timeout=300,
+                          cwd=dart.REPO_ROOT, env={k: v for k, v in os.environ.items() if k != "RMT_PORT"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    listeners = json.loads(done.stdout.strip().splitlines()[-1])
+    loopback = {"0100007F", "00000000000000000000000001000000"}  # 127.0.0.1, ::1 (little-endian words)
+    assert all(address in loopback for address, _ in listeners), listeners
+    assert all(port != 17815 for _, port in listeners), listeners
+    assert "Error launching Remotery" not in done.stderr  # nor clashes with another process' port
+
+
+@pytest.mark.slow
+def test_sigterm_ends_sim_physics_dart_promptly_with_exit_143(tmp_path):
+    """At the smallest step a world may have (0.1 ms), one control period is 10 000 native steps,
+    seconds of wall time; the wrapper steps in short chunks, so the signal is handled at once."""
+    world = tmp_path / "fine.sdf"
+    world.write_text(SHIPPED_TEXT.replace(f"<max_step_size>{PHYSICS_STEP_S:g}<", "<max_step_size>0.0001<"))
+    out = tmp_path / "out"
+    process = subprocess.Popen([sys.executable, "-m", "marsnav.cli", "sim", "--world", str(world), "--policy",
+                                "straight", "--out", str(out), "--no-video", "--physics", "dart"],
+                               stderr=subprocess.PIPE, text=True, cwd=dart.REPO_ROOT)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "rover_log.txt").exists():  # the episode has started
+            assert process.poll() is None and time.monotonic() < deadline, process.stderr.read()
+            time.sleep(0.05)
+        time.sleep(1.5)  # inside a control period's stepping
+        sent = time.monotonic()
+        process.send_signal(signal.SIGTERM)
+        code = process.wait(timeout=30)
+        waited = time.monotonic() - sent
+    finally:
+        process.kill()
+    err = process.stderr.read().strip().splitlines()
+    assert code == 143 and err[-1] == "marsnav sim: interrupted by SIGTERM", err
+    assert waited < 1.0, waited
 
 
 def test_missing_plugin_and_library_say_what_to_install(monkeypatch, tmp_path):

@@ -13,7 +13,12 @@ from marsnav.cli import main  # noqa: E402
 from marsnav.deploy import run_deployment  # noqa: E402
 from marsnav.deploy.core import load_deployed_policy  # noqa: E402
 from marsnav.deploy.graph import build_workspace  # noqa: E402
-from marsnav.deploy.orchestrator import DEFAULT_POLICY, DEFAULT_WORLD, deployment_config  # noqa: E402
+from marsnav.deploy.orchestrator import (  # noqa: E402
+    DEFAULT_POLICY,
+    DEFAULT_WORLD,
+    DeploymentResult,
+    deployment_config,
+)
 from marsnav.deploy.parity import f3_vs_f2  # noqa: E402
 from marsnav.system import SystemConfig  # noqa: E402
 from marsnav.telemetry import read_log  # noqa: E402
@@ -79,6 +84,7 @@ def test_deploy_command_writes_log_plots_and_summary(workspace, tmp_path) -> Non
     assert summary["filter"] == {"mode": own.filter.mode, "guarded_radius_m": own.derived.guarded_radius_m,
                                  "wall_margin_m": own.derived.wall_margin_m}
     assert set(summary["node_exit_codes"].values()) == {0}
+    assert DeploymentResult.from_dict(summary).to_dict() == summary
     # `marsnav plot` redraws from the log alone (boulders from the world file).
     again = tmp_path / "again"
     assert main(["plot", str(out / "rover_log.txt"), "--world", str(DEFAULT_WORLD), "--out", str(again)]) == 0
@@ -110,7 +116,8 @@ def test_deployment_config_is_the_policys_own_unless_overridden(tmp_path) -> Non
 @pytest.mark.slow
 def test_run_deployment_writes_every_deliverable(workspace, tmp_path) -> None:
     summary = run_deployment(DEFAULT_WORLD, deployment_policy(), tmp_path, workspace=workspace)
-    assert summary["event"] == "reached_target" and summary["contacts"] == []
+    assert summary.event == "reached_target" and summary.contacts == []
+    assert DeploymentResult.read(tmp_path / "summary.json") == summary  # the frozen result, key for key
     for name in ("rover_log.txt", "trajectory.png", "orientation.png", "obstacle_distance.png",
                  "rover.mp4", "summary.json"):
         assert (tmp_path / name).stat().st_size > 0, name

@@ -15,8 +15,10 @@ from support import DEFAULT, config
 
 from marsnav.controllers import StraightLinePolicy
 from marsnav.deploy.core import (
+    MAX_FAILED_CYCLES,
     ZERO_REPEAT_S,
     CommandWatchdog,
+    DecisionFailed,
     MotionCore,
     ObstacleDetector,
     StaleRows,
@@ -25,7 +27,7 @@ from marsnav.deploy.core import (
     quaternion_from_yaw,
     yaw_from_quaternion,
 )
-from marsnav.deploy.graph import domain_id_for, reserve_domain
+from marsnav.deploy.graph import domain_id_for, domain_lock_dir, parse_holder, reserve_domain
 from marsnav.deploy.params import (
     COMMAND_GRACE_S,
     CONFIG_DEFAULTS,
@@ -43,12 +45,14 @@ from marsnav.deploy.params import (
 from marsnav.deploy.simcore import (
     BACKENDS,
     KINEMATIC_TICK_S,
+    KinematicRover,
     Pacer,
     PoseFaults,
     SimCore,
+    diff_drive_params,
     make_backend,
 )
-from marsnav.env import ScenarioBatch, nearest_obstacle, sample_scenario
+from marsnav.env import Scenario, ScenarioBatch, nearest_obstacle, sample_scenario
 from marsnav.env.rules import Event
 from marsnav.interfaces import Command
 from marsnav.loop.tracker import EpisodeTracker
@@ -113,14 +117,54 @@ def test_non_finite_input_stops_with_an_error(bad: str) -> None:
     assert command.decision is None and "non-finite" in command.error
 
 
-def test_a_failing_policy_stops_with_an_error() -> None:
-    class Broken(StraightLinePolicy):
-        def act(self, obs):
-            return np.full((len(obs), 2), np.nan)
+class NaNPolicy(StraightLinePolicy):
+    def act(self, obs):
+        return np.full((len(obs), 2), np.nan)
 
-    command = MotionCore(Broken(), (20.0, 20.0), FAR_BOULDERS, DEFAULT).step(5.0, 5.0, 0.0, 3.0, (1.0, 0.0))
+
+class RaisingPolicy(StraightLinePolicy):
+    def act(self, obs):
+        raise FloatingPointError("overflow in layer 2")
+
+
+def test_a_failing_policy_stops_with_an_error() -> None:
+    command = MotionCore(NaNPolicy(), (20.0, 20.0), FAR_BOULDERS, DEFAULT).step(5.0, 5.0, 0.0, 3.0, (1.0, 0.0))
     assert (command.linear_m_s, command.angular_rad_s) == (0.0, 0.0)
-    assert command.decision is None and "policy or filter failed" in command.error
+    assert command.decision is None
+    assert command.error == "policy NaNPolicy returned a non-finite action [nan, nan]; stopping"
+
+
+@pytest.mark.parametrize(("policy", "words"), [
+    (NaNPolicy(), "policy my_policy.npz returned a non-finite action [nan, nan]"),
+    (RaisingPolicy(), "policy my_policy.npz failed (FloatingPointError: overflow in layer 2)"),
+])
+def test_a_policy_failing_every_cycle_ends_the_run_after_max_failed_cycles(policy, words) -> None:
+    """Every failed cycle commands zero; the third in a row (``max_failed_cycles``, default 3)
+    raises DecisionFailed naming the policy; a good cycle in between starts the count again."""
+    assert MAX_FAILED_CYCLES == MOTION_COMMAND_DEFAULTS["max_failed_cycles"] == 3
+    c = MotionCore(policy, (20.0, 20.0), FAR_BOULDERS, DEFAULT, policy_name="my_policy.npz")
+    for n in (1, 2):
+        failed = c.step(5.0, 5.0, 0.0, 3.0, (1.0, 0.0))
+        assert (failed.linear_m_s, failed.angular_rad_s, failed.failed_cycles) == (0.0, 0.0, n)
+        assert failed.decision is None and words in failed.error
+        c.check_failures(failed)  # not yet
+    c.policy = StraightLinePolicy()  # a good cycle: the count starts again
+    good = c.step(5.0, 5.0, 0.0, 3.0, (1.0, 0.0))
+    assert good.error is None and good.failed_cycles == 0 and c.failed_cycles == 0
+    c.check_failures(good)
+    c.policy = policy
+    for n in (1, 2, 3):
+        failed = c.step(5.0, 5.0, 0.0, 3.0, (1.0, 0.0))
+        assert (failed.linear_m_s, failed.angular_rad_s, failed.failed_cycles) == (0.0, 0.0, n)
+    with pytest.raises(DecisionFailed) as raised:
+        c.check_failures(failed)
+    assert str(raised.value) == (f"3 consecutive cycles without a decision (max_failed_cycles = 3), the last: {words}; "
+                                 "the rover is stopped")
+    with pytest.raises(ValueError, match="max_failed_cycles must be an integer >= 1, got 0"):
+        MotionCore(policy, (20.0, 20.0), FAR_BOULDERS, DEFAULT, max_failed_cycles=0)
+    with pytest.raises(ValueError, match="parameter max_failed_cycles must be an integer >= 1, got 0"):
+        validate_motion_command({**CONFIG_DEFAULTS, **MOTION_COMMAND_DEFAULTS, "policy": "straight_line",
+                                 "target": [1.0, 2.0], "max_failed_cycles": 0})
 
 
 def test_arrival_stops_and_is_re_decided_every_cycle() -> None:
@@ -309,9 +353,107 @@ def test_sim_holds_the_last_command_like_diff_drive() -> None:
     sim.step(None)  # no new command: the rover keeps driving
     assert sim.held == (0.5, 0.0) and sim.time_s == 2.0
     assert sim.pose()[:2] == pytest.approx((x0 + 1.0, y0))
-    with pytest.raises(ValueError, match="non-finite"):
-        sim.step((math.nan, 0.0))
-    assert sim.held == (0.5, 0.0)
+
+
+@pytest.mark.parametrize("bad", [(math.nan, 0.0), (0.5, math.inf), (-math.inf, math.nan)])
+@pytest.mark.parametrize("limited", [False, True], ids=["f1", "limited"])
+def test_a_non_finite_command_is_zero(bad, limited) -> None:
+    """A NaN or infinite twist stops the rover (it used to leave the previous command in force)."""
+    scenario = sample_scenario(np.random.default_rng(0))
+    sim = SimCore(make_backend("kinematic", None, limits=DEFAULT.derived.diff_drive if limited else None),
+                  scenario, DEFAULT)
+    sim.step((0.5, 0.0))
+    sim.step((0.5, 0.0))
+    assert sim.receive(bad) is False
+    sim.run_period()
+    assert sim.held == (0.0, 0.0) and sim.stops[-1].reason == "controller" and sim.stops[-1].time_s == 2.0
+    x, y, _ = sim.pose()
+    sim.run_period()
+    assert sim.pose()[:2] == (x, y) and all(math.isfinite(v) for v in sim.pose())
+    # The rover itself takes a non-finite twist as zero too (DiffDrive would pass it on).
+    sim.rover.apply(0.5, 0.0)
+    sim.rover.advance(1.0)
+    sim.rover.apply(math.nan, 0.0)
+    x, y, _ = sim.rover.pose()
+    sim.rover.advance(1.0)
+    sim.rover.advance(1.0)
+    assert math.hypot(sim.rover.pose()[0] - x, sim.rover.pose()[1] - y) <= (0.125 + 1e-9 if limited else 0.0)
+
+
+@pytest.mark.parametrize("command", [(50.0, 0.0), (-50.0, 0.0), (0.0, 50.0), (50.0, -50.0)])
+def test_the_kinematic_backend_applies_diff_drives_limits(command) -> None:
+    """A 50 m/s (or 50 rad/s) twist moves the rover no faster than DiffDrive's limits
+    (``config.derived.diff_drive``: 0.5 m/s, 10 deg/s, reached at 1 m/s^2 and 100 deg/s^2), as the
+    physics backends' DiffDrive does; before, it drove 43 m in one cycle."""
+    limits = DEFAULT.derived.diff_drive
+    assert (limits.linear_velocity_m_s, limits.linear_acceleration_m_s2) == (0.5, 1.0)
+    scenario = Scenario(np.array([12.5, 12.5]), np.array([22.0, 22.0]), np.array(FAR_BOULDERS))
+    sim = SimCore(make_backend("kinematic", None, limits=limits), scenario, DEFAULT)
+    rover = sim.rover
+    assert isinstance(rover, KinematicRover) and rover.drive.params == diff_drive_params(limits)
+    poses = [sim.pose()]
+    sim.receive(command)
+    for _ in range(3):
+        sim.run_period()
+        poses.append(sim.pose())
+    steps = [math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(poses, poses[1:])]
+    turns = [abs(math.remainder(b[2] - a[2], math.tau)) for a, b in zip(poses, poses[1:])]
+    v, w = limits.linear_velocity_m_s, limits.angular_velocity_rad_s
+    # The first second ramps up at the acceleration limits, then full speed, never more.
+    assert all(step <= v * DEFAULT.env.dt_s + 1e-9 for step in steps), steps
+    assert all(turn <= w * DEFAULT.env.dt_s + 1e-9 for turn in turns), turns
+    if command[0]:
+        assert steps[0] == pytest.approx(v - v * v / (2 * limits.linear_acceleration_m_s2), abs=0.01)
+        assert steps[1] == pytest.approx(v, abs=1e-6) or command[1]
+    if command[1]:
+        assert turns[1] == pytest.approx(w, abs=1e-9)
+    # Unlimited (F1's exact plant, without limits): the same command would jump.
+    f1 = SimCore(make_backend("kinematic", None), scenario, DEFAULT)
+    f1.receive((50.0, 0.0))
+    f1.run_period()
+    assert math.hypot(*(np.array(f1.pose()[:2]) - scenario.rover)) == pytest.approx(50.0)
+
+
+def test_the_limited_kinematic_backend_still_reaches_f1s_outcomes() -> None:
+    """With DiffDrive's limits the kinematic backend is F1 with the wheels' ramps: the same
+    events as F1 on the scenarios of test_kinematic_backend_is_f1, at most a cycle later, the
+    executed path within the ramp's lag of F1's, and the clearance rule kept."""
+    for seed in range(5):
+        scenario = sample_scenario(np.random.default_rng(seed))
+        expected = rollout("F1", StraightLinePolicy(), ScenarioBatch.stack([scenario]), DEFAULT)
+        sim = SimCore(make_backend("kinematic", None, limits=DEFAULT.derived.diff_drive), scenario, DEFAULT)
+        detector = ObstacleDetector(scenario.boulders, DEFAULT.env.boulder_radius_m)
+        c = MotionCore(StraightLinePolicy(), scenario.target, scenario.boulders, DEFAULT)
+        event = Event.NONE
+        while event == Event.NONE:
+            x, y, yaw = sim.pose()
+            reading = detector.detect(x, y)
+            command = c.step(x, y, yaw, float(np.float32(reading.distance_m)), reading.direction)
+            event = sim.step((command.linear_m_s, command.angular_rad_s))
+        assert event == Event(int(expected.event[0])) == Event.REACHED_TARGET
+        assert int(expected.steps[0]) <= sim.cycles <= int(expected.steps[0]) + 1
+        assert sim.result().min_segment_clearance_m[0] >= DEFAULT.env.clearance_m
+
+
+def test_halt_stops_the_rover_for_good() -> None:
+    """A foreign command publisher: the zero takes effect at once (no latency), commands in
+    transit and every later one are refused, the stop is booked with its reason."""
+    sim = kinematic_sim(latency_s=0.3)
+    sim.step((0.5, 0.0))
+    sim.step((0.5, 0.0))
+    sim.receive((0.5, 0.1))  # in transit
+    sim.advance_to(sim.tick + 10)
+    sim.halt("foreign_publisher")
+    assert sim.held == (0.0, 0.0) and (sim.halted, sim.halted_at_s) == ("foreign_publisher", 2.1)
+    stop = sim.stops[-1]
+    assert (stop.reason, stop.time_s) == ("foreign_publisher", 2.1)
+    assert sim.receive((50.0, 0.0), "controller") is False and sim.receive((1.0, 1.0), "watchdog") is False
+    before = sim.pose()
+    sim.run_period()
+    sim.run_period()
+    assert sim.held == (0.0, 0.0) and sim.pose() == before and sim.at_rest
+    sim.halt("again")  # once only
+    assert sim.halted == "foreign_publisher" and [s.reason for s in sim.stops] == ["foreign_publisher"]
 
 
 def test_backends_need_their_inputs() -> None:
@@ -544,11 +686,14 @@ def test_two_deployments_never_share_a_domain(monkeypatch, tmp_path) -> None:
 
 
 def test_a_domain_the_user_set_is_honoured(monkeypatch, tmp_path) -> None:
+    """The user's domain, locked; a second request from this process for a domain it reserved
+    itself (no output directory: a test's lease for the deployments it runs) is that domain."""
     monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
     with reserve_domain(environ={"ROS_DOMAIN_ID": "42"}) as lease, \
-            reserve_domain(environ={"ROS_DOMAIN_ID": "42"}) as shared:
+            reserve_domain(environ={"ROS_DOMAIN_ID": "42"}, out_dir=tmp_path / "out") as shared:
         assert (lease.domain_id, lease.chosen, lease.shared_with) == (42, False, None)
-        assert shared.domain_id == 42 and shared.shared_with == f"pid {os.getpid()}"
+        assert shared.domain_id == 42 and shared.shared_with.startswith(f"pid {os.getpid()} (")
+        assert parse_holder((domain_lock_dir() / "domain_42.lock").read_text())["pid"] == str(os.getpid())
     with pytest.raises(ValueError, match="ROS_DOMAIN_ID='many' is not a ROS domain"):
         reserve_domain(environ={"ROS_DOMAIN_ID": "many"})
 

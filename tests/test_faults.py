@@ -151,6 +151,16 @@ def test_verify_refuses_a_read_only_out_folder_before_any_work(read_only_folder:
     assert list(read_only_folder.iterdir()) == []
 
 
+def test_deploy_refuses_a_read_only_out_folder_before_any_work(read_only_folder: Path,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """``marsnav deploy`` names ``--out`` too (exit 2) before it builds or starts anything (the
+    over-long and not-a-folder cases: tests/test_deploy_faults.py)."""
+    code, _, err = run(capsys, "deploy", "--policy", "straight_line", "--out", str(read_only_folder / "run"))
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith(f"marsnav deploy: error: --out {read_only_folder / 'run'} cannot be"), err
+    assert list(read_only_folder.iterdir()) == []
+
+
 def test_an_unexpected_exception_is_one_line_with_its_type(capsys: pytest.CaptureFixture[str],
                                                           monkeypatch) -> None:
     """The error path itself, through a throw-away subcommand whose run fails with a bug."""
@@ -250,8 +260,17 @@ def _sim_ends_badly(tmp_path: Path, capsys: pytest.CaptureFixture[str], event: s
     summary = json.loads((out / "summary.json").read_text())
     assert code == 1 and summary["event"] == event
     assert json.loads(stdout)["event"] == event
-    assert err == [f"marsnav sim: the episode ended in {event} after {summary['cycles']} cycles "
-                   f"(wrote {out}/summary.json)"]
+    # An unfiltered run says so first (issue 22).
+    warning = (["marsnav sim: warning: running WITHOUT the safety filter (--filter none): nothing keeps the "
+                "rover clear of the boulders or on the map"] if "none" in extra else [])
+    # A run with a contact fails, and its last line says so (issue 22).
+    first = summary["contact_events"][0] if summary["contacts"] else None
+    touched = "" if first is None else (
+        f"; the rover touched {first['boulder']} ({summary['contacts']} contact"
+        f"{'s' if summary['contacts'] != 1 else ''}, the first at {first['time_s']:.2f} s by its "
+        f"{first['link']}): a run with a contact fails")
+    assert err == [*warning, f"marsnav sim: the episode ended in {event} after {summary['cycles']} cycles"
+                   f"{touched} (wrote {out}/summary.json)"]
     assert (out / "rover_log.txt").stat().st_size > 0 and (out / "trajectory.png").is_file()
 
 
@@ -281,6 +300,10 @@ def test_evaluate_exits_1_exactly_when_an_episode_collides_or_leaves_the_map(
         counts = json.loads(out.read_text())["counts"]
         unsafe = counts["collision"] + counts["out_of_bounds"]
         assert code == (1 if unsafe else 0) and sum(counts.values()) == 300
+        if mode == "off":  # an unfiltered run says so first (issue 22)
+            assert err[0] == ("marsnav evaluate: warning: running WITHOUT the safety filter (--filter off): "
+                              "nothing keeps the rover clear of the boulders or on the map"), err
+            err = err[1:]
         if unsafe:
             assert len(err) == 1 and err[0].startswith("marsnav evaluate: ") and "in 300 episodes" in err[0]
         else:

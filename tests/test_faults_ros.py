@@ -25,6 +25,7 @@ not the point.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import math
 import os
@@ -47,6 +48,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 
 from marsnav.deploy.core import quaternion_from_yaw  # noqa: E402
 from marsnav.deploy.graph import (  # noqa: E402
+    DomainHeld,
     NodeProcess,
     build_workspace,
     domain_id_for,
@@ -94,6 +96,7 @@ DEPLOY_RUNS: dict[str, tuple[str, ...]] = {
     "fault_kinematic": ("--free-running", "--rtf", "5", "--backend", "kinematic", "--no-video"),
     "kinematic": ("--backend", "kinematic", "--no-video"),
     "interrupted": ("--free-running", "--rtf", "4", "--backend", "kinematic", "--no-video"),
+    "timeout": ("--free-running", "--rtf", "1", "--timeout", "25", "--backend", "kinematic", "--no-video"),
     "refused": ("--world", "BAD_WORLD", "--backend", "kinematic", "--no-video"),
     "video": (),
 }
@@ -167,6 +170,15 @@ def node_pid(name: str, out: Path) -> int | None:
             continue
         if f"lib/marsnav_ros/{name}\0" in command and str(out) in command and not command.startswith("bash"):
             return int(entry.name)
+    return None
+
+
+def tagged_node_pid(name: str, tag: str) -> int | None:
+    """The pid of node ``name`` of the deployment tagged ``tag`` (not its bash wrapper)."""
+    for line in tagged_processes(tag):
+        pid, _, command = line.partition(" ")
+        if command.split(" ")[:2][-1].endswith(f"lib/marsnav_ros/{name}"):
+            return int(pid)
     return None
 
 
@@ -343,8 +355,9 @@ def probe(domain: int):
 
 def test_the_command_watchdog_stops_a_silent_controller_and_keeps_stopping_it(workspace, tmp_path) -> None:
     domain = a_domain()
-    watchdog = NodeProcess(workspace / "install", "command_watchdog", {"use_sim_time": True}, ros_environment(domain),
-                           tmp_path)
+    # The test's node stands in for motion_command: it is the one allowed to command (graph_guard).
+    watchdog = NodeProcess(workspace / "install", "command_watchdog",
+                           {"use_sim_time": True, "cmd_vel_publishers": ["probe"]}, ros_environment(domain), tmp_path)
     context, node, executor = probe(domain)
     clock_pub = node.create_publisher(Clock, "/clock", 10)
     cmd_pub = node.create_publisher(Twist, "/rover_blue_cmd_vel", 10)
@@ -456,6 +469,190 @@ def test_an_exception_in_motion_command_stops_the_rover_kinematic(workspace, tmp
     assert no_survivors(tag) == []
 
 
+class DdsFiles:
+    """The Fast DDS shared-memory files (``/dev/shm``) of a deployment, seen from outside: what
+    its processes map or hold open while they run, and the ports of its domain (numbered from
+    the domain: 7400 + 250 * domain + ...; the domain is the deployment's alone)."""
+
+    SHM = Path("/dev/shm")
+
+    def __init__(self, tag: str) -> None:
+        self.tag = tag
+        self.seen: dict[str, int] = {}
+
+    def record(self) -> None:
+        needle = f"MARSNAV_TEST_TAG={self.tag}".encode()
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                if needle not in (entry / "environ").read_bytes().split(b"\0"):
+                    continue
+                for line in (entry / "maps").read_text().splitlines():
+                    fields = line.split(None, 5)
+                    if len(fields) == 6 and self._ours(fields[5]):
+                        self.seen[Path(fields[5]).name] = int(fields[4])
+                for fd in (entry / "fd").iterdir():
+                    target = os.readlink(fd)
+                    if self._ours(target):
+                        self.seen[Path(target).name] = os.stat(fd).st_ino
+            except OSError:
+                continue
+
+    @staticmethod
+    def _ours(path: str) -> bool:
+        name = Path(path).name
+        return path.startswith("/dev/shm/") and name.removeprefix("sem.").startswith(("fastdds_", "fastrtps_"))
+
+    @classmethod
+    def abandoned(cls, name: str) -> bool:
+        """Nobody holds the lock of the file's segment or port (or it has none left)."""
+        base = name.removeprefix("sem.").removesuffix("_mutex").removesuffix("_el").removesuffix("_sl")
+        for lock in (base + "_el", base + "_sl"):
+            try:
+                fd = os.open(cls.SHM / lock, os.O_RDONLY)
+            except FileNotFoundError:
+                continue
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                return False  # a live participant's (someone else's: it was recreated)
+            finally:
+                os.close(fd)
+        return True
+
+    def left(self, domain: int) -> list[str]:
+        """The deployment's files still there and abandoned."""
+        ports = range(7400 + 250 * domain, 7400 + 250 * (domain + 1))
+        left = set()
+        for path in self.SHM.iterdir():
+            name = path.name
+            try:
+                inode = path.stat().st_ino
+            except OSError:
+                continue
+            port = name.removeprefix("sem.").removesuffix("_mutex").removesuffix("_el").removesuffix("_sl")
+            in_domain = port.startswith(("fastdds_port", "fastrtps_port")) and \
+                port.rpartition("port")[2].isdigit() and int(port.rpartition("port")[2]) in ports
+            if (self.seen.get(name) == inode or in_domain) and self.abandoned(name):
+                left.add(name)
+        return sorted(left)
+
+
+def node_fault_deploy(workspace: Path, tmp_path: Path, node: str, signum: int) -> tuple[Path, int, list[str], str,
+                                                                                       DdsFiles, float]:
+    """``deploy`` (kinematic, free-running at 5x) with ``signum`` sent to ``node`` once the rover
+    drives; its exit status, stderr, the test tag, its Fast DDS files and the wall seconds from
+    the signal to deploy's exit."""
+    out = tmp_path / "run"
+    env, tag = tagged_env()
+    files = DdsFiles(tag)
+    process = start_deploy(out, workspace, env, *deploy_flags("fault_kinematic"))
+    log = out / "rover_log.txt"
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline:  # as wait_driving, recording the files on the way
+        assert process.poll() is None, (out.parent / f"{out.name}.stderr").read_text()
+        files.record()
+        try:
+            rows = read_log(log) if log.exists() else []
+        except ValueError:
+            rows = []
+        if len(rows) >= 14 and rows[-1].linear_m_s > 0:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError("the rover was not driving after 180 s")
+    files.record()
+    pid = tagged_node_pid(node, tag)
+    assert pid is not None, tagged_processes(tag)
+    os.kill(pid, signum)
+    signalled = time.monotonic()
+    while process.poll() is None and time.monotonic() < signalled + 300:
+        files.record()
+        time.sleep(0.2)
+    code, err = finished(process, out)
+    return out, code, err, tag, files, time.monotonic() - signalled
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("node", ["motion_command", "obstacle_detector", "command_watchdog", "sim"])
+def test_a_sigkill_of_any_node_keeps_the_summary_and_plots_and_leaves_no_shared_memory(workspace, tmp_path,
+                                                                                       node) -> None:
+    """Whichever node is killed: ``deploy`` names it (exit 1, one line), writes the summary, the
+    log rows so far and the plots, and no Fast DDS file of the deployment stays in /dev/shm (a
+    killed participant's segments, ports and locks; the ports it kept of the others)."""
+    out, code, err, tag, files, _ = node_fault_deploy(workspace, tmp_path, node, signal.SIGKILL)
+    assert code == 1 and len(err) == 1, err
+    assert err[0].startswith(f"marsnav deploy: fault: {node} was killed by SIGKILL"), err
+    assert (f"summary and plots in {out}" if HAS_PLOTS else f"summary in {out}") in err[0]
+    summary = read_json(out / "summary.json")
+    assert summary["faults"] == [f"{node} was killed by SIGKILL"] and summary["node_exit_codes"][node] == -9
+    rows = read_log(out / "rover_log.txt")
+    assert len(rows) >= 14 and summary["log_rows"] == len(rows)
+    for plot in DRAWN:
+        assert (out / plot).stat().st_size > 0, plot
+    assert set(summary["files"]) == {"log", *(p.removesuffix(".png") for p in DRAWN),
+                                     *(["sim_result"] if node != "sim" else [])}
+    if node == "sim":  # its record is lost: the log tells the cycles, the rest is unknown
+        assert summary["event"] == "aborted" and summary["contacts"] is None and summary["stops"] is None
+        assert summary["cycles"] == len(rows) - 1 and summary["sim_time_s"] == rows[-1].time_s
+        assert summary["final_pose"] == [rows[-1].x_m, rows[-1].y_m, rows[-1].yaw_rad]
+        assert "contacts and clearance unknown" in err[0] and not (out / "sim_result.json").exists()
+    else:
+        assert summary["event"] == ("reached_target" if node == "command_watchdog" else "stalled"), summary["event"]
+        assert summary["contacts"] == [] and summary["min_clearance_m"] >= CLEARANCE_M
+    assert len(files.seen) >= 8, files.seen  # every node's participants were seen
+    assert files.left(summary["ros_domain_id"]) == []
+    assert no_survivors(tag) == []
+
+
+@pytest.mark.slow
+def test_a_stopped_sim_is_found_and_its_partial_episode_kept(workspace, tmp_path) -> None:
+    """SIGSTOP of the sim (which owns the clock: nobody else would end the episode) is found at
+    once, not after ``--timeout``: the sim is resumed to stop and writes what ran, ``deploy``
+    names the fault (exit 1, one line) and writes the summary and plots."""
+    out, code, err, tag, files, waited = node_fault_deploy(workspace, tmp_path, "sim", signal.SIGSTOP)
+    assert code == 1 and len(err) == 1, err
+    assert err[0].startswith("marsnav deploy: fault: sim stopped responding (process stopped, e.g. SIGSTOP)"), err
+    assert waited < 60.0, waited  # --timeout is 900 s
+    summary = read_json(out / "summary.json")
+    assert summary["event"] == "aborted" and summary["faults"] == ["sim stopped responding (process stopped, "
+                                                                   "e.g. SIGSTOP)"]
+    assert summary["contacts"] == [] and summary["min_clearance_m"] >= CLEARANCE_M
+    assert read_json(out / "sim_result.json")["cycles"] == summary["cycles"] >= 13
+    rows = read_log(out / "rover_log.txt")
+    assert summary["log_rows"] == len(rows) >= 14
+    for plot in DRAWN:
+        assert (out / plot).stat().st_size > 0, plot
+    assert files.left(summary["ros_domain_id"]) == []
+    assert no_survivors(tag) == []
+
+
+@pytest.mark.slow
+def test_an_episode_past_the_timeout_keeps_its_summary_and_plots(workspace, tmp_path) -> None:
+    """``--timeout 25`` for an episode of about 46 s at real time: the deployment stops the sim
+    itself (nobody else would), keeps what ran, names the timeout (exit 1, one line)."""
+    out = tmp_path / "run"
+    env, tag = tagged_env()
+    started = time.monotonic()
+    process = start_deploy(out, workspace, env, *deploy_flags("timeout"))
+    code, err = finished(process, out)
+    assert time.monotonic() - started < 25 + 60
+    assert code == 1 and len(err) == 1, err
+    assert err[0].startswith("marsnav deploy: fault: sim did not end the episode within 25 s of wall time "
+                             "(the deployment's timeout)"), err
+    summary = read_json(out / "summary.json")
+    assert summary["event"] == "aborted" and summary["interrupted"] is None
+    assert len(summary["faults"]) == 1
+    assert summary["faults"][0].startswith("sim did not end the episode within 25 s of wall time"), summary["faults"]
+    rows = read_log(out / "rover_log.txt")
+    assert len(rows) >= 3 and summary["log_rows"] == len(rows) and summary["contacts"] == []
+    assert read_json(out / "sim_result.json")["cycles"] == summary["cycles"] >= 2
+    for plot in DRAWN:
+        assert (out / plot).stat().st_size > 0, plot
+    assert no_survivors(tag) == []
+
+
 # --- a clock that jumps backwards -----------------------------------------------------------------
 
 def test_a_clock_reset_clears_motion_command_and_stops_the_rover(workspace, tmp_path) -> None:
@@ -551,7 +748,9 @@ def test_two_deployments_at_once_on_the_domain_the_old_rule_gave_both(workspace,
 
 
 def test_a_ros_domain_id_the_user_set_is_honoured(workspace, tmp_path) -> None:
-    lease = reserve_domain(environ={})  # a domain nobody else uses, handed to the user
+    # A domain nobody holds, handed to the user: above the range deployments pick from (1..100),
+    # so that no other deployment takes it in between (a held one would be refused).
+    lease = next(lease for d in range(150, 233) if (lease := _free_domain(d)) is not None)
     domain = lease.domain_id
     lease.release()
     out = tmp_path / "run"
@@ -561,6 +760,13 @@ def test_a_ros_domain_id_the_user_set_is_honoured(workspace, tmp_path) -> None:
     assert (code, err) == (0, []), err
     assert read_json(out / "summary.json")["ros_domain_id"] == domain
     assert no_survivors(tag) == []
+
+
+def _free_domain(domain: int):
+    try:
+        return reserve_domain(domain, environ={})
+    except DomainHeld:
+        return None
 
 
 # --- 4. clean shutdown -------------------------------------------------------------------------
@@ -577,7 +783,7 @@ def test_a_signal_to_deploy_keeps_the_partial_episode_and_ends_every_child(works
     process.send_signal(signum)
     code, err = finished(process, out, timeout_s=60)
     name = signal.Signals(signum).name
-    assert code == 1 and len(err) == 1, err
+    assert code == 128 + signum and len(err) == 1, err  # 130, 143: as marsnav.cli promises
     assert err[0].startswith(f"marsnav deploy: {name.lower()}: interrupted at t=") and "partial episode kept" in err[0]
     summary = read_json(out / "summary.json")
     assert summary["event"] == "interrupted" and summary["interrupted"] == name

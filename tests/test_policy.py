@@ -139,14 +139,29 @@ def test_evaluate_prints_a_json_summary(trained: dict[str, Path], capsys: pytest
     assert summary["interventions_per_episode"] == 0.0  # no filter, nothing to intervene
 
 
-def test_evaluate_refuses_training_seed_and_missing_filter(trained: dict[str, Path],
-                                                          capsys: pytest.CaptureFixture[str]) -> None:
+def test_evaluate_refuses_training_seed_and_a_config_that_switches_the_filter_off(
+        trained: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert main(["evaluate", "--policy", str(trained["npz"]), "--episodes", "5", "--seed", "3",
                  "--filter", "off"]) == 2  # usage errors: exit 2
     assert "trained with" in capsys.readouterr().err
+    off = tmp_path / "off.yaml"
+    off.write_text("filter: {mode: none}\n")
     assert main(["evaluate", "--policy", str(trained["npz"]), "--episodes", "5", "--seed", "4",
-                 "--filter", "on"]) == 2
-    assert "without a safety filter" in capsys.readouterr().err
+                 "--config", str(off), "--filter", "on"]) == 2
+    assert "a policy runs without the safety filter only on an explicit --filter none" in capsys.readouterr().err
+
+
+def test_a_policy_trained_without_a_filter_is_evaluated_with_the_deployment_filter(
+        trained: dict[str, Path], capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """Its metadata says ``filter.mode: none``; the user's configuration (the defaults) has the
+    deployment filter, and a policy may only add conservatism (issue 22)."""
+    out = tmp_path / "eval.json"
+    assert main(["evaluate", "--policy", str(trained["npz"]), "--episodes", "8", "--seed", "4",
+                 "--filter", "on", "--out", str(out)]) == 0
+    assert capsys.readouterr().err == ""
+    summary = json.loads(out.read_text())
+    assert summary["config"] == DEFAULT.to_dict() and summary["counts"]["collision"] == 0
+    assert summary["filter"] == {"mode": "deployment", "set_by": "configuration"}
 
 
 # -- bad input ---------------------------------------------------------------------------------
@@ -288,14 +303,16 @@ def test_every_setting_is_documented_and_validated() -> None:
 
 
 def test_deployment_path_imports_no_torch_in_the_policy_modules() -> None:
-    """The .npz loader and its features are numpy + stdlib only."""
+    """The .npz loader, its features and the signature check are numpy + stdlib only (the
+    signatures' cryptography is imported when a key is used, never at module level)."""
     root = Path(__file__).resolve().parents[1] / "marsnav" / "policy"
     # numpy-only marsnav modules (test_npz_loads_with_torch_unavailable imports them all with
     # torch and SB3 blocked): the observation layouts and the system configuration.
-    allowed = {"__future__", "hashlib", "json", "zipfile", "pathlib", "typing", "numpy",
-               "numpy.typing", "marsnav.policy.preprocessing", "marsnav.env.observation",
+    allowed = {"__future__", "argparse", "base64", "binascii", "collections.abc", "dataclasses", "hashlib",
+               "json", "os", "zipfile", "pathlib", "typing", "numpy", "numpy.typing",
+               "marsnav.policy.preprocessing", "marsnav.policy.loading", "marsnav.env.observation",
                "marsnav.system.config"}
-    for name in ("loading.py", "preprocessing.py"):
+    for name in ("loading.py", "preprocessing.py", "signing.py"):
         tree = ast.parse((root / name).read_text())
         top_level = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
         modules = {a.name for n in top_level if isinstance(n, ast.Import) for a in n.names}

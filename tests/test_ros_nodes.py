@@ -25,8 +25,14 @@ from geometry_msgs.msg import Pose, Twist  # noqa: E402
 from std_msgs.msg import Float32  # noqa: E402
 
 from marsnav.controllers import StraightLinePolicy  # noqa: E402
-from marsnav.deploy.core import MotionCore, ObstacleDetector, quaternion_from_yaw  # noqa: E402
+from marsnav.deploy.core import (  # noqa: E402
+    MotionCore,
+    ObstacleDetector,
+    quaternion_from_yaw,
+    yaw_from_quaternion,
+)
 from marsnav.deploy.graph import (  # noqa: E402
+    ROS_NODES_DIR,
     Graph,
     NodeProcess,
     build_workspace,
@@ -39,7 +45,8 @@ from marsnav.deploy.orchestrator import (  # noqa: E402
     deployment_config,
     run_episode,
 )
-from marsnav.deploy.params import config_of, graph_parameters, ros_parameters_yaml  # noqa: E402
+from marsnav.deploy.params import COMMAND_GRACE_S, config_of, graph_parameters, ros_parameters_yaml  # noqa: E402
+from marsnav.deploy.simcore import SimCore, make_backend  # noqa: E402
 from marsnav.env import Scenario, ScenarioBatch, nearest_obstacle, sample_scenario  # noqa: E402
 from marsnav.env.rules import Event  # noqa: E402
 from marsnav.system import SystemConfig, rollout  # noqa: E402
@@ -376,18 +383,45 @@ def test_shutdown_sends_a_zero_twist_that_reaches_the_sim(install, tmp_path, sig
     assert result["event"] == "stalled"  # the controller is gone; the sim ends the episode
 
 
-def test_f3_lockstep_equals_f1_kinematics(install, tmp_path) -> None:
-    """The ROS graph with the F1 backend reproduces F1 (same configuration, same policy)."""
+def kinematic_loop(scenario: Scenario, config: SystemConfig, policy) -> dict:
+    """The lockstep episode of the ROS graph with the kinematic backend, in one process: the
+    sim's core on the same rover (DiffDrive's limits from the configuration, the sim node's
+    stale-command rule), the detector, the controller's cycle, and what the wire does to the
+    numbers (the distance as Float32, the yaw through a quaternion)."""
+    sim = SimCore(make_backend("kinematic", None, limits=config.derived.diff_drive), scenario, config,
+                  command_timeout_s=config.env.dt_s + COMMAND_GRACE_S)
+    detector = ObstacleDetector(scenario.boulders, config.env.boulder_radius_m)
+    core = MotionCore(policy, scenario.target, scenario.boulders, config)
+    trajectory = [[sim.time_s, *sim.pose()]]
+    event = Event.NONE
+    while event == Event.NONE:
+        x, y, yaw = sim.pose()
+        yaw = yaw_from_quaternion(*quaternion_from_yaw(yaw))
+        reading = detector.detect(x, y)
+        command = core.step(x, y, yaw, float(np.float32(reading.distance_m)), reading.direction)
+        event = sim.step((command.linear_m_s, command.angular_rad_s))
+        trajectory.append([sim.time_s, *sim.pose()])
+    return {"event": event.label, "cycles": sim.cycles, "trajectory": trajectory}
+
+
+def test_f3_lockstep_equals_the_kinematic_loop_and_f1s_events(install, tmp_path) -> None:
+    """The ROS graph with the kinematic backend reproduces the same closed loop run in one
+    process (same configuration, policy and rover: F1's unicycle behind DiffDrive's limiters),
+    cycle for cycle; and F1's events, at most a cycle later (the limiters' ramps)."""
     config = SystemConfig()
     for seed in (1, 2):
         path = scenario_file(tmp_path, seed)
         result = run_episode(tmp_path / str(seed), config, scenario_json=path, policy="straight_line",
                              backend="kinematic", workspace=install.parent, domain_id=next_domain())
         scenario = Scenario.from_dict(json.loads(path.read_text()))
-        f1 = rollout("F1", StraightLinePolicy(), ScenarioBatch.stack([scenario]), config, record_trajectories=True)
+        expected = kinematic_loop(scenario, config, StraightLinePolicy())
+        assert (result["event"], result["cycles"]) == (expected["event"], expected["cycles"])
+        assert len(result["trajectory"]) == len(expected["trajectory"])
+        np.testing.assert_allclose(result["trajectory"], expected["trajectory"], atol=1e-4)
+        np.testing.assert_allclose(result["final_pose"][:2], expected["trajectory"][-1][1:3], atol=1e-4)
+        f1 = rollout("F1", StraightLinePolicy(), ScenarioBatch.stack([scenario]), config)
         assert result["event"] == Event(int(f1.event[0])).label
-        assert result["cycles"] == int(f1.steps[0])
-        np.testing.assert_allclose(result["final_pose"][:2], f1.trajectories[0][-1], atol=1e-4)
+        assert int(f1.steps[0]) <= result["cycles"] <= int(f1.steps[0]) + 1
         # Wall time: the bound holds on an idle machine; a shared one more loaded than its cores says nothing.
         load = os.getloadavg()[0] / os.cpu_count()
         assert result["speedup_vs_real_time"] >= 30.0 or load > 1.0 or os.environ.get("CI_SLOW_MACHINE"), load
@@ -395,3 +429,66 @@ def test_f3_lockstep_equals_f1_kinematics(install, tmp_path) -> None:
             again = run_episode(tmp_path / "again", config, scenario_json=path, policy="straight_line",
                                 backend="kinematic", workspace=install.parent, domain_id=next_domain())
             assert again["trajectory"] == result["trajectory"] and again["commands"] == result["commands"]
+
+
+# --- the private rclpy the nodes use, on this distribution ------------------------------------------
+
+def test_the_private_rclpy_the_nodes_rely_on_is_there(tmp_path) -> None:
+    """``marsnav_ros.rclpy_private`` (the one module reaching past public rclpy, for the /clock
+    flood) on this rclpy: the node's time source drives its clock, take_message takes what a
+    never-spun subscription queued. Under .venv (Kilted) and .venv-jazzy (Jazzy) alike; a
+    release without one of them fails here, naming it."""
+    import sys
+    from importlib import import_module
+
+    from builtin_interfaces.msg import Time
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+
+    sys.path.insert(0, str(ROS_NODES_DIR))
+    try:
+        private = import_module("marsnav_ros.rclpy_private")
+    finally:
+        sys.path.remove(str(ROS_NODES_DIR))
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=next_domain())
+    try:
+        node = rclpy.create_node("private_api_probe", context=context,
+                                 parameter_overrides=[Parameter("use_sim_time", value=True)])
+        reader = rclpy.create_node("private_api_reader", context=context)
+        subscription = reader.create_subscription(Twist, "/private_api_probe", lambda _msg: None, 10)
+        publisher = node.create_publisher(Twist, "/private_api_probe", 10)
+        try:
+            private.check(node, subscription)  # names the attribute a release removed
+            source = private.time_source(node)
+            source.detach_node()
+            source.clock_callback(Clock(clock=Time(sec=42, nanosec=5)))
+            assert node.get_clock().now().nanoseconds == 42_000_000_005
+            deadline = time.monotonic() + 30
+            while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            sent = Twist()
+            sent.linear.x = 0.25
+            publisher.publish(sent)
+            publisher.publish(sent)
+            taken: list = []
+            deadline = time.monotonic() + 10
+            while len(taken) < 2 and time.monotonic() < deadline:
+                taken += private.take_all(subscription, Twist)
+                time.sleep(0.02)
+            assert [msg.linear.x for msg, _info in taken] == [0.25, 0.25]
+            assert all("received_timestamp" in info for _msg, info in taken)
+        finally:
+            reader.destroy_node()
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+    class Gone:
+        handle = object()
+
+    with pytest.raises(private.PrivateApiGone, match=r"rclpy .* has no Node\._time_source, which "
+                                                     "marsnav_ros.rclpy_private relies on"):
+        private.time_source(Gone())
+    with pytest.raises(private.PrivateApiGone, match=r"has no Subscription\.handle\.take_message"):
+        private.take_all(Gone(), Twist)

@@ -517,7 +517,7 @@ def deploy_runs(module: str) -> dict[str, tuple[str, ...]]:
     raise AssertionError(f"tests/{module}.py has no DEPLOY_RUNS")
 
 
-@pytest.mark.parametrize("module", ["test_faults_ros", "test_deploy"])
+@pytest.mark.parametrize("module", ["test_faults_ros", "test_deploy", "test_graph_guard"])
 def test_docs_list_exactly_the_deploy_runs_of_the_tests(module: str) -> None:
     documented = fenced_after((ROOT / "docs" / "ROS.md").read_text(), f"<!-- tests/{module}.py runs -->")
     runs = {" ".join(["marsnav deploy", *flags]) for flags in deploy_runs(module).values()}

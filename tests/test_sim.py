@@ -14,7 +14,7 @@ from marsnav.env.scenario import Scenario
 from marsnav.sdf import SdfError, world_sdf
 from marsnav.sdf.frames import Transform
 from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits
-from marsnav.sim import PhysicsOptions, load_world, load_world_text
+from marsnav.sim import PhysicsDivergence, PhysicsFault, PhysicsOptions, load_world, load_world_text
 from marsnav.sim.diff_drive import DiffDrive
 from marsnav.system import SystemConfig
 
@@ -276,6 +276,51 @@ def test_a_world_without_diff_drive_is_refused():
 def test_advance_needs_whole_timesteps():
     with pytest.raises(ValueError, match="multiple of the"):
         make_sim().advance(0.0031)
+
+
+def test_advance_refuses_more_steps_than_one_call_may_run():
+    sim = make_sim()
+    with pytest.raises(ValueError, match=r"advance\(1e\+17\) is 5e\+19 steps of the 0.002 s timestep, "
+                                         r"more than the 1000000 one call may run"):
+        sim.advance(1e17)
+    with pytest.raises(ValueError, match="non-negative multiple"):
+        sim.advance(float("nan"))
+    assert sim.time_s == 0.0
+
+
+# --- physics faults (issue 22) -----------------------------------------------------------------------
+
+def test_a_diverging_simulation_is_a_physics_fault_and_writes_no_file(tmp_path, monkeypatch):
+    """MuJoCo used to reset the diverged state and go on (the episode read it as out_of_bounds),
+    and wrote MUJOCO_LOG.TXT into the working directory."""
+    monkeypatch.chdir(tmp_path)
+    text = world_sdf(Scenario(START, [20.0, 12.5], FAR_BOULDERS)).replace(
+        "<gravity>0 0 -3.73</gravity>", "<gravity>0 0 -1e12</gravity>")  # the check would refuse it
+    sim = load_world_text(text, "heavy.sdf")
+    sim.apply(0.5, 0.0)
+    with pytest.raises(PhysicsDivergence, match=r"^heavy\.sdf: the simulation diverged at t = 0\.002 s: "
+                                                r"MuJoCo: Nan, Inf or huge value in QACC") as error:
+        sim.advance(1.0)
+    assert "\n" not in str(error.value)
+    with pytest.raises(PhysicsFault, match="failed earlier and cannot step again"):
+        sim.advance(1.0)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_every_obstacle_counts_for_contacts_whatever_its_name():
+    """A box called rock_7 ahead of the rover: before, only models named boulder_* counted."""
+    text = world_sdf(Scenario(START, [20.0, 12.5], FAR_BOULDERS)).replace(
+        "</world>", "<model name='rock_7'><static>true</static><pose>9 12.5 1 0 0 0</pose><link name='l'>"
+                    "<collision name='c'><geometry><box><size>2 2 2</size></box></geometry></collision>"
+                    "</link></model></world>")
+    sim = load_world_text(text, "rock.sdf")
+    assert sim.obstacle_names == ["boulder_0", "boulder_1", "rock_7"]  # not the ground plane
+    sim.apply(0.5, 0.0)
+    sim.advance(8.0)
+    contacts = sim.contacts()
+    assert contacts and {c.boulder for c in contacts} == {"rock_7"}
+    assert contacts[0].time_s == pytest.approx(3.25, abs=0.25)  # 1.5 m to the box's face
+    assert sim.pose()[0] < 8.0 - 1.4  # the box stopped it
 
 
 # --- rendering ---------------------------------------------------------------------------------

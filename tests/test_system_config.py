@@ -72,11 +72,44 @@ def test_the_user_file_is_accepted_as_is(user_config: SystemConfig) -> None:
     ("filter: {footprint_m: 0.2}", "filter.footprint_m"),
     ("- env\n- rover", "f.yaml"),
     ("env: [1, 2", "f.yaml"),
+    # issue 22: numbers that overflowed, underflowed or divided by zero downstream
+    ("env: {speed_m_s: 1" + "0" * 400 + "}", "env.speed_m_s"),
+    ("env: {speed_m_s: 1.0e+308}", "env.speed_m_s"),
+    ("rover: {max_turn_rate_deg_s: 1.0e-323}", "rover.max_turn_rate_deg_s"),
+    ("? [1, 2]\n: 3", "f.yaml"),
+    ("env: {speed_m_s: &v 0.3}\nrover: {min_speed_fraction: *v}", "rover.min_speed_fraction"),
+    # settings that can never run
+    ("env: {num_boulders: 0}", "env.num_boulders"),
+    ("env: {num_boulders: 500}", "env.num_boulders"),
+    ("env: {num_boulders: 30}", "env.num_boulders"),
+    ("env: {map_size_m: 2.5}", "env.map_size_m"),
+    # a combination names the setting the file changed, not a default it depends on
+    ("env: {speed_m_s: 50}", "env.speed_m_s"),
+    ("filter: {mode: assignment}\nenv: {clearance_m: 2.5}", "env.clearance_m"),
 ])
 def test_a_bad_file_is_an_error_naming_the_key(text: str, key: str) -> None:
     with pytest.raises(ConfigError) as error:
         parse_config_text(text, "f.yaml")
     assert error.value.key == key and str(error.value).startswith(key)
+
+
+@pytest.mark.parametrize("text, key", [
+    ('{"env": {"speed_m_s": 0.3, "speed_m_s": 0.4}}', "env.speed_m_s"),
+    ('{"env": {"speed_m_s": 1e400}}', "env.speed_m_s"),
+    ('{"env": {"num_boulders": 6.0}}', "env.num_boulders"),
+    ('{"env": {"speed_m_s": 0.3', "f.json"),
+    ("env: {speed_m_s: 0.3}", "f.json"),  # YAML is not JSON
+])
+def test_a_bad_json_file_is_an_error_naming_the_key(text: str, key: str) -> None:
+    with pytest.raises(ConfigError) as error:
+        parse_config_text(text, "f.json")
+    assert error.value.key == key and str(error.value).startswith(key)
+
+
+def test_json_numbers_are_json_numbers() -> None:
+    """PyYAML's YAML 1.1 read ``4e-1`` as a string; a .json file is read by json."""
+    config = parse_config_text('{"env": {"speed_m_s": 4e-1}, "filter": {"gamma": 5E-1}}', "f.json")
+    assert config.env.speed_m_s == 0.4 and config.filter.gamma == 0.5
 
 
 def test_config_show_prints_the_effective_configuration(tmp_path: Path, user_config: SystemConfig) -> None:

@@ -1,5 +1,6 @@
 """Campaigns: seeding independent of sharding, consistency checks, backends, resume, CLI."""
 
+import importlib.util
 import json
 import os
 import shutil
@@ -196,6 +197,34 @@ def test_local_processes_give_identical_results(serial_run, tmp_path):
     assert results(parallel) == results(serial)
 
 
+def test_local_workers_take_the_jobs_lazily():
+    """Jobs are handed to the pool a few at a time (a campaign of any size is a generator of
+    jobs, never a list of every task at once), with the same arrays as the serial run."""
+    from marsnav.verification import backends
+
+    spec = small_spec(episodes=1000, rows=(Row(STRAIGHT, "F0", "off"),))
+    shards = list(campaign_shards(spec))
+    assert len(shards) == 15  # 5 oracle blocks of 200 and 10 row shards of 100
+    pulled = []
+
+    def jobs():
+        for s in shards:
+            pulled.append(s)
+            yield (s, spec.seed, spec.block_size, spec.config, spec.oracle_radius)
+
+    results_by_key, pulled_at_first = {}, None
+    for s, arrays in backends.run_local(jobs(), workers=2):
+        if pulled_at_first is None:
+            pulled_at_first = len(pulled)
+        results_by_key[s.key] = arrays
+    assert pulled_at_first <= 2 * backends.IN_FLIGHT_PER_WORKER * 2 < len(shards)
+    assert len(results_by_key) == len(shards)
+    for s, arrays in backends.run_serial((s, spec.seed, spec.block_size, spec.config, spec.oracle_radius)
+                                         for s in shards[:3]):
+        for name, array in arrays.items():
+            np.testing.assert_array_equal(array, results_by_key[s.key][name])
+
+
 def test_resume_after_interruption_gives_identical_results(serial_run, tmp_path):
     _, serial = serial_run
     seen = []
@@ -270,15 +299,28 @@ def test_the_grid_reference_covers_the_map_of_the_rules_it_is_given():
     assert grid_path_length(start, target, centres, 2.0, spacing=0.25, reach=5) == np.inf  # a 25 m map
 
 
+NATIVE_DIR = store.PACKAGE_DIR.parent / "native" / "dart_plant"
+
+
+def _copy_package(site):
+    """A copy of the installed package in ``site/marsnav``, with the DART plant's sources beside
+    it as in the checkout (``site/native/dart_plant``, no build); returns the package copy."""
+    copy = site / "marsnav"
+    shutil.copytree(store.PACKAGE_DIR, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    if NATIVE_DIR.is_dir():
+        shutil.copytree(NATIVE_DIR, site / "native" / "dart_plant", ignore=shutil.ignore_patterns("build"))
+    return copy
+
+
 def _hashes(package_dir, edit=None):
     """``source_sha256`` of the rollout's and the oracle's sources in a copy of the installed
-    package, after ``edit(copy)``; uncached (each copy is hashed afresh)."""
-    copy = package_dir / "marsnav"
-    shutil.copytree(store.PACKAGE_DIR, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    package, after ``edit(copy)``, with the source lists derived from the copy's own imports;
+    uncached (each copy is hashed afresh)."""
+    copy = _copy_package(package_dir)
     if edit is not None:
         edit(copy)
-    return tuple(store.source_sha256.__wrapped__(sources, copy)
-                 for sources in (store.ROLLOUT_SOURCES, store.ORACLE_SOURCES))
+    return tuple(store.source_sha256.__wrapped__(sources(copy), copy)
+                 for sources in (store.rollout_sources, store.oracle_sources))
 
 
 def _append(relative):
@@ -288,15 +330,35 @@ def _append(relative):
     return edit
 
 
+def _new_module_imported_by_the_plant(copy):
+    (copy / "sim" / "new_part.py").write_text("X = 1\n")
+    _append("sim/plant.py")(copy)
+    with open(copy / "sim" / "plant.py", "a", encoding="utf-8") as handle:
+        handle.write("from marsnav.sim.new_part import X  # noqa: E402\n")
+
+
 @pytest.mark.parametrize("edit, rollout_changes, oracle_changes", [
     (_append("verification/plots.py"), False, False),
-    (_append("verification/summary.py"), False, False),
+    (_append("verification/report.py"), False, False),
+    (_append("cli.py"), False, False),
+    (_append("system/io.py"), True, False),  # marsnav.system imports it: every row process runs it
+    # the shard keeps the worst episodes summary.worst_episodes picks, and imports the oracle
+    (_append("verification/summary.py"), True, False),
+    (_append("verification/oracle.py"), True, True),
     (_append("safety/barriers.py"), True, False),
     (_append("policy/loading.py"), True, False),
-    (_append("verification/oracle.py"), False, True),
-    (_append("env/rules.py"), True, True),
+    (_append("env/rules.py"), True, False),
+    (_append("env/scenario.py"), True, True),
     (_append("verification/shard.py"), True, True),
-    (lambda copy: (copy / "sim" / "new_part.py").write_text("X = 1\n"), True, False),
+    # issue 21: the world writer and the rover shape every F2 world, the DART plant's C++ its physics
+    (_append("sdf/world.py"), True, False),
+    (_append("rover_spec.py"), True, False),
+    pytest.param(_append("../native/dart_plant/src/marsnav_dart.cpp"), True, False,
+                 marks=pytest.mark.skipif(not NATIVE_DIR.is_dir(), reason="no DART plant sources")),
+    pytest.param(_append("../native/dart_plant/CMakeLists.txt"), True, False,
+                 marks=pytest.mark.skipif(not NATIVE_DIR.is_dir(), reason="no DART plant sources")),
+    (_new_module_imported_by_the_plant, True, False),
+    (lambda copy: (copy / "sim" / "unused_part.py").write_text("X = 1\n"), False, False),
 ])
 def test_the_code_hash_follows_exactly_the_sources_that_shape_a_shard(edit, rollout_changes, oracle_changes,
                                                                       tmp_path):
@@ -306,6 +368,90 @@ def test_the_code_hash_follows_exactly_the_sources_that_shape_a_shard(edit, roll
     assert _hashes(tmp_path / "a") == installed  # a copy of the package hashes as the package
     rollout, oracle = _hashes(tmp_path / "b", edit)
     assert (rollout != installed[0], oracle != installed[1]) == (rollout_changes, oracle_changes)
+
+
+_IMPORTED_BY_ROLLOUTS = """
+import json, sys
+from marsnav.system import SystemConfig
+from marsnav.verification.shard import make_policy, run_shard
+from marsnav.verification.spec import PolicySpec, Row, Shard
+short = SystemConfig().replace(**{"env.max_steps": 3})
+for fidelity in sys.argv[2:]:
+    for name in ("straight_line", "tangent", "random"):
+        for kind in ("off", "deployment"):
+            run_shard(Shard(Row(PolicySpec(name), fidelity, kind), 0, 1), 0, 20, short, 2.0)
+run_shard(Shard(None, 0, 1), 0, 20, short, 2.0)
+make_policy(PolicySpec("learned", sys.argv[1]), 0, 0, short)
+print(json.dumps(sorted(m.__file__ for n, m in sys.modules.items()
+                        if n.startswith("marsnav") and getattr(m, "__file__", None))))
+"""
+
+
+def test_the_hashed_sources_cover_every_module_a_rollout_imports(tmp_path):
+    """The derived list is checked against the real thing: a fresh process runs row shards of
+    every baseline at every fidelity this machine has (F2 needs MuJoCo, F2-dart the DART
+    library), an oracle shard and a learned policy's loading; every module of the package it
+    imported is among the hashed sources."""
+    from marsnav.sim import dart
+
+    fidelities = ["F0", "F1"]
+    if importlib.util.find_spec("mujoco") is not None:
+        fidelities.append("F2")
+    try:
+        dart.library()
+        fidelities.append("F2-dart")
+    except dart.DartUnavailable:
+        pass
+    model = store.PACKAGE_DIR.parent / "models" / "ppo_cbf_f1.npz"
+    if not model.is_file():
+        pytest.skip("no shipped model")
+    done = subprocess.run([sys.executable, "-c", _IMPORTED_BY_ROLLOUTS, str(model), *fidelities],
+                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    imported = {os.path.relpath(path, store.PACKAGE_DIR).replace(os.sep, "/")
+                for path in json.loads(done.stdout.splitlines()[-1])}
+    assert "sdf/world.py" in imported and "rover_spec.py" in imported
+    assert imported - set(store.ROLLOUT_SOURCES) == set()
+    if "F2-dart" in fidelities:
+        assert {"../native/dart_plant/src", "../native/dart_plant/include"} <= set(store.ROLLOUT_SOURCES)
+
+
+def test_resume_redoes_the_f2_shards_after_the_world_writer_changed(tmp_path):
+    """Issue 21, end to end: a real F2 campaign run by a copy of the package, the copy's world
+    writer edited (a comment: the numbers stay), then ``--resume``: the F2 shard is redone with
+    one warning (its key records other sources), the oracle's is kept, the numbers are the same.
+    Before the fix the world writer was not hashed and the stale shard was reused silently."""
+    pytest.importorskip("mujoco")
+    site = tmp_path / "site"
+    copy = _copy_package(site)
+    short = tmp_path / "short.yaml"
+    short.write_text("env: {max_steps: 3}\n")
+    out = tmp_path / "campaign"
+    argv = ["verify", "--policies", "straight_line", "--fidelity", "F2", "--filter", "off", "--episodes", "1",
+            "--shard-size", "1", "--workers", "1", "--no-plots", "--no-progress", "--config", str(short),
+            "--out", str(out)]
+
+    def marsnav_of_the_copy(*extra):
+        program = ("import sys\nimport marsnav\nassert marsnav.__file__.startswith(sys.argv[1])\n"
+                   f"from marsnav.cli import main\nsys.exit(main({[*argv, *extra]!r}))\n")
+        return subprocess.run([sys.executable, "-c", program, str(copy)], cwd=tmp_path, capture_output=True,
+                              text=True, env={**os.environ, "PYTHONPATH": str(site)}, timeout=600)
+
+    first = marsnav_of_the_copy()
+    assert first.returncode == 0 and first.stderr == "", first.stderr
+    before = json.loads((out / "summary.json").read_text())
+    _append("sdf/world.py")(copy)
+    second = marsnav_of_the_copy("--resume")
+    assert second.returncode == 0, second.stderr
+    (stale,) = list((out / "shards").glob("F2-*.npz"))
+    assert second.stderr.splitlines() == [
+        f"marsnav verify: warning: shard {stale} was computed by another version of marsnav (its key "
+        f"differs in code.sources_sha256); it is redone (the file is kept as "
+        f"{out / 'shards' / 'rejected' / stale.stem}.1.npz)"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["run"]["shards_run"] == 1 and summary["run"]["shards_total"] == 2
+    assert [h["shards_run"] for h in summary["run"]["invocations"]] == [2, 1]
+    assert results(summary) == results(before)  # the same numbers: the edit was a comment
 
 
 def test_cli_rejects_a_missing_model(tmp_path, capsys):

@@ -36,7 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    args.out.mkdir(parents=True, exist_ok=True)
+    from marsnav.cli import output_dir
+
+    output_dir(args.out)  # a file, a name too long, read-only: one line naming --out (exit 2)
     config = load_config(args.config)
     if args.analysis == "heading":
         return _heading(args.out, config)

@@ -5,12 +5,15 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from marsnav.deploy.orchestrator import DeploymentResult
 
 __all__ = ["run_deployment"]
 
 
-def run_deployment(*args: Any, **kwargs: Any) -> dict[str, Any]:
+def run_deployment(*args: Any, **kwargs: Any) -> DeploymentResult:
     """See :func:`marsnav.deploy.orchestrator.run_deployment`."""
     from marsnav.deploy.orchestrator import run_deployment as _run
 

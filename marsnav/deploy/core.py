@@ -4,7 +4,9 @@
   direction to its centre (``obstacle_detector`` node).
 * :class:`MotionCore`: pose + obstacle data -> the closed loop's per-cycle decision
   (:meth:`marsnav.loop.stack.ControlStack.decide`: policy, safety filter, heading controller)
-  -> ``(linear, angular)`` (``motion_command`` node).
+  -> ``(linear, angular)`` (``motion_command`` node); it counts the consecutive cycles that
+  failed (a policy returning NaN or raising, a failing filter, non-finite input), after
+  ``max_failed_cycles`` of which the node ends the run with a fault (:class:`DecisionFailed`).
 * :class:`Watchdog`: when input is too old to act on (``motion_command``'s stale input).
 * :class:`StaleRows`: which control cycles were missed, so that the log flags them as rows.
 * :class:`CommandWatchdog`: when the velocity command is too old, the independent safety stop
@@ -97,7 +99,21 @@ class CycleResult:
     arrived: bool = False
     """The reference point is inside the target square (the command is zero)."""
     error: str | None = None
-    """Why the rover was stopped (invalid input), for the node's error log."""
+    """Why the rover was stopped (invalid input, a failed policy or filter), for the node's error log."""
+    failed_cycles: int = 0
+    """Consecutive failed cycles up to this one (0 for a good cycle)."""
+
+
+MAX_FAILED_CYCLES = 3
+"""Consecutive failed cycles (no decision: a policy that returns NaN/inf or raises, a failing
+filter, non-finite obstacle data) after which ``motion_command`` ends the run with a fault (its
+``max_failed_cycles`` parameter). Each failed cycle commands zero, so the rover stands while they
+are counted; one bad cycle is survived (an input glitch), a policy broken for good ends the run in
+seconds instead of standing until the episode's time limit."""
+
+
+class DecisionFailed(RuntimeError):
+    """``max_failed_cycles`` cycles in a row had no decision: the run ends with this fault."""
 
 
 class MotionCore:
@@ -113,9 +129,12 @@ class MotionCore:
         target: target centre ``(2,)`` (m).
         boulders: boulder centres ``(k, 2)`` (m).
         config: the system configuration (filter, controller, rules).
+        policy_name: how errors name the policy (default: its file, else its class).
+        max_failed_cycles: :meth:`check_failures` raises after this many failed cycles in a row.
     """
 
-    def __init__(self, policy: Policy, target: ArrayLike, boulders: ArrayLike, config: SystemConfig) -> None:
+    def __init__(self, policy: Policy, target: ArrayLike, boulders: ArrayLike, config: SystemConfig, *,
+                 policy_name: str | None = None, max_failed_cycles: int = MAX_FAILED_CYCLES) -> None:
         self.policy = policy
         self.target = np.asarray(target, dtype=np.float64)
         if self.target.shape != (2,) or not np.all(np.isfinite(self.target)):
@@ -123,34 +142,61 @@ class MotionCore:
         self.boulders = np.asarray(boulders, dtype=np.float64).reshape(-1, 2)
         if self.boulders.shape[0] == 0 or not np.all(np.isfinite(self.boulders)):
             raise ValueError(f"obstacle positions must be finite and at least one, got {self.boulders.tolist()}")
+        if isinstance(max_failed_cycles, bool) or not isinstance(max_failed_cycles, int) or max_failed_cycles < 1:
+            raise ValueError(f"max_failed_cycles must be an integer >= 1, got {max_failed_cycles!r}")
         self.config = config
         self.stack = build_stack(config, "F3")
+        path = getattr(policy, "path", None)
+        self.policy_name = policy_name or (str(path) if path is not None else type(policy).__name__)
+        self.max_failed_cycles = max_failed_cycles
+        self.failed_cycles = 0
+        """Consecutive failed cycles so far (reset by a good one)."""
 
     def step(self, x: float, y: float, yaw: float, distance_m: float, direction: tuple[float, float]
              ) -> CycleResult:
         """Decide one cycle from the pose and the obstacle topics; a zero command and an
-        ``error`` for non-finite input or a failing policy (never a NaN on the wheels)."""
+        ``error`` for non-finite input, a policy that raises or returns a non-finite action, or
+        a failing filter (never a NaN on the wheels)."""
         position = np.array([x, y], dtype=np.float64)
         values = (x, y, yaw, distance_m, *direction)
         if not all(math.isfinite(v) for v in values):
-            return CycleResult(0.0, 0.0, None, position, yaw,
-                               error=f"non-finite input: pose=({x}, {y}, yaw {yaw}), obstacle distance "
-                                     f"{distance_m}, direction {direction}; stopping")
+            return self._failed(position, yaw, f"non-finite input: pose=({x}, {y}, yaw {yaw}), obstacle distance "
+                                               f"{distance_m}, direction {direction}; stopping")
         obs = build_observation(self.policy.observation_names, position[None], np.array([yaw]),
                                 self.target[None], np.array([distance_m]), np.asarray(direction)[None])
         try:
             action = np.asarray(self.policy.act(obs), dtype=np.float64).reshape(1, 2)
+        except Exception as error:  # noqa: BLE001 - whatever the policy raises, the rover stops
+            text = " ".join(str(error).split()) or repr(error)
+            return self._failed(position, yaw, f"policy {self.policy_name} failed ({type(error).__name__}: "
+                                               f"{text}); stopping")
+        if not np.all(np.isfinite(action)):
+            return self._failed(position, yaw, f"policy {self.policy_name} returned a non-finite action "
+                                               f"{action[0].tolist()}; stopping")
+        try:
             decision = self.stack.decide(action, position[None], np.array([yaw]), self.boulders[None],
                                          self.target[None])
         except ValueError as error:
-            return CycleResult(0.0, 0.0, None, position, yaw, error=f"policy or filter failed: {error}; stopping")
+            return self._failed(position, yaw, f"policy or filter failed: {error}; stopping")
         linear = float(decision.command.linear_m_s[0])
         angular = float(decision.command.angular_rad_s[0])
         if not (math.isfinite(linear) and math.isfinite(angular)):
-            return CycleResult(0.0, 0.0, None, position, yaw,
-                               error=f"non-finite command ({linear}, {angular}); stopping")
+            return self._failed(position, yaw, f"non-finite command ({linear}, {angular}); stopping")
+        self.failed_cycles = 0
         arrived = bool(rules.in_target(position, self.target, self.config.env.target_half_size_m))
         return CycleResult(linear, angular, decision, position, yaw, arrived)
+
+    def _failed(self, position: NDArray[np.float64], yaw: float, error: str) -> CycleResult:
+        self.failed_cycles += 1
+        return CycleResult(0.0, 0.0, None, position, yaw, error=error, failed_cycles=self.failed_cycles)
+
+    def check_failures(self, result: CycleResult) -> None:
+        """Raise :class:`DecisionFailed` once ``max_failed_cycles`` cycles in a row failed
+        (``result``: the latest), naming the last failure (and so the policy)."""
+        if result.error is not None and result.failed_cycles >= self.max_failed_cycles:
+            raise DecisionFailed(f"{result.failed_cycles} consecutive cycles without a decision "
+                                 f"(max_failed_cycles = {self.max_failed_cycles}), the last: "
+                                 f"{result.error.removesuffix('; stopping')}; the rover is stopped")
 
 
 class Watchdog:

@@ -8,8 +8,9 @@ process per node talking over DDS.
 Every child is started in a process group of its own and with ``PR_SET_PDEATHSIG`` (SIGTERM),
 so that stopping the group ends everything it started, and a deployment killed outright (even
 by SIGKILL) takes its nodes with it. Each deployment runs on a ROS domain of its own:
-:func:`reserve_domain` honours a ``ROS_DOMAIN_ID`` the user set, and otherwise takes a domain no
-other deployment on the machine holds (an ``flock``'ed file per domain).
+:func:`reserve_domain` takes the ``ROS_DOMAIN_ID`` the user set, unless another deployment holds
+it (refused, naming that one), and otherwise a domain no other deployment on the machine holds
+(an ``flock``'ed file per domain, recording its holder).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import ctypes
 import errno
 import fcntl
+import math
 import os
 import shlex
 import shutil
@@ -31,7 +33,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from marsnav.deploy.params import EPISODE_STARTED, NODE_EXECUTABLES, to_ros_args
+from marsnav.deploy.params import (
+    EPISODE_STARTED,
+    NODE_EXECUTABLES,
+    sim_progress_bound_s,
+    to_ros_args,
+)
+from marsnav.deploy.shm import ShmFiles
 
 ROOT = Path(__file__).resolve().parents[2]
 ROS_NODES_DIR = ROOT / "ros_nodes"
@@ -166,6 +174,10 @@ def domain_lock_dir() -> Path:
     return Path(base) / f"marsnav-ros-domains-{os.getuid()}"
 
 
+class DomainHeld(RuntimeError):
+    """The ROS domain asked for (``ROS_DOMAIN_ID``) is held by another marsnav deployment."""
+
+
 @dataclass
 class DomainLease:
     """A ROS domain held for one deployment until :meth:`release` (or the process ends)."""
@@ -174,7 +186,8 @@ class DomainLease:
     chosen: bool
     """True: picked here; False: the user's ``ROS_DOMAIN_ID`` (or the caller's) as given."""
     shared_with: str | None = None
-    """The holder of a requested domain another deployment holds (it was honoured anyway)."""
+    """The holder of a requested domain that this process itself reserved beforehand (a lease
+    of its own, taken without an output directory, e.g. by a test for the deployments it runs)."""
     _handle: IO[str] | None = None
 
     def release(self) -> None:
@@ -189,7 +202,40 @@ class DomainLease:
         self.release()
 
 
-def _try_lock(domain_id: int) -> tuple[IO[str] | None, str | None]:
+def _holder_record(out_dir: str | os.PathLike[str] | None) -> str:
+    """What a lock file says about its holder: ``pid``, ``command`` and, for a deployment, its
+    output directory (``out``), one ``key value`` per line."""
+    try:
+        command = Path("/proc/self/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
+    except OSError:
+        command = " ".join(sys.argv)
+    lines = [f"pid {os.getpid()}", f"command {' '.join(command.split())}"]
+    if out_dir is not None:
+        lines.append(f"out {Path(out_dir).resolve()}")
+    return "\n".join(lines) + "\n"
+
+
+def parse_holder(text: str) -> dict[str, str]:
+    """A lock file's holder record as ``{"pid": ..., "command": ..., "out": ...}`` (what it has)."""
+    record = {}
+    for line in text.splitlines():
+        key, _, value = line.strip().partition(" ")
+        if key in ("pid", "command", "out") and value:
+            record[key] = value.strip()
+    return record
+
+
+def describe_holder(record: Mapping[str, str]) -> str:
+    """``pid P (COMMAND), output in OUT`` from a holder record."""
+    text = f"pid {record.get('pid', '?')}"
+    if record.get("command"):
+        text += f" ({record['command']})"
+    if record.get("out"):
+        text += f", output in {record['out']}"
+    return text
+
+
+def _try_lock(domain_id: int, out_dir: str | os.PathLike[str] | None = None) -> tuple[IO[str] | None, str | None]:
     directory = domain_lock_dir()
     directory.mkdir(parents=True, exist_ok=True)
     handle = open(directory / f"domain_{domain_id}.lock", "a+")  # noqa: SIM115 - kept open by the lease
@@ -204,34 +250,51 @@ def _try_lock(domain_id: int) -> tuple[IO[str] | None, str | None]:
         return None, holder
     handle.seek(0)
     handle.truncate()
-    handle.write(f"pid {os.getpid()}\n")
+    handle.write(_holder_record(out_dir))
     handle.flush()
     return handle, None
 
 
-def reserve_domain(requested: int | None = None, environ: Mapping[str, str] | None = None) -> DomainLease:
-    """The ROS domain of one deployment: ``requested``, else a ``ROS_DOMAIN_ID`` set in
-    ``environ`` (default ``os.environ``), honoured as given; else the first of 1..100, searched
-    from :func:`domain_id_for`, that no other deployment holds. ``ValueError`` for a
+def reserve_domain(requested: int | None = None, environ: Mapping[str, str] | None = None, *,
+                   out_dir: str | os.PathLike[str] | None = None) -> DomainLease:
+    """The ROS domain of one deployment (``out_dir``: its output directory, recorded in the lock
+    file with the process id and command line): ``requested``, else a ``ROS_DOMAIN_ID`` set in
+    ``environ`` (default ``os.environ``); else the first of 1..100, searched from
+    :func:`domain_id_for`, that no other deployment holds.
+
+    A requested domain is locked like a chosen one, so two deployments on one domain never run
+    at once: :class:`DomainHeld` (naming the holder's pid, command and output directory from the
+    lock file) when another deployment holds it. The one exception is a lease this very process
+    took beforehand without an output directory (a reservation for the deployments it runs, as
+    the tests' leases are): that domain is used as reserved. ``ValueError`` for a
     ``ROS_DOMAIN_ID`` that is not a domain; ``RuntimeError`` when every domain is held."""
     environ = os.environ if environ is None else environ
+    source = "the requested ROS domain"
     if requested is None and environ.get("ROS_DOMAIN_ID", "").strip():
         text = environ["ROS_DOMAIN_ID"].strip()
         if not text.isdigit() or not 0 <= int(text) <= 232:
             raise ValueError(f"ROS_DOMAIN_ID={text!r} is not a ROS domain (0..232); unset it to let "
                              "marsnav deploy pick one")
-        requested = int(text)
+        requested, source = int(text), f"ROS_DOMAIN_ID={int(text)}"
     if requested is not None:
-        handle, holder = _try_lock(requested)
-        return DomainLease(requested, False, holder, handle)
+        handle, holder = _try_lock(requested, out_dir)
+        if holder is None:
+            return DomainLease(requested, False, None, handle)
+        record = parse_holder(holder)
+        if record.get("pid") != str(os.getpid()) or "out" in record:
+            raise DomainHeld(f"{source} is held by another marsnav deployment, {describe_holder(record)} "
+                             f"(lock {domain_lock_dir() / f'domain_{requested}.lock'}): two deployments on "
+                             "one domain would drive each other's rover; unset ROS_DOMAIN_ID to let "
+                             "marsnav deploy pick a free domain, or wait until that one ends")
+        return DomainLease(requested, False, describe_holder(record), None)
     start = domain_id_for()
     for offset in range(len(DOMAIN_IDS)):
         candidate = DOMAIN_IDS[(start - DOMAIN_IDS.start + offset) % len(DOMAIN_IDS)]
-        handle, _ = _try_lock(candidate)
+        handle, _ = _try_lock(candidate, out_dir)
         if handle is not None:
             return DomainLease(candidate, True, None, handle)
     raise RuntimeError(f"every ROS domain in {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} is held by another "
-                       f"deployment (locks in {domain_lock_dir()}); set ROS_DOMAIN_ID to share one")
+                       f"deployment (locks in {domain_lock_dir()}); wait until one ends")
 
 
 def ros_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -341,6 +404,15 @@ class NodeProcess:
         lines = [line for line in self.output().splitlines() if line.startswith(f"{self.name}: error")]
         return lines[-1] if lines else None
 
+    def last_words(self, limit: int = 400) -> str | None:
+        """What the node said last about its end: its one-line error, else its last non-empty
+        line of output (stdout and stderr), at most ``limit`` characters; None when silent."""
+        line = self.error_line()
+        if line is None:
+            lines = [text.strip() for text in self.output().splitlines() if text.strip()]
+            line = lines[-1] if lines else None
+        return line if line is None or len(line) <= limit else line[:limit - 3] + "..."
+
 
 @dataclass(frozen=True)
 class NodeFault:
@@ -348,12 +420,36 @@ class NodeFault:
 
     node: str
     kind: str
-    """``exited`` (non-zero status), ``killed`` (by a signal) or ``stopped`` (SIGSTOP'ed: hung)."""
+    """``exited`` (non-zero status), ``killed`` (by a signal), ``stopped`` (SIGSTOP'ed), ``hung``
+    (the sim: no progress within :func:`marsnav.deploy.params.sim_progress_bound_s`) or
+    ``timeout`` (the sim: the episode outlasted the deployment's wall-clock timeout)."""
     detail: str
 
     def message(self) -> str:
         return f"{self.node} {self.detail}"
 
+
+class SimFault(RuntimeError):
+    """The sim node stopped, hung or outlasted the timeout mid-episode (:meth:`Graph.wait_sim`):
+    nobody else ends the episode, so the deployment stops it."""
+
+    def __init__(self, fault: NodeFault) -> None:
+        super().__init__(fault.message())
+        self.fault = fault
+
+
+def exit_fault(name: str, node: NodeProcess, code: int) -> NodeFault:
+    """The fault of a node that exited with ``code`` (non-zero): killed by a signal, or exited
+    with the last thing it said (:meth:`NodeProcess.last_words`)."""
+    if code < 0:
+        return NodeFault(name, "killed", f"was killed by {signal.Signals(-code).name}")
+    words = node.last_words()
+    return NodeFault(name, "exited", f"exited with status {code}" + (f" ({words})" if words else ""))
+
+
+STOPPED = "stopped responding (process stopped, e.g. SIGSTOP)"
+SHM_SAMPLE_S = 0.5
+"""Wall seconds between two records of the nodes' Fast DDS files while they run."""
 
 _live: set[NodeProcess] = set()
 _live_lock = threading.Lock()
@@ -377,6 +473,13 @@ class Graph:
         self.log_dir = log_dir
         self.env = ros_environment(domain_id, env)
         self.nodes: dict[str, NodeProcess] = {}
+        self.shm = ShmFiles()
+        """The Fast DDS shared-memory files of the nodes (recorded while they run, the abandoned
+        ones removed once they have all exited)."""
+        self.shm_removed: list[str] = []
+        self.sim_fault: NodeFault | None = None
+        """Set by :meth:`wait_sim` when the sim stopped, hung or outlasted the timeout."""
+        self._shm_sampled = -math.inf
 
     def start(self, name: str) -> NodeProcess:
         node = NodeProcess(self.install, name, self.parameters[name], self.env, self.log_dir)
@@ -399,10 +502,13 @@ class Graph:
         self.stop()
 
     def stop(self) -> None:
-        """Stop every node (idempotent): the sim first, then the others in parallel."""
+        """Stop every node (idempotent): the sim first, then the others in parallel; then
+        remove the Fast DDS files a killed node left behind (:meth:`ShmFiles.remove_stale`)."""
+        self.sample_shm(force=True)
         sim = self.nodes.get("sim")
         if sim is not None and sim.running():
             sim.signal(signal.SIGINT)  # the sim writes what ran so far
+            signal_group(sim.process, signal.SIGCONT)  # (a stopped sim must run to write it)
             sim.wait(15.0)
         for node in self.nodes.values():
             if node.running():
@@ -412,45 +518,87 @@ class Graph:
             node.stop()
             with _live_lock:
                 _live.discard(node)
+        self.shm_removed += self.shm.remove_stale()
+
+    def sample_shm(self, force: bool = False) -> None:
+        """Record the nodes' Fast DDS files (every :data:`SHM_SAMPLE_S` at most, unless ``force``)."""
+        now = time.monotonic()
+        if force or now - self._shm_sampled >= SHM_SAMPLE_S:
+            self._shm_sampled = now
+            self.shm.sample(node.pid for node in self.nodes.values() if node.running())
 
     def faults(self) -> list[NodeFault]:
-        """Every node but the sim that has exited badly, been killed or is stopped (now)."""
+        """Every node that has exited badly, been killed or is stopped (now), and the sim's
+        fault found by :meth:`wait_sim` (hung, timed out)."""
         found = []
         for name, node in self.nodes.items():
-            if name == "sim":
+            if name == "sim" and self.sim_fault is not None:
+                found.append(self.sim_fault)
                 continue
             code = node.process.poll()
             if code is None:
                 if process_state(node.pid) == "T":
-                    found.append(NodeFault(name, "stopped", "stopped responding (process stopped, e.g. SIGSTOP)"))
-            elif code < 0:
-                found.append(NodeFault(name, "killed", f"was killed by {signal.Signals(-code).name}"))
+                    found.append(NodeFault(name, "stopped", STOPPED))
             elif code != 0:
-                error = node.error_line()
-                found.append(NodeFault(name, "exited", f"exited with status {code}" + (f" ({error})" if error else "")))
+                found.append(exit_fault(name, node, code))
         return found
+
+    @property
+    def episode_started(self) -> bool:
+        """The sim has logged :data:`EPISODE_STARTED` (the graph was up, the first command came)."""
+        sim = self.nodes.get("sim")
+        return sim is not None and EPISODE_STARTED in sim.output()
 
     def wait_sim(self, timeout_s: float) -> int:
         """The sim's exit status once it has ended the episode (it does so itself when the
-        controller is gone: ``stalled``); ``RuntimeError`` naming a node that failed before the
-        episode started (or refused to start, exit status 2: a parameter, the world),
-        ``TimeoutError`` after ``timeout_s`` of wall time."""
+        controller is gone: ``stalled``), or once it died. ``RuntimeError`` naming a node that
+        failed before the episode started (or refused to start, exit status 2: a parameter, the
+        world); :class:`SimFault` (also kept as :attr:`sim_fault`) when the sim is stopped
+        (``/proc`` state ``T``, SIGSTOP), makes no progress for
+        :func:`~marsnav.deploy.params.sim_progress_bound_s` of wall time while the episode runs
+        (no new row in ``motion_command``'s log, no end), or has not ended the episode after
+        ``timeout_s`` of wall time: nobody else would end the episode then."""
         sim = self.nodes["sim"]
+        bound_s = sim_progress_bound_s(self.parameters)
+        log = Path(self.parameters["motion_command"]["log_path"]) if "motion_command" in self.parameters else None
+        started = False
+        progress: tuple[int, float] = (-1, time.monotonic())  # (log size, when it last changed)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             for node in self.nodes.values():
                 node.sample_cpu()
+            self.sample_shm()
             code = sim.wait(0.2)
             if code is not None:
                 return code
-            started = None
+            if process_state(sim.pid) == "T":
+                raise self._sim_failed(NodeFault("sim", "stopped", STOPPED))
+            started = started or self.episode_started
+            if started and log is not None:
+                size = _size(log)
+                now = time.monotonic()
+                if size != progress[0]:
+                    progress = (size, now)
+                elif now - progress[1] > bound_s:
+                    raise self._sim_failed(NodeFault("sim", "hung", f"made no progress for {bound_s:g} s of wall time "
+                                               f"(no new row in {log.name}, and the episode did not end)"))
             for name, node in self.nodes.items():
                 code = node.process.poll()
                 if name == "sim" or code is None or code == 0:
                     continue
-                if started is None:
-                    started = EPISODE_STARTED in sim.output()
-                if code == 2 or not started:  # it never joined the graph: no episode to wait for
+                if code == 2 or not (started or self.episode_started):  # it never joined the graph
                     raise RuntimeError(node.error_line() or f"{name} exited with status {code} before the "
                                        f"episode started; see {node.log_path}")
-        raise TimeoutError(f"the episode did not finish within {timeout_s:g} s of wall time; logs in {self.log_dir}")
+        raise self._sim_failed(NodeFault("sim", "timeout", f"did not end the episode within {timeout_s:g} s of "
+                                         f"wall time (the deployment's timeout); logs in {self.log_dir}"))
+
+    def _sim_failed(self, fault: NodeFault) -> SimFault:
+        self.sim_fault = fault
+        return SimFault(fault)
+
+
+def _size(path: Path) -> int:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return -1

@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from marsnav import rover_spec
+from marsnav.deploy.core import MAX_FAILED_CYCLES
+from marsnav.deploy.graph_guard import CMD_VEL_PUBLISHERS, STOP_PUBLISHERS, check_allowed
 from marsnav.deploy.simcore import BACKENDS
 from marsnav.env.scenario import Scenario
 from marsnav.system.config import SystemConfig
@@ -67,12 +69,16 @@ MOTION_COMMAND_DEFAULTS: dict[str, Any] = {
     "target": [0.0],             # [x, y] when no world file (placeholder: unset)
     "obstacles": [0.0],          # flat [x1, y1, ...] for the safety filter when no world file
     "policy": "",                # exported policy .npz, or "straight_line"
+    "trusted_keys": "",          # public key files (os.pathsep-separated) the policy must be signed by
     "stale_cycles": 2,           # input older than this many periods is stale (logged, flagged)
+    "max_failed_cycles": MAX_FAILED_CYCLES,  # end the run (exit 1) after this many cycles in a row without a decision
     "log_path": "rover_log.txt",
 }
 
 COMMAND_WATCHDOG_DEFAULTS: dict[str, Any] = {
     "command_grace_s": COMMAND_GRACE_S,  # stale after env.dt_s + this without a fresh command
+    "cmd_vel_publishers": list(CMD_VEL_PUBLISHERS),  # the only nodes that may publish on cmd_vel
+    "stop_publishers": list(STOP_PUBLISHERS),        # ... and on cmd_vel_stop (graph_guard)
 }
 
 SIM_DEFAULTS: dict[str, Any] = {
@@ -87,6 +93,8 @@ SIM_DEFAULTS: dict[str, Any] = {
     "command_latency_ms": 0.0,   # every command takes effect this long after it arrived (sim time)
     "command_grace_s": COMMAND_GRACE_S,  # a command older than env.dt_s + this counts as zero
     "require_watchdog": True,    # do not start the episode before the command watchdog is up
+    "cmd_vel_publishers": list(CMD_VEL_PUBLISHERS),  # any other publisher on cmd_vel: rover stopped, exit 1
+    "stop_publishers": list(STOP_PUBLISHERS),        # ... the same on cmd_vel_stop (graph_guard)
     "max_missing_commands": 8,   # end the episode when the controller is gone this long
     "drop_fraction": 0.0,
     "delay_cycles": 0,
@@ -186,12 +194,49 @@ def command_timeout_s(params: Mapping[str, Any]) -> float:
     return config.env.dt_s + grace
 
 
+def max_command_latency_ms(config: SystemConfig) -> float:
+    """The bound (exclusive) of an injected command latency: one control period, in ms. A
+    command that takes effect a period or more after it was sent acts on the next pose's cycle
+    (the controller would steer from a pose it never saw), and an absurd one (``1e9``) leaves
+    the rover waiting for commands that never take effect until the cycle limit."""
+    return config.env.dt_s * 1000.0
+
+
+PROGRESS_GRACE_S = 10.0
+"""Wall seconds added to :func:`sim_progress_bound_s` for a loaded machine (start-up of a
+period's physics, a slow disk, a process not scheduled for a moment)."""
+
+
+def sim_progress_bound_s(parameters: Mapping[str, Mapping[str, Any]]) -> float:
+    """Wall seconds within which a running episode shows progress: a new row of
+    ``motion_command``'s log (one per pose the sim publishes, a flagged one when the cycle's
+    input is missing), or the sim ending the episode. The longest legitimate silence is the
+    controller gone (stopped, killed) for ``max_missing_commands`` periods before the sim ends
+    the episode ``stalled``, plus ``stale_cycles`` periods before ``motion_command`` flags a
+    missing input, plus the last command's wait and the result's writing: each period waits at
+    most ``lockstep_timeout_s`` in lockstep, and takes ``env.dt_s / real_time_factor`` (or the
+    final ``lockstep_timeout_s`` wait) free-running. Longer, with the sim still running, the
+    sim is hung (a stopped process, a deadlock)."""
+    sim, motion = parameters["sim"], parameters.get("motion_command", {})
+    merged = {**SIM_DEFAULTS, **sim}
+    config = config_of(merged)
+    wait_s = float(merged["lockstep_timeout_s"])
+    if not merged["lockstep"]:
+        wait_s = max(wait_s, config.env.dt_s / float(merged["real_time_factor"]))
+    periods = int(merged["max_missing_commands"]) + int(motion.get("stale_cycles",
+                                                                   MOTION_COMMAND_DEFAULTS["stale_cycles"])) + 2
+    return periods * wait_s + PROGRESS_GRACE_S
+
+
 def validate_motion_command(params: Mapping[str, Any]) -> None:
     """Raise ``ValueError`` with the reason for the first invalid parameter."""
     config_of(params)
     stale = params["stale_cycles"]
     if isinstance(stale, bool) or not isinstance(stale, int) or stale < 1:
         raise ValueError(f"parameter stale_cycles must be an integer >= 1, got {stale!r}")
+    failed = params["max_failed_cycles"]
+    if isinstance(failed, bool) or not isinstance(failed, int) or failed < 1:
+        raise ValueError(f"parameter max_failed_cycles must be an integer >= 1, got {failed!r}")
     if not params["policy"]:
         raise ValueError("parameter policy is required: an exported policy .npz or 'straight_line'")
     if not params["world_file"] and len(params["target"]) != 2:
@@ -206,12 +251,19 @@ def validate_obstacle_detector(params: Mapping[str, Any]) -> None:
     _obstacles(params)
 
 
+def _publishers(params: Mapping[str, Any]) -> None:
+    for name in ("cmd_vel_publishers", "stop_publishers"):
+        check_allowed(params[name], name)
+
+
 def validate_command_watchdog(params: Mapping[str, Any]) -> None:
     command_timeout_s(params)
+    _publishers(params)
 
 
 def validate_sim(params: Mapping[str, Any]) -> None:
     command_timeout_s(params)
+    _publishers(params)
     if params["backend"] not in BACKENDS:
         raise ValueError(f"parameter backend must be one of {', '.join(BACKENDS)}, got {params['backend']!r}")
     if params["backend"] != "kinematic" and not params["world_file"]:
@@ -223,6 +275,11 @@ def validate_sim(params: Mapping[str, Any]) -> None:
     for name in ("dropped_wait_s", "command_latency_ms"):
         if _number(params, name) < 0:
             raise ValueError(f"parameter {name} must be >= 0, got {params[name]!r}")
+    max_latency_ms = max_command_latency_ms(config_of(params))
+    if params["command_latency_ms"] >= max_latency_ms:
+        raise ValueError(f"parameter command_latency_ms must be below one control period "
+                         f"({max_latency_ms:g} ms: env.dt_s = {max_latency_ms / 1000:g} s), got "
+                         f"{params['command_latency_ms']!r}")
     drop = _number(params, "drop_fraction")
     if not (0.0 <= drop < 1.0):
         raise ValueError(f"parameter drop_fraction must be in [0, 1), got {drop!r}")

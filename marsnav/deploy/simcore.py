@@ -4,14 +4,21 @@
 a time or a whole control period at once, and judges every 1 Hz sample with the closed loop's
 :class:`marsnav.loop.tracker.EpisodeTracker` exactly as at F1 and F2. The rover is F1's unicycle
 (``kinematic``) or the physics built from the SDF world (``physics``: MuJoCo; ``dart``: Gazebo's
-own engine), behind the small :class:`Rover` interface.
+own engine), behind the small :class:`Rover` interface. Every backend executes a command through
+DiffDrive's speed limiters: the physics backends through the world's DiffDrive plugin, the
+kinematic one through :class:`marsnav.sim.diff_drive.DiffDrive` with the configuration's limits
+(``config.derived.diff_drive``, the numbers the world is written and checked with), so no command,
+however large, moves the rover faster than the configured speed and turn rate.
 
 Two things a real DiffDrive does not do, on purpose:
 
 * a command takes effect ``latency_s`` after it was received (the transport latency, injected);
 * a command older than ``command_timeout_s`` (one control period plus a grace) is treated as
   zero: DiffDrive would hold the last command forever, and the sim must not leave the command
-  watchdog as the only safety.
+  watchdog as the only safety;
+* a non-finite command is treated as zero (DiffDrive would pass a NaN to the wheels);
+* :meth:`SimCore.halt` stops the rover for good (a foreign command publisher, see
+  :mod:`marsnav.deploy.graph_guard`): every command after it is refused.
 
 :class:`PoseFaults` decides which pose messages are dropped or delayed (seeded); :class:`Pacer`
 keeps a free-running clock at a real-time factor.
@@ -34,8 +41,18 @@ from marsnav.env.scenario import Scenario, ScenarioBatch
 from marsnav.interfaces import Command
 from marsnav.loop.plants import UnicyclePlant
 from marsnav.loop.tracker import EpisodeBatch, EpisodeTracker
+from marsnav.rover_spec import (
+    CMD_VEL_TOPIC,
+    LEFT_WHEEL_JOINT,
+    RIGHT_WHEEL_JOINT,
+    WHEEL_RADIUS_M,
+    WHEEL_SEPARATION_M,
+)
+from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits
+from marsnav.sim.diff_drive import DiffDrive
 from marsnav.sim.timestep import whole_steps
 from marsnav.system.config import SystemConfig
+from marsnav.system.derived import DiffDriveLimits
 
 BACKENDS = ("physics", "dart", "kinematic")
 """The sim node's rovers: MuJoCo physics (F2), DART physics (F2), F1 kinematics."""
@@ -66,14 +83,35 @@ class Rover(Protocol):
     def close(self) -> None: ...
 
 
+def diff_drive_params(limits: DiffDriveLimits) -> DiffDriveParams:
+    """The DiffDrive plugin's parameters the SDF world is written with for ``limits``
+    (:func:`marsnav.sdf.world.write_world`: symmetric velocity and acceleration limits, the lecture
+    rover's wheels), for the kinematic backend's limiter."""
+    return DiffDriveParams(
+        (LEFT_WHEEL_JOINT,), (RIGHT_WHEEL_JOINT,), WHEEL_SEPARATION_M, WHEEL_RADIUS_M,
+        SpeedLimits(-limits.linear_velocity_m_s, limits.linear_velocity_m_s,
+                    -limits.linear_acceleration_m_s2, limits.linear_acceleration_m_s2),
+        SpeedLimits(-limits.angular_velocity_rad_s, limits.angular_velocity_rad_s,
+                    -limits.angular_acceleration_rad_s2, limits.angular_acceleration_rad_s2),
+        CMD_VEL_TOPIC, 1.0)
+
+
 class KinematicRover:
-    """F1's unicycle (:class:`marsnav.loop.plants.UnicyclePlant`) stepped ``tick_s`` at a time."""
+    """F1's unicycle (:class:`marsnav.loop.plants.UnicyclePlant`) stepped ``tick_s`` at a time.
+
+    With ``limits`` (what the sim node always gives it: ``config.derived.diff_drive``) a command
+    goes through DiffDrive's speed limiters first (:class:`marsnav.sim.diff_drive.DiffDrive`,
+    Gazebo's ``SpeedLimiter``, updated every tick as the physics backends update it every step),
+    and the unicycle moves by the limited twist; without them it executes a command exactly as
+    F1's plant does (the in-process F1 the tests compare the sim's bookkeeping with). A non-finite
+    command is zero."""
 
     contact_time_s = 0.0
 
-    def __init__(self, tick_s: float = KINEMATIC_TICK_S) -> None:
+    def __init__(self, tick_s: float = KINEMATIC_TICK_S, limits: DiffDriveLimits | None = None) -> None:
         self.tick_s = tick_s
         self._plant = UnicyclePlant(1, tick_s)
+        self.drive = DiffDrive(diff_drive_params(limits)) if limits is not None else None
         self.trail: list[tuple[float, float]] = []
         self.states: list[Any] = []
 
@@ -84,14 +122,30 @@ class KinematicRover:
     def _xy(self) -> tuple[float, float]:
         return float(self._plant.position[0, 0]), float(self._plant.position[0, 1])
 
-    def apply(self, linear_m_s: float, angular_rad_s: float) -> None:
+    def _twist(self, linear_m_s: float, angular_rad_s: float) -> None:
         self._plant.apply(ONE, Command(None, np.array([linear_m_s]), np.array([angular_rad_s])))
 
+    def apply(self, linear_m_s: float, angular_rad_s: float) -> None:
+        if not (math.isfinite(linear_m_s) and math.isfinite(angular_rad_s)):
+            linear_m_s = angular_rad_s = 0.0
+        if self.drive is None:
+            self._twist(linear_m_s, angular_rad_s)
+        else:
+            self.drive.command(linear_m_s, angular_rad_s)
+
     def advance(self, seconds: float) -> None:
+        drive, kept = self.drive, False
         for _ in range(whole_steps("advance", seconds, self.tick_s)):
+            kept = drive is not None and not drive.steady
+            if kept:
+                drive.update(self.tick_s)  # the limited twist of this tick
+                self._twist(*drive.limited)
             self._plant.advance(ONE)
-        # Under one command the path is straight (or a turn in place): its end is enough.
-        self.trail.append(self._xy())
+            if kept:
+                self.trail.append(self._xy())  # ramping: the path may bend, every tick is kept
+        if not kept:
+            # Under one steady twist the path is straight (or a turn in place): its end is enough.
+            self.trail.append(self._xy())
 
     def pose(self) -> tuple[float, float, float]:
         return (*self._xy(), float(self._plant.yaw[0]))
@@ -145,12 +199,15 @@ class PhysicsRover:
         self.sim.close()
 
 
-def make_backend(backend: str, world_file: str | None, state_period_s: float | None = None) -> Rover:
+def make_backend(backend: str, world_file: str | None, state_period_s: float | None = None, *,
+                 limits: DiffDriveLimits | None = None) -> Rover:
     """The rover of a sim-node backend. Physics back ends load ``world_file`` itself (a
     hand-edited or Gazebo world runs as written; check it with :func:`marsnav.sdf.check.check_world`
-    first); with ``state_period_s`` they record a state that often (sim s) for a video."""
+    first: it holds DiffDrive's limits); with ``state_period_s`` they record a state that often
+    (sim s) for a video. The kinematic backend limits its commands by ``limits`` (the sim node
+    gives it ``config.derived.diff_drive``; ``None``: F1's exact, unlimited execution)."""
     if backend == "kinematic":
-        return KinematicRover()
+        return KinematicRover(limits=limits)
     if backend not in BACKENDS:
         raise ValueError(f"unknown sim backend {backend!r}; choose from {', '.join(BACKENDS)}")
     if not world_file:
@@ -171,8 +228,9 @@ class Stop:
     time_s: float
     """Sim time the zero took effect (s)."""
     reason: str
-    """``controller`` (a zero from motion_command), ``watchdog`` (the command watchdog's stop)
-    or ``stale_command`` (the sim's own rule: the last command grew too old)."""
+    """``controller`` (a zero from motion_command), ``watchdog`` (the command watchdog's stop),
+    ``stale_command`` (the sim's own rule: the last command grew too old) or the reason of a
+    :meth:`SimCore.halt` (``foreign_publisher``)."""
     command_age_s: float
     """Age of the command that was in force (s, since it took effect)."""
     at_rest_s: float | None = None
@@ -225,6 +283,10 @@ class SimCore:
         self._trail_start = len(rover.trail) - 1
         self.stops: list[Stop] = []
         self._resting: tuple[Stop, tuple[float, float, float]] | None = None
+        self.halted: str | None = None
+        """Why :meth:`halt` stopped the rover for good (None: it did not)."""
+        self.halted_at_s: float | None = None
+        """When it did (sim s)."""
 
     # --- time and pose --------------------------------------------------------------------------
     @property
@@ -239,15 +301,33 @@ class SimCore:
         return np.array([[x, y]]), np.array([yaw])
 
     # --- commands -------------------------------------------------------------------------------
-    def receive(self, command: tuple[float, float], source: str = "controller") -> None:
-        """A twist ``(linear, angular)`` arrived now; it takes effect after the latency.
-        Raises ``ValueError`` for a non-finite one (the previous command stays in force)."""
-        if not all(math.isfinite(v) for v in command):
-            raise ValueError(f"non-finite command {command}")
+    def receive(self, command: tuple[float, float], source: str = "controller") -> bool:
+        """A twist ``(linear, angular)`` arrived now; it takes effect after the latency. A
+        non-finite one counts as zero (returns False: the caller says so); after :meth:`halt`
+        every command is refused (returns False too)."""
         if source not in SOURCES:
             raise ValueError(f"unknown command source {source!r}")
-        self._arrivals.append(_Arrival(self.tick + self.latency_ticks, (float(command[0]), float(command[1])),
-                                       source))
+        if self.halted is not None:
+            return False
+        finite = all(math.isfinite(v) for v in command)
+        twist = (float(command[0]), float(command[1])) if finite else (0.0, 0.0)
+        self._arrivals.append(_Arrival(self.tick + self.latency_ticks, twist, source))
+        return finite
+
+    def halt(self, reason: str) -> None:
+        """Stop the rover now and for good: the command becomes zero at once (no latency), the
+        commands still in transit are dropped and every later one is refused. ``reason`` is the
+        stop's (e.g. ``foreign_publisher``)."""
+        if self.halted is not None:
+            return
+        self.halted, self.halted_at_s = reason, self.time_s
+        self._arrivals.clear()
+        self._set((0.0, 0.0), reason)
+
+    @property
+    def at_rest(self) -> bool:
+        """No stop is still waiting for the rover to come to rest."""
+        return self._resting is None
 
     def _take_effect(self) -> None:
         while self._arrivals and self._arrivals[0].tick <= self.tick:

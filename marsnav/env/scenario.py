@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from marsnav.env.config import DEFAULT_CONFIG, EnvConfig
+from marsnav.env.config import DEFAULT_CONFIG, EnvConfig, quote
 
 # Densest packing of equal disks in the plane (hexagonal), used for a fail-fast feasibility bound.
 _HEX_PACKING_DENSITY = math.pi / (2.0 * math.sqrt(3.0))
@@ -106,12 +106,12 @@ def _finite_array(value: ArrayLike, name: str, shape: tuple[int | None, ...]) ->
     try:
         array = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"Scenario.{name} must be numeric, got {value!r}") from None
+        raise ValueError(f"Scenario.{name} must be numeric, got {quote(value)}") from None
     if array.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, array.shape)):
         want = "(" + ", ".join("k" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
         raise ValueError(f"Scenario.{name} must have shape {want}, got {array.shape}")
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"Scenario.{name} must be finite, got {array.tolist()}")
+        raise ValueError(f"Scenario.{name} must be finite, got {quote(array.tolist())}")
     return array
 
 
@@ -148,24 +148,44 @@ class ScenarioBatch:
                    np.concatenate([b.boulders for b in batches]))
 
 
-def check_feasible(config: EnvConfig) -> None:
-    """Fail fast on a placement that no amount of sampling can satisfy.
+def packing_problem(config: EnvConfig) -> str | None:
+    """Why no packing can place the boulders, or None.
 
-    Boulders pairwise more than ``s`` apart are centres of disjoint disks of radius ``s/2``, all
-    inside the placement square grown by ``s/2``; no packing beats the hexagonal density.
+    The packing argument: every boulder lies more than ``s`` (``min_boulder_separation_m``) from
+    every other boulder, from the start and from the target, and the target more than
+    ``min_target_distance_m`` from the start; so the boulders and the start (and the target too
+    when ``min_target_distance_m ≥ s``) are centres more than ``s`` apart, of disjoint disks of
+    radius ``s/2``, all inside the placement square grown by ``s/2``. No packing of congruent disks
+    in a convex region is denser than the hexagonal one (Fejes Tóth), so more centres than
+    ``ρ_hex·(side + s)² / (π s²/4)`` cannot be placed. A necessary condition only: rejection
+    sampling runs out of its budget well before it (on the default map it places 10 boulders, not
+    11, where the bound allows 20), and then :func:`sample_scenarios` says so.
     """
     k, s = config.num_boulders, config.min_boulder_separation_m
     side = config.map_size_m - 2 * config.placement_margin_m
-    if k >= 2 and k * math.pi * (s / 2) ** 2 > _HEX_PACKING_DENSITY * (side + s) ** 2:
-        raise ValueError(
-            f"cannot place {k} boulders more than {s} m apart in a {side:g} m square: no packing "
-            f"fits them; lower num_boulders or min_boulder_separation_m"
-        )
+    points = k + 1 + (1 if config.min_target_distance_m >= s else 0)
+    if k >= 1 and s > 0 and points * math.pi * (s / 2) ** 2 > _HEX_PACKING_DENSITY * (side + s) ** 2:
+        return (f"cannot place {k} boulders more than {s} m apart (from each other, the start and the "
+                f"target) in a {side:g} m square: no packing fits them; lower num_boulders or "
+                "min_boulder_separation_m, or enlarge the map")
+    return None
+
+
+def target_problem(config: EnvConfig) -> str | None:
+    """Why no target can be placed far enough from any start, or None."""
+    side = config.map_size_m - 2 * config.placement_margin_m
     if config.min_target_distance_m >= side * math.sqrt(2):
-        raise ValueError(
-            f"min_target_distance_m={config.min_target_distance_m} exceeds the placement square's "
-            f"diagonal ({side * math.sqrt(2):.2f} m); no target can be placed"
-        )
+        return (f"min_target_distance_m={config.min_target_distance_m} exceeds the placement square's "
+                f"diagonal ({side * math.sqrt(2):.2f} m); no target can be placed")
+    return None
+
+
+def check_feasible(config: EnvConfig) -> None:
+    """Fail fast on a placement that no amount of sampling can satisfy
+    (:func:`packing_problem`, :func:`target_problem`)."""
+    for problem in (packing_problem(config), target_problem(config)):
+        if problem is not None:
+            raise ValueError(problem)
 
 
 def sample_scenarios(rng: np.random.Generator, n: int, config: EnvConfig = DEFAULT_CONFIG) -> ScenarioBatch:

@@ -84,21 +84,29 @@ def sb3_predictor(metadata: dict[str, Any], state: dict[str, Any],  # noqa: ANN2
 
 
 def export_policy(model_path: str | Path, out: str | Path | None = None, check_samples: int = 10_000,
-                  seed: int = 0) -> dict[str, Any]:
+                  seed: int = 0, sign_key: str | Path | None = None) -> dict[str, Any]:
     """Write ``out`` (``.npz``) and its ``.json`` metadata from the SB3 ``model_path``.
 
     The zip is read without unpickling (its ``policy.pth`` as plain tensors and its marsnav
     metadata). Before anything is written, the numpy network is compared with SB3's
     ``predict(obs, deterministic=True)`` of the same tensors on ``check_samples`` random
-    observations; an export that differs by more than 1e-5 is an error, not a file.
+    observations; an export that differs by more than 1e-5 is an error, not a file. With
+    ``sign_key`` (an Ed25519 private key file, :mod:`marsnav.policy.signing`) the sealed metadata
+    is signed; the key is read first, so a key that cannot sign costs no export.
 
     Returns:
-        The metadata written (with ``weights_file``, ``export_check`` and its integrity record).
+        The metadata written (with ``weights_file``, ``export_check``, its integrity record and,
+        signed, its ``signature``).
     """
     model_path = Path(model_path)
     out = Path(out) if out is not None else model_path.with_suffix(".npz")
     if out.suffix != ".npz":
         raise ValueError(f"export target {out} must end in .npz (the metadata goes beside it as .json)")
+    private_key = None
+    if sign_key is not None:
+        from marsnav.policy.signing import read_private_key
+
+        private_key = read_private_key(sign_key)
     trained = load_zip(model_path)  # refuses a zip without marsnav metadata, checks its integrity
     training_settings(trained.metadata, str(model_path))  # what the check rebuilds SB3's policy from
     state = read_zip_state(model_path)
@@ -119,10 +127,16 @@ def export_policy(model_path: str | Path, out: str | Path | None = None, check_s
     metadata.update(source_model=model_path.name, weights_file=out.name,
                     export_check={"samples": check_samples, "max_abs_error": error, "seed": seed})
     metadata = seal(metadata, arrays)
+    if private_key is not None:
+        from marsnav.policy.signing import check_signature, public_key_of, sign_metadata
+
+        metadata = sign_metadata(metadata, private_key)
     out.parent.mkdir(parents=True, exist_ok=True)
     np.savez(out, **arrays)
     metadata_path(out).write_text(json.dumps(metadata, indent=2) + "\n", encoding="utf-8")
-    load_npz(out)  # the files on disk round-trip (integrity, shapes)
+    written = load_npz(out)  # the files on disk round-trip (integrity, shapes, signature)
+    if private_key is not None:
+        check_signature(written.metadata, [public_key_of(private_key, str(sign_key))], str(out))
     return metadata
 
 

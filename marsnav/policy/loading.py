@@ -15,9 +15,16 @@ Both forms become the same numpy network (:class:`NumpyMLPPolicy`):
   ``marsnav_policy.json``; SB3's ``data`` member, whose pickled classes can run arbitrary code
   when SB3 loads the file, is never read. A ``.zip`` without that metadata is refused.
 
-**Integrity.** The metadata records the SHA-256 of the weights and of each of its own sections
-(``integrity``): weights or a section changed after export (say the filter's settings) are
-refused, naming what changed; a key the format does not know is refused by name.
+**Integrity, not authorship.** The metadata records the SHA-256 of the weights and of each of
+its own sections (``integrity``): weights or a section changed after export (say the filter's
+settings) are refused, naming what changed; a key the format does not know is refused by name.
+The seal is unkeyed: it proves that the file is not corrupt and was not edited *without
+re-sealing*, not who made it, since anyone can edit the metadata and run :func:`seal` again. So a
+policy's metadata is never trusted to lower a run's safety (its training configuration may only
+make the user's more conservative, :mod:`marsnav.system.safety_settings`), and authorship is what
+an Ed25519 signature proves (:mod:`marsnav.policy.signing`): with trusted keys
+(``load_policy(path, trusted_keys)``, ``--trusted-key``, ``MARSNAV_TRUSTED_KEYS``) a policy must
+carry a valid signature by one of them.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ from __future__ import annotations
 import hashlib
 import json
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,9 +47,16 @@ METADATA_FORMAT = "marsnav-policy/2"
 ZIP_METADATA_MEMBER = "marsnav_policy.json"
 """Name of the metadata file ``marsnav train`` writes inside the SB3 ``.zip``."""
 INTEGRITY = "integrity"
+SIGNATURE = "signature"
+"""The optional Ed25519 signature (:mod:`marsnav.policy.signing`): added after sealing, over the
+sealed metadata, so it is not one of the sealed sections."""
 REQUIRED_KEYS = frozenset({"format", "name", "observation", "observation_scaling", "architecture",
                            "action_postprocessing", "config", "training", INTEGRITY})
-OPTIONAL_KEYS = frozenset({"algorithm", "source_model", "weights_file", "export_check"})
+OPTIONAL_KEYS = frozenset({"algorithm", "source_model", "weights_file", "export_check", SIGNATURE})
+UNSEALED = frozenset({INTEGRITY, SIGNATURE})
+"""The keys the integrity record does not cover: itself, and the signature made over it."""
+SIGNATURE_FIELDS = frozenset({"scheme", "key_id", "value"})
+"""The fields of a ``signature`` (:mod:`marsnav.policy.signing`)."""
 
 
 class PolicyFileError(ValueError):
@@ -91,8 +106,12 @@ def section_sha256(value: Any) -> str:
 
 
 def seal(metadata: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> dict[str, Any]:
-    """``metadata`` with its ``integrity`` record: the weights' and every section's SHA-256."""
-    body = {k: v for k, v in metadata.items() if k != INTEGRITY}
+    """``metadata`` with its ``integrity`` record: the weights' and every section's SHA-256.
+
+    Anyone can call this after editing a file, so a seal detects corruption and edits made
+    without re-sealing, never authorship; re-sealing drops a signature (it no longer covers the
+    metadata), and a policy is then refused wherever trusted keys are configured."""
+    body = {k: v for k, v in metadata.items() if k not in UNSEALED}
     return {**body, INTEGRITY: {"weights_sha256": weights_sha256(arrays),
                                 "sections_sha256": {k: section_sha256(v) for k, v in sorted(body.items())}}}
 
@@ -132,14 +151,21 @@ def check_metadata(metadata: Any, arrays: dict[str, NDArray[Any]], where: str,
                               f"in {where}: they were modified or belong to another export; export the "
                               "policy again")
     recorded = record["sections_sha256"]
-    for key in sorted(set(metadata) - {INTEGRITY}):
+    for key in sorted(set(metadata) - UNSEALED):
         if recorded.get(key) != section_sha256(metadata[key]):
             raise PolicyFileError(f"{where}: the {key!r} section was changed after export (its SHA-256 "
-                                  "does not match the recorded one); a policy is used only as it was "
-                                  "trained: export it again rather than editing the metadata")
+                                  "does not match the recorded one: the file is corrupt or was edited); a "
+                                  "policy is used only as it was trained: export it again rather than "
+                                  "editing the metadata")
     stale = sorted(set(recorded) - set(metadata))
     if stale:
         raise PolicyFileError(f"{where}: the {stale[0]!r} section recorded at export is missing")
+    signature = metadata.get(SIGNATURE)
+    if signature is not None and not (isinstance(signature, dict) and set(signature) == SIGNATURE_FIELDS
+                                      and all(isinstance(v, str) for v in signature.values())):
+        raise PolicyFileError(f"{where}: the 'signature' is malformed (expected an object of strings "
+                              f"{', '.join(sorted(SIGNATURE_FIELDS))}); sign the export again with "
+                              "`marsnav export MODEL.zip --sign KEY`")
     return metadata
 
 
@@ -195,11 +221,14 @@ class NumpyMLPPolicy:
         config: that system configuration (:class:`marsnav.system.SystemConfig`), or None.
         sha256: one digest of the weights and the metadata.
         path: the file it came from.
+        signed_by: the id of the trusted key whose signature was verified (None: no trusted
+            key was configured, :func:`load_policy`).
     """
 
     def __init__(self, arrays: dict[str, NDArray[Any]], metadata: dict[str, Any], path: Path | None = None) -> None:
         self.metadata = metadata
         self.path = path
+        self.signed_by: str | None = None
         where = f" in {path}" if path is not None else ""
         try:
             self.observation_names = observation_names(metadata)
@@ -281,6 +310,9 @@ def _read_json(text: bytes | str, where: str) -> Any:
         return json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise PolicyFileError(f"{where} is not valid JSON ({error}); export the policy again") from None
+    except (RecursionError, ValueError):  # nested past the recursion limit; an int of > 4300 digits
+        raise PolicyFileError(f"{where} is not policy metadata (it nests too deep or holds a number "
+                              "too long to read); export the policy again") from None
 
 
 def load_npz(path: str | Path) -> NumpyMLPPolicy:
@@ -416,26 +448,34 @@ def load_zip(path: str | Path) -> NumpyMLPPolicy:
     return NumpyMLPPolicy(arrays, check_metadata(metadata, arrays, f"{path}:{ZIP_METADATA_MEMBER}"), path)
 
 
-def load_policy(path: str | Path) -> NumpyMLPPolicy:
+def load_policy(path: str | Path, trusted_keys: Sequence[str | Path] = ()) -> NumpyMLPPolicy:
     """Load a policy from an exported ``.npz`` (or its ``.json``), or from an SB3 ``.zip``.
 
     Returns a :class:`NumpyMLPPolicy`: ``.act(obs)`` (obs ``(d,)`` or ``(N, d)`` of its
     ``observation_names`` → actions ``(2,)`` or ``(N, 2)``), ``.config`` (the system
     configuration it was trained with, or None) and ``.metadata``. Nothing in the file is
-    executed.
+    executed. With ``trusted_keys`` (public key files,
+    :func:`marsnav.policy.signing.configured_keys`) the policy must also carry a valid Ed25519
+    signature by one of them (``.signed_by``: its key id); without, only its seal is checked.
 
     Raises:
         FileNotFoundError: the file (or the metadata beside a ``.npz``) does not exist.
-        PolicyFileError (a ``ValueError``): the file is corrupt, refused, or does not match its
-            integrity record.
+        PolicyFileError (a ``ValueError``): the file is corrupt, refused, does not match its
+            integrity record, or (with trusted keys) is not signed by one of them.
     """
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".json":
         path, suffix = path.with_suffix(".npz"), ".npz"
     if suffix == ".npz":
-        return load_npz(path)
-    if suffix == ".zip":
-        return load_zip(path)
-    raise PolicyFileError(f"cannot load a policy from {path}: expected an exported .npz (or its .json) "
-                          "or an SB3 .zip written by `marsnav train`")
+        policy = load_npz(path)
+    elif suffix == ".zip":
+        policy = load_zip(path)
+    else:
+        raise PolicyFileError(f"cannot load a policy from {path}: expected an exported .npz (or its .json) "
+                              "or an SB3 .zip written by `marsnav train`")
+    if trusted_keys:
+        from marsnav.policy.signing import require_trusted
+
+        policy.signed_by = require_trusted(policy.metadata, trusted_keys, str(path))
+    return policy

@@ -27,6 +27,7 @@ from marsnav.policy.export import export_policy
 from marsnav.policy.loading import load_policy
 from marsnav.policy.train import plot_training_curve
 from marsnav.system.config import SystemConfig
+from marsnav.system.io import resolve_config
 
 DEFAULT_EVAL_SEED = 2_026_000
 """Seed of the shipped evaluations' scenarios: not a training seed, not the callback's seed."""
@@ -42,7 +43,7 @@ def ship(run_dir: Path, name: str, models_dir: Path, episodes: int, seed: int) -
     plot_training_curve(run_dir, models_dir / f"{name}.curve.png")
 
     policy = load_policy(npz)
-    config = policy.config if policy.config is not None else SystemConfig()
+    config = policy.config if policy.config is not None else SystemConfig()  # which runs to record
     runs = [("F0", "off")]
     if config.filter.mode != "none":
         runs = [("F0", "on"), ("F1", "on"), ("F0", "off")]
@@ -50,7 +51,9 @@ def ship(run_dir: Path, name: str, models_dir: Path, episodes: int, seed: int) -
         runs = [("F1", "on"), ("F1", "off")]
     evaluations: dict[str, Any] = {}
     for fidelity, mode in runs:
-        run_config = config if mode == "on" else config.replace(**{"filter.mode": "none"})
+        # What the recorded `marsnav evaluate` command runs: the defaults, which the policy's
+        # training configuration may only tighten (resolve_config), or no filter at all.
+        run_config = resolve_config(None, policy.config, None if mode == "on" else "none", str(npz))
         result = held_out(policy, run_config, episodes, seed, fidelity)
         result["command"] = (f"marsnav evaluate --policy {npz} --episodes {episodes} --seed {seed} "
                              f"--filter {mode} --fidelity {fidelity}")

@@ -20,7 +20,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from marsnav.cli import output_file
     from marsnav.report.build import build_report
+
+    output_file(args.out)  # a folder, a name too long, read-only: one line naming --out (exit 2)
 
     deploy = args.deploy
     if deploy is None and (args.out.parent / "deploy" / "summary.json").is_file():

@@ -4,7 +4,9 @@ The scenario lives in the world itself: the model ``rover_blue`` stands at the r
 0, facing +x), the model ``target`` at the target centre and the models ``boulder_0`` …
 ``boulder_{k-1}`` at the boulder centres, with shortest round-trip float text, so that
 :func:`read_scenario` gives back exactly the scenario that was written — and reads a hand-edited
-world just as well, because it reads the models, not a copy of them.
+world just as well, because it reads the models, not a copy of them. A boulder is read by what
+it is, not by its name: every model other than the rover with a collision shape other than the
+ground plane (:func:`scenario_from_world`).
 
 The rover's geometry comes from :mod:`marsnav.rover_spec`; the map, the boulders and the
 actuation limits written into DiffDrive come from the system configuration.
@@ -360,28 +362,24 @@ def write_world(path: str | os.PathLike[str], scenario: Scenario, gazebo: str = 
 
 
 def scenario_from_world(world) -> Scenario:  # noqa: ANN001 - a marsnav.sdf.reader.World
-    """The scenario a parsed world describes (rover model origin, target, boulders by index)."""
+    """The scenario a parsed world describes: the rover model's origin, the target's, and a
+    boulder at the origin of every obstacle model (:func:`marsnav.sdf.geometry.obstacle_models`:
+    every model but the rover with a collision shape other than the ground plane), in document
+    order, whatever its name.
+
+    This reads positions only; :func:`marsnav.sdf.check.check_world` checks that each obstacle
+    is the disk the filter guards at that position (and, where one is not, leaves it out)."""
+    from marsnav.sdf.geometry import obstacle_models
     from marsnav.sdf.reader import SdfError
 
     models = world.models
     missing = [name for name in (spec.MODEL_NAME, TARGET_MODEL) if name not in models]
     if missing:
         raise SdfError(f"{world.source}: no model named {', '.join(map(repr, missing))}; a marsnav "
-                       f"world has '{spec.MODEL_NAME}', '{TARGET_MODEL}' and '{BOULDER_PREFIX}<i>' models")
-    boulders = []
-    for name, model in models.items():
-        if name.startswith(BOULDER_PREFIX):
-            suffix = name[len(BOULDER_PREFIX):]
-            if not suffix.isdigit():
-                raise SdfError(f"{world.source}: <model name='{name}'>: boulder models are named "
-                               f"'{BOULDER_PREFIX}<index>'")
-            boulders.append((int(suffix), model.pose.translation[:2]))
-    boulders.sort(key=lambda item: item[0])
-    indices = [i for i, _ in boulders]
-    if indices != list(range(len(indices))):
-        raise SdfError(f"{world.source}: boulder models must be numbered 0..{len(indices) - 1}, got {indices}")
+                       f"world has '{spec.MODEL_NAME}', '{TARGET_MODEL}' and boulder models")
+    boulders = [m.pose.translation[:2] for m in obstacle_models(world, spec.MODEL_NAME)]
     return Scenario(models[spec.MODEL_NAME].pose.translation[:2], models[TARGET_MODEL].pose.translation[:2],
-                    np.array([c for _, c in boulders]).reshape(-1, 2))
+                    np.array(boulders, dtype=np.float64).reshape(-1, 2))
 
 
 def read_scenario(path: str | os.PathLike[str]) -> Scenario:

@@ -17,7 +17,8 @@ _HOMES = {
     "run_episode": "episode",
     "DEFAULT_PHYSICS": "mjcf", "PhysicsOptions": "mjcf", "build_mjcf": "mjcf",
     "PHYSICS_ENGINES": "plant", "PhysicsPlant": "plant", "physics_plant": "plant",
-    "Contact": "simulation", "Simulation": "simulation", "load_world": "simulation",
+    "Contact": "contact", "PhysicsFault": "faults", "PhysicsDivergence": "faults",
+    "Simulation": "simulation", "load_world": "simulation",
     "load_world_text": "simulation",
 }
 __all__ = sorted(_HOMES)

@@ -2,11 +2,22 @@
 without ROS: policy → safety filter → heading controller → DiffDrive at 1 Hz. Writes the
 per-step TXT log, the three plots, an MP4 video and a JSON summary.
 
-The system configuration is ``--config``, else the one the policy was trained with; ``--filter``
-overrides its filter mode. The world must match it (:func:`marsnav.sdf.check.check_world`:
-boulder radius, DiffDrive limits, pose rate, start, target and gaps): a world that does not is a
-configuration error (exit 2) and nothing is driven. Exit 1 when the episode ends in a
-collision, out of bounds or a timeout (the log, plots and summary are written all the same).
+The system configuration is the user's (``--config``, else the defaults: the deployment filter),
+which the policy's training configuration may only make more conservative
+(:func:`marsnav.system.io.resolve_config`); ``--filter`` overrides its filter mode, and
+``--filter none`` (the only way to run without a filter) is recorded in the summary (``filter``)
+and warned of on stderr. ``--trusted-key``: the policy must be signed by one of these keys
+(:mod:`marsnav.policy.signing`). The world must match it (:func:`marsnav.sdf.check.check_world`:
+gravity and physics step; every obstacle, by geometry, one of the boulders the filter guards;
+the rover within the filter's footprint; DiffDrive limits, pose rate, start, target and gaps):
+a world that does not is a configuration error (exit 2) and nothing is driven.
+``--allow-unguarded-world`` runs a world whose obstacles or rover the filter does not guard all
+the same (a deliberately unsafe world, to study it), with a warning naming each.
+
+Exit 1 when the episode ends in a collision, out of bounds or a timeout, when the rover touched
+any obstacle at all (a physical contact is a failed run, whatever the episode's event), or on a
+physics fault (a diverging simulation); the last line on stderr says which. The log, plots and
+summary are written all the same (up to the fault).
 """
 
 from __future__ import annotations
@@ -16,14 +27,16 @@ import json
 import sys
 from pathlib import Path
 
-from marsnav.cli import UsageError, output_dir, positive_float, positive_int
+from marsnav.cli import UsageError, one_line, output_dir, positive_float, positive_int
 from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.interfaces import Policy
 from marsnav.policy.loading import load_policy
+from marsnav.policy.signing import add_trust_arguments, trusted_keys_of
 from marsnav.sdf.world import SHIPPED_WORLD
 from marsnav.sim.plant import PHYSICS_ENGINES
 from marsnav.system.config import FILTER_MODES, SystemConfig
 from marsnav.system.io import resolve_config
+from marsnav.system.safety_settings import filter_record, unfiltered_warning
 
 FILTER_CHOICES = ("auto",) + FILTER_MODES
 
@@ -38,28 +51,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--physics", choices=PHYSICS_ENGINES, default="mujoco",
                         help="physics engine: MuJoCo, or Gazebo's own DART through ign-physics")
     parser.add_argument("--filter", choices=FILTER_CHOICES, default="auto",
-                        help="auto: the configuration's filter; none; assignment: guard the env's "
-                             "clearance rule exactly; deployment: guard the physical footprint")
+                        help="auto: the configuration's filter (--config or the defaults, made no weaker "
+                             "by the policy's); none: no filter (said in the summary and on stderr); "
+                             "assignment: guard the env's clearance rule exactly; deployment: guard the "
+                             "physical footprint")
     parser.add_argument("--no-video", action="store_true", help="skip the MP4")
     parser.add_argument("--frames-per-cycle", type=positive_int, default=2,
                         help="video frames per simulated second")
     parser.add_argument("--fps", type=positive_float, default=10.0, help="video playback rate")
     parser.add_argument("--size", type=video_size, default=(640, 480),
                         help="video size WIDTHxHEIGHT (16x16 to 1280x960)")
+    parser.add_argument("--allow-unguarded-world", action="store_true",
+                        help="run a world holding obstacles (or a rover) the safety filter does not "
+                             "guard, e.g. a box or an offset cylinder, to study it: the run reports "
+                             "every contact and exits 1 if there is any")
+    add_trust_arguments(parser)
 
 
-def policy_and_config(spec: str, config_path: Path | None, filter_mode: str) -> tuple[Policy, SystemConfig]:
-    """``straight`` → the straight-line baseline, else :func:`marsnav.policy.load_policy`; and
-    the configuration to run it with."""
+def policy_and_config(spec: str, config_path: Path | None, filter_mode: str,
+                      trusted_keys: tuple[Path, ...] = ()) -> tuple[Policy, SystemConfig]:
+    """``straight`` → the straight-line baseline, else :func:`marsnav.policy.load_policy`
+    (signed by one of ``trusted_keys`` when any is given); and the configuration to run it with
+    (:func:`marsnav.system.io.resolve_config`, ``filter_mode`` ``auto``: no override)."""
+    explicit = None if filter_mode == "auto" else filter_mode
     if spec == "straight":
-        policy: Policy = StraightLinePolicy()
-        config = resolve_config(config_path)
-    else:
-        loaded = load_policy(Path(spec))
-        policy, config = loaded, resolve_config(config_path, loaded.config)
-    if filter_mode != "auto":
-        config = config.replace(**{"filter.mode": filter_mode})
-    return policy, config
+        return StraightLinePolicy(), resolve_config(config_path, None, explicit)
+    loaded = load_policy(Path(spec), trusted_keys)
+    return loaded, resolve_config(config_path, loaded.config, explicit, spec)
 
 
 def video_size(text: str) -> tuple[int, int]:
@@ -73,22 +91,53 @@ def video_size(text: str) -> tuple[int, int]:
     return width, height
 
 
+def _say(message: str) -> None:
+    print(one_line(f"marsnav sim: {message}"), file=sys.stderr, flush=True)
+
+
+def verdict(summary: dict) -> str | None:
+    """What went wrong in an episode's summary, as its last line says it (None: nothing did)."""
+    problems = []
+    if summary["event"] != "reached_target":
+        problems.append(f"the episode ended in {summary['event']} after {summary['cycles']} cycles")
+    if summary["contacts"]:
+        touched = sorted({e["boulder"] for e in summary["contact_events"]})
+        first = summary["contact_events"][0]
+        plural = "s" if summary["contacts"] != 1 else ""
+        problems.append(f"the rover touched {', '.join(touched)} ({summary['contacts']} contact{plural}, "
+                        f"the first at {first['time_s']:.2f} s by its {first['link']}): a run with a "
+                        "contact fails")
+    return "; ".join(problems) if problems else None
+
+
 def run(args: argparse.Namespace) -> int:
-    from marsnav.sim.episode import WorldMismatchError, run_episode
+    from marsnav.sim.episode import LOG_NAME, SUMMARY_NAME, WorldMismatchError, run_episode
+    from marsnav.sim.faults import PhysicsFault
 
     output_dir(args.out)
     if not args.world.is_file():
         raise FileNotFoundError(f"world file {args.world} does not exist; write one with `marsnav world`")
-    policy, config = policy_and_config(args.policy, args.config, args.filter)
+    policy, config = policy_and_config(args.policy, args.config, args.filter, trusted_keys_of(args))
+    warning = unfiltered_warning("marsnav sim", config)
+    if warning:
+        print(warning, file=sys.stderr)
     try:
         summary = run_episode(args.world, policy, args.out, config, physics=args.physics,
                               video=not args.no_video, frames_per_cycle=args.frames_per_cycle,
-                              fps=args.fps, size=args.size)
+                              fps=args.fps, size=args.size, allow_unguarded=args.allow_unguarded_world)
     except WorldMismatchError as error:
-        raise UsageError(f"{error}") from None
+        hint = " (--allow-unguarded-world runs it anyway, as an unsafe world)" if error.unguarded else ""
+        raise UsageError(f"{error}{hint}") from None
+    except PhysicsFault as error:
+        _say(f"physics fault: {error} (the log up to it is {args.out / LOG_NAME})")
+        return 1
+    for problem in summary["unguarded"]:
+        _say(f"warning: unguarded world (--allow-unguarded-world): {problem}")
+    summary["filter"] = filter_record(config, None if args.filter == "auto" else args.filter)
+    (args.out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     print(json.dumps({k: v for k, v in summary.items() if k not in ("contact_events", "config")}))
-    if summary["event"] != "reached_target":
-        print(f"marsnav sim: the episode ended in {summary['event']} after {summary['cycles']} cycles "
-              f"(wrote {args.out}/summary.json)", file=sys.stderr)
+    problem = verdict(summary)
+    if problem is not None:  # the last line: what failed
+        _say(f"{problem} (wrote {args.out / SUMMARY_NAME})")
         return 1
     return 0

@@ -11,9 +11,10 @@ through ctypes on first use: importing this module loads no native code of its o
 reads the world with sdformat12, builds it with ``ConstructSdfWorld`` and steps it as Gazebo
 Fortress does: DiffDrive's wheel speeds (``gz::math::SpeedLimiter`` on the held command) go to
 the wheel joints through ``SetJointVelocityCommandFeature`` before every ``ForwardStep``; the
-pose is the rover's model frame (what PosePublisher publishes); rover–boulder contacts are read
+pose is the rover's model frame (what PosePublisher publishes); rover–obstacle contacts are read
 from DART's collision result of each step (the list ``GetContactsFromLastStepFeature`` hands
-Gazebo's contact sensors). The DiffDrive parameters are read here, by the same
+Gazebo's contact sensors), against every collision shape of every other model but the ground
+planes, whatever its name. The DiffDrive parameters are read here, by the same
 :meth:`DiffDriveParams.from_plugin` the MuJoCo back end uses, and passed to the library.
 
 The world is configured as Gazebo Fortress configures it: dartsim's defaults (ODE collision
@@ -23,7 +24,11 @@ detector, Dantzig LCP solver), unless the world's ``<physics><dart>`` names othe
 
 The public interface is :class:`marsnav.sim.simulation.Simulation`'s (``apply``, ``advance``,
 ``pose``, ``contacts``, ``contact_time_s``, ``trail``, ``time_s``, ``close``, ``scenario``,
-``record_states``, ``states``, ``render_state``, ``render``). Frames are drawn by MuJoCo's
+``record_states``, ``states``, ``render_state``, ``render``), with the same faults: a diverging
+state is :class:`~marsnav.sim.faults.PhysicsDivergence`, any other failure of the engine
+:class:`~marsnav.sim.faults.PhysicsFault`. :meth:`DartPlant.advance` steps in chunks of
+:data:`CHUNK_STEPS`, so that a signal (SIGTERM, Ctrl-C) is handled between two native calls,
+within tens of milliseconds, whatever the duration asked for. Frames are drawn by MuJoCo's
 renderer: the MuJoCo model of the same world (:meth:`Simulation.qpos_at`) placed at the link
 poses DART recorded, so a DART episode's video is the MuJoCo episode's, with DART's motion. A
 handle is not thread-safe; separate handles run in parallel (the library releases the GIL while
@@ -40,7 +45,6 @@ from __future__ import annotations
 import ctypes
 import os
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +53,9 @@ from numpy.typing import NDArray
 from marsnav.sdf.frames import Transform, rotation_quat
 from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits, driven_model
 from marsnav.sdf.reader import SdfError, World, parse_world, read_world
+from marsnav.sim.contact import Contact
+from marsnav.sim.faults import PhysicsDivergence, PhysicsFault
+from marsnav.sim.timestep import whole_steps
 
 LIBRARY_ENV = "MARSNAV_DART_LIBRARY"
 PLUGIN_ENV = "MARSNAV_DART_PLUGIN"
@@ -57,8 +64,13 @@ BUILT_LIBRARY = REPO_ROOT / "native" / "dart_plant" / "build" / "libmarsnav_dart
 DEBIAN_PACKAGES = ("libignition-physics-dev", "libignition-physics5-dartsim-plugin5", "libsdformat-dev")
 BUILD_COMMAND = ("cmake -S native/dart_plant -B native/dart_plant/build -DCMAKE_BUILD_TYPE=Release"
                  " && cmake --build native/dart_plant/build -j")
-ABI_VERSION = 2
+ABI_VERSION = 3
 """Must equal ``MARSNAV_DART_ABI_VERSION`` in ``native/dart_plant/include/marsnav_dart.h``."""
+CHUNK_STEPS = 250
+"""Steps per native call of :meth:`DartPlant.advance`. A step costs about 0.2 ms here whatever
+its length, so a chunk returns to Python within about 50 ms, where a pending signal handler runs
+(Python runs them between bytecodes, never inside a ctypes call): ``marsnav sim --physics dart``
+ends promptly on SIGTERM. One call per step would cost about 1 µs each, a chunk nothing."""
 
 
 class DartUnavailable(OSError, RuntimeError):
@@ -68,29 +80,11 @@ class DartUnavailable(OSError, RuntimeError):
     line naming the packages and ``make dart``, never as an unexpected failure."""
 
 
-@dataclass(frozen=True)
-class Contact:
-    """The start of one touch between a rover link and a boulder.
-
-    The same fields as :class:`marsnav.sim.simulation.Contact`, defined again so that this module
-    does not import MuJoCo.
-    """
-
-    time_s: float
-    boulder: str
-    """Boulder model name (``boulder_3``)."""
-    link: str
-    """Rover link that touched it (``chassis``, ``left_wheel``, ...)."""
-    position: tuple[float, float, float]
-    """Contact point in the world (m)."""
-    penetration_m: float
-
-
 # --- the C ABI (marsnav_dart.h) -------------------------------------------------------------------
 
-_OK, _EINVAL, _EWORLD, _EENGINE, _EPHYSICS = range(5)
-_ERRORS: dict[int, type[Exception]] = {_EINVAL: ValueError, _EWORLD: SdfError,
-                                      _EENGINE: DartUnavailable, _EPHYSICS: RuntimeError}
+_OK, _EINVAL, _EWORLD, _EENGINE, _EPHYSICS, _EDIVERGED = range(6)
+_ERRORS: dict[int, type[Exception]] = {_EINVAL: ValueError, _EWORLD: SdfError, _EENGINE: DartUnavailable,
+                                      _EPHYSICS: PhysicsFault, _EDIVERGED: PhysicsDivergence}
 
 
 class _Limits(ctypes.Structure):
@@ -166,6 +160,7 @@ def _declare(lib: ctypes.CDLL) -> None:
         "set_drive": (c_int, [handle, names, c_size_t, names, c_size_t, ctypes.POINTER(_Drive)]),
         "command": (c_int, [handle, c_double, c_double]),
         "advance": (c_int, [handle, c_double]),
+        "advance_steps": (c_int, [handle, ctypes.c_longlong]),
         "pose": (c_int, [handle, doubles]),
         "limited": (c_int, [handle, doubles]),
         "time": (c_double, [handle]),
@@ -208,7 +203,8 @@ class DartPlant:
     Args:
         path: the SDF world file (sdformat12 reads it; its errors come back as :class:`SdfError`);
             with ``text``, only the name of the world in error messages.
-        rover: the model whose pose is reported and whose collisions count for contacts.
+        rover: the model whose pose is reported and whose collisions count for contacts (with
+            every collision shape of every other model but the ground planes).
         plugin: the dartsim plugin file; ``None``: ``$MARSNAV_DART_PLUGIN``, else Gazebo's default.
         text: SDF text to build instead of reading ``path``.
     """
@@ -253,7 +249,15 @@ class DartPlant:
         self._check(self._lib.marsnav_dart_command(self._h(), float(linear_m_s), float(angular_rad_s)))
 
     def advance(self, seconds: float) -> None:
-        self._check(self._lib.marsnav_dart_advance(self._h(), float(seconds)))
+        """Run ``seconds`` of sim time (:func:`~marsnav.sim.timestep.whole_steps`: a whole number
+        of steps, at most ``MAX_STEPS_PER_CALL``, else ``ValueError`` and nothing runs), in
+        chunks of :data:`CHUNK_STEPS` native steps."""
+        remaining = whole_steps("advance", seconds, self.step_s)
+        handle = self._h()
+        while remaining > 0:
+            chunk = min(remaining, CHUNK_STEPS)
+            self._check(self._lib.marsnav_dart_advance_steps(handle, chunk))
+            remaining -= chunk
 
     def pose(self) -> tuple[float, float, float]:
         out = (ctypes.c_double * 3)()
@@ -391,7 +395,9 @@ class DartSimulation:
         self._plant.command(linear_m_s, angular_rad_s)
 
     def advance(self, seconds: float) -> None:
-        """Run the physics for ``seconds`` (a whole number of timesteps, else ``ValueError``)."""
+        """Run the physics for ``seconds`` (a whole number of timesteps, at most
+        ``MAX_STEPS_PER_CALL`` of them, else ``ValueError``); a diverging step raises
+        :class:`PhysicsDivergence`, another engine failure :class:`PhysicsFault`."""
         self._plant.advance(seconds)
 
     def pose(self) -> tuple[float, float, float]:
@@ -408,13 +414,13 @@ class DartSimulation:
         return self._plant.step_contacts()
 
     def contacts(self) -> tuple[Contact, ...]:
-        """Every rover–boulder touch that started so far (one entry per link–boulder onset)."""
+        """Every rover–obstacle touch that started so far (one entry per link–obstacle onset)."""
         self._sync()
         return tuple(self._contacts)
 
     @property
     def contact_time_s(self) -> float:
-        """Total time any rover part touched any boulder (s)."""
+        """Total time any rover part touched any obstacle (s)."""
         return self._final[4] if self._final else self._plant.contact_time_s()
 
     @property
@@ -507,5 +513,6 @@ def dart_available() -> bool:
     return True
 
 
-__all__ = ["BUILT_LIBRARY", "Contact", "DartPlant", "DartSimulation", "DartUnavailable",
-           "dart_available", "library", "library_path", "load_dart_world", "load_dart_world_text"]
+__all__ = ["BUILT_LIBRARY", "CHUNK_STEPS", "Contact", "DartPlant", "DartSimulation", "DartUnavailable",
+           "PhysicsDivergence", "PhysicsFault", "dart_available", "library", "library_path",
+           "load_dart_world", "load_dart_world_text"]

@@ -4,6 +4,11 @@ an MP4 of the rover crossing the map and a JSON summary (what ``marsnav sim`` an
 The episode runs through the same closed loop as every fidelity (:func:`run_closed_loop`) on a
 physics plant of one rover built from the world file itself; the video is rendered after the
 episode from the recorded joint states, so it costs the control loop nothing.
+
+The world is checked first (:func:`marsnav.sdf.check.check_world`): nothing moves in a world
+whose physics, obstacles or rover the filter does not match. ``allow_unguarded=True`` runs a
+world with obstacles (or a rover) the filter does not guard all the same, to study what happens:
+the summary lists them (``unguarded``) and every contact, against any obstacle.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from marsnav.env.rules import Event, nearest_obstacle
 from marsnav.env.scenario import ScenarioBatch
 from marsnav.interfaces import Command, Policy
 from marsnav.loop.closed_loop import Cycle, run_closed_loop
-from marsnav.sdf.check import check_world
+from marsnav.sdf.check import UnguardedWorldError, check_world, world_guard
 from marsnav.sdf.reader import parse_world
 from marsnav.sdf.schema import SdfError
 from marsnav.sim.plant import PhysicsPlant, engine_loader
@@ -37,13 +42,18 @@ ONE = np.array([0])
 
 class WorldMismatchError(SdfError):
     """The world does not match the configuration (:func:`marsnav.sdf.check.check_world`):
-    nothing was driven."""
+    nothing was driven. ``unguarded``: it failed only because it holds something the filter does
+    not guard (``allow_unguarded=True`` would run it)."""
+
+    def __init__(self, message: str, unguarded: bool = False) -> None:
+        super().__init__(message)
+        self.unguarded = unguarded
 
 
 def run_episode(world_path: str | os.PathLike[str], policy: Policy, out_dir: str | os.PathLike[str],
                 config: SystemConfig, *, physics: str = "mujoco", video: bool = True,
                 frames_per_cycle: int = 2, fps: float = 10.0, size: tuple[int, int] = (640, 480),
-                plots: bool = True) -> dict[str, Any]:
+                plots: bool = True, allow_unguarded: bool = False) -> dict[str, Any]:
     """Run the world's scenario to its end in the physics and write the deliverables.
 
     Args:
@@ -55,10 +65,14 @@ def run_episode(world_path: str | os.PathLike[str], policy: Policy, out_dir: str
         video: render an MP4 (``frames_per_cycle`` frames per simulated second, played at
             ``fps``, ``size = (width, height)`` pixels).
         plots: draw trajectory.png, orientation.png and obstacle_distance.png.
+        allow_unguarded: run a world holding obstacles (or a rover) the filter does not guard
+            (see the module docstring); the filter guards the boulders it can.
 
     Raises:
         SdfError: the world file cannot be read; :class:`WorldMismatchError` (before anything
             is driven or written): it does not match ``config``.
+        marsnav.sim.faults.PhysicsFault: the physics failed (a diverging state is its subclass
+            ``PhysicsDivergence``); the log so far is kept.
 
     Returns:
         The summary (also written as ``summary.json``): event, cycles, time, contacts, clearance,
@@ -72,9 +86,10 @@ def run_episode(world_path: str | os.PathLike[str], policy: Policy, out_dir: str
         raise SdfError(f"{world_path} is not a UTF-8 text file, so not an SDF world") from None
     world = parse_world(text, str(world_path))  # SdfError: the file cannot be read as a world
     try:
-        scenario = check_world(world, config)
+        scenario = check_world(world, config, allow_unguarded=allow_unguarded)
     except SdfError as error:
-        raise WorldMismatchError(str(error)) from None
+        raise WorldMismatchError(str(error), isinstance(error, UnguardedWorldError)) from None
+    unguarded = list(world_guard(world, config).unguarded) if allow_unguarded else []
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plant = PhysicsPlant(1, config.env.dt_s, lambda _batch, _i: text, engine_loader(physics),
@@ -123,6 +138,7 @@ def run_episode(world_path: str | os.PathLike[str], policy: Policy, out_dir: str
         "world": str(world_path), "physics": physics, "event": Event(int(batch.event[0])).label,
         "cycles": int(batch.steps[0]), "time_s": float(batch.time_s[0]),
         "contacts": len(contacts), "contact_time_s": float(extras["contact_time_s"][0]),
+        "unguarded": unguarded,
         "contact_events": [{"time_s": c.time_s, "boulder": c.boulder, "link": c.link} for c in contacts],
         "min_clearance_m": float(batch.min_clearance_m[0]),
         "min_segment_clearance_m": float(batch.min_segment_clearance_m[0]),

@@ -8,7 +8,16 @@
 Every physics step does what a Gazebo step does for this world: DiffDrive's wheel speeds (from
 the previous step's ``PostUpdate``) drive the wheel servos, MuJoCo integrates, then DiffDrive
 limits the held command into new wheel speeds and PosePublisher publishes when its period is
-due. Rover–boulder contacts are checked every step while a boulder is within reach.
+due. Rover–obstacle contacts are checked every step while an obstacle is within reach; an
+obstacle is every collision shape of every other model but the ground plane, whatever its name
+(a world the check refuses, run anyway, reports every touch).
+
+A diverging step (MuJoCo's "Nan, Inf or huge value in QACC" and its kin) raises
+:class:`~marsnav.sim.faults.PhysicsDivergence`, and any other MuJoCo warning while stepping (a
+full contact or constraint buffer) :class:`~marsnav.sim.faults.PhysicsFault`: MuJoCo would
+otherwise reset the state to the start (or drop contacts) and go on, which an episode reports as
+a rover that jumped off the map. MuJoCo's warnings are taken by this module's handler, so that
+MuJoCo writes no ``MUJOCO_LOG.TXT`` into the working directory.
 
 The stand-in is calibrated against Gazebo's own engine, DART through ign-physics5
 (:mod:`marsnav.sim.dart`): :class:`~marsnav.sim.mjcf.PhysicsOptions` documents each choice (the
@@ -26,8 +35,8 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco  # marsnav/sim/__init__.py has already chosen the GL backend (marsnav.sim._gl)
@@ -37,8 +46,10 @@ from numpy.typing import NDArray
 from marsnav.sdf.frames import Transform
 from marsnav.sdf.plugins import DiffDriveParams, PosePublisherParams, driven_model
 from marsnav.sdf.reader import Model, SdfError, World, parse_world, read_world
-from marsnav.sdf.world import BOULDER_PREFIX, scenario_from_world
+from marsnav.sdf.world import scenario_from_world
+from marsnav.sim.contact import Contact
 from marsnav.sim.diff_drive import DiffDrive
+from marsnav.sim.faults import PhysicsDivergence, PhysicsFault
 from marsnav.sim.mjcf import DEFAULT_PHYSICS, BuiltModel, PhysicsOptions, build_mjcf
 from marsnav.sim.pose_publisher import PosePublisher, PoseSample
 from marsnav.sim.timestep import whole_steps
@@ -46,26 +57,27 @@ from marsnav.sim.timestep import whole_steps
 TRAIL_PERIOD_S = 0.1
 """The reference point is recorded this often for the video's trail (10 Hz)."""
 PROXIMITY_MARGIN_M = 0.25
-"""Contacts are checked every step once the plan-view bounding circles of rover and boulder are
+"""Contacts are checked every step once the plan-view bounding circles of rover and obstacle are
 closer than this; the rover covers at most 0.05 m between two proximity checks (0.1 s at
 0.5 m/s), and tilting on its wheels moves its outline by far less than the rest."""
 CONTACT_GAP_S = 0.5
-"""A link touching the same boulder again counts as a new contact only after this long apart:
+"""A link touching the same obstacle again counts as a new contact only after this long apart:
 a rover pushing against a rock makes and breaks its contact points every few steps."""
+DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                       mujoco.mjtWarning.mjWARN_BADQACC)
+"""MuJoCo's warnings of a diverged state (non-finite or beyond ``mjMAXVAL``)."""
+
+_warnings = threading.local()
 
 
-@dataclass(frozen=True)
-class Contact:
-    """The start of one touch between a rover link and a boulder."""
+def _take_warning(text: str) -> None:
+    """MuJoCo's warning handler: keep the text for the fault it becomes (see :meth:`Simulation.
+    advance`). Without a handler MuJoCo prints it and appends it to ``MUJOCO_LOG.TXT`` in the
+    working directory."""
+    _warnings.last = str(text).strip()
 
-    time_s: float
-    boulder: str
-    """Boulder model name (``boulder_3``)."""
-    link: str
-    """Rover link that touched it (``chassis``, ``left_wheel``, ...)."""
-    position: tuple[float, float, float]
-    """Contact point in the world (m)."""
-    penetration_m: float
+
+mujoco.set_mju_user_warning(_take_warning)
 
 
 def plan_radius(model: mujoco.MjModel, data: mujoco.MjData, geom: int, centre: NDArray[np.float64]) -> float:
@@ -118,7 +130,10 @@ class Simulation:
             self.model = mujoco.MjModel.from_xml_string(self.built.xml)
         except ValueError as error:  # MuJoCo names the MJCF element; say which world it came from
             raise SdfError(f"{world.source}: MuJoCo rejected the model built from it: {error}") from None
+        # A diverged state must stay diverged until advance() sees it, not be reset to the start.
+        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         self.data = mujoco.MjData(self.model)
+        self._failure: str | None = None
         mujoco.mj_forward(self.model, self.data)
         self._left = np.array([self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{self.rover.name}/{j}") for j in p.left_joints])
         self._right = np.array([self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{self.rover.name}/{j}") for j in p.right_joints])
@@ -135,7 +150,7 @@ class Simulation:
         self._gap_steps = max(1, round(CONTACT_GAP_S / options.timestep_s))
         self._trail_every = max(1, round(TRAIL_PERIOD_S / options.timestep_s))
         self.trail: list[tuple[float, float]] = [self.pose()[:2]]
-        self._near = self._near_boulder(*self.trail[0])
+        self._near = self._near_obstacle(*self.trail[0])
         self._renderer = None
         self._scratch: mujoco.MjData | None = None
         self._state_every = 0
@@ -157,26 +172,29 @@ class Simulation:
         return index
 
     def _setup_contacts(self) -> None:
-        """Tag geoms: 1 = rover collision shape, 2 = boulder; a contact pair summing to 3 counts."""
+        """Tag geoms: 1 = rover collision shape, 2 = obstacle (every other model's collision
+        shape but a plane, the ground); a contact pair summing to 3 counts."""
         self._role = np.zeros(self.model.ngeom, dtype=np.int64)
         self._geom_owner: dict[int, str] = {}
         for model_name, geoms in self.built.collision_geoms.items():
-            role = 1 if model_name == self.rover.name else 2 if model_name.startswith(BOULDER_PREFIX) else 0
             for geom in geoms:
                 gid = self._id(mujoco.mjtObj.mjOBJ_GEOM, geom)
-                self._role[gid] = role
+                if model_name == self.rover.name:
+                    self._role[gid] = 1
+                elif self.model.geom_type[gid] != mujoco.mjtGeom.mjGEOM_PLANE:
+                    self._role[gid] = 2
                 # model or link name for reporting
-                self._geom_owner[gid] = geom.split("/")[1] if role == 1 else model_name
-        self.boulder_names = sorted(n for n in self.world.models if n.startswith(BOULDER_PREFIX))
-        # Plan-view bounding circles (rover around its reference point, boulders around their
-        # centres): contacts are only checked while these come within PROXIMITY_MARGIN_M.
+                self._geom_owner[gid] = geom.split("/")[1] if self._role[gid] == 1 else model_name
+        self.obstacle_names = sorted({self._geom_owner[g] for g in np.flatnonzero(self._role == 2).tolist()})
+        """Every model the rover can touch, but the ground (boulders and any other)."""
+        # Plan-view bounding circles (rover around its reference point, obstacles around their
+        # geoms' centres): contacts are only checked while these come within PROXIMITY_MARGIN_M.
         origin = self.model_transform().translation
         rover = np.flatnonzero(self._role == 1)
-        boulders = np.flatnonzero(self._role == 2)
+        self._obstacles = np.flatnonzero(self._role == 2)
         rover_radius = max(plan_radius(self.model, self.data, g, origin) for g in rover)
-        self._boulder_xy = self.data.geom_xpos[boulders, :2].copy()
         self._reach = np.array([rover_radius + plan_radius(self.model, self.data, g, self.data.geom_xpos[g])
-                                for g in boulders]) + PROXIMITY_MARGIN_M
+                                for g in self._obstacles]) + PROXIMITY_MARGIN_M
 
     # -- the public interface ----------------------------------------------------------------------
     @property
@@ -205,6 +223,9 @@ class Simulation:
         the same physics, without Python between the steps.
         """
         remaining = whole_steps("advance", seconds, self.options.timestep_s)
+        if self._failure is not None:
+            raise PhysicsFault(f"{self.world.source}: this simulation failed earlier and cannot step "
+                               f"again ({self._failure}); build a new one")
         model, data, drive = self.model, self.data, self.diff_drive
         ctrl, left, right = data.ctrl, self._left, self._right
         dt = self.options.timestep_s
@@ -216,10 +237,12 @@ class Simulation:
                 count = min(remaining, self._steps_to_next_sample())
                 mujoco.mj_step(model, data, count)
                 self._step += count
+                self._check_warnings()
             else:
                 count = 1
                 mujoco.mj_step(model, data)
                 self._step += 1
+                self._check_warnings()
                 if not drive.steady:
                     drive.update(dt)
                 if self._near:
@@ -227,6 +250,20 @@ class Simulation:
             remaining -= count
             self._after_steps()
         mujoco.mj_kinematics(model, data)  # pose() after advance() is the pose at its end
+
+    def _check_warnings(self) -> None:
+        """Raise the fault of a MuJoCo warning of the last steps (module docstring); the
+        simulation then refuses to step again."""
+        counts = [w.number for w in self.data.warning]
+        if not any(counts):
+            return
+        kinds = [mujoco.mjtWarning(i) for i, n in enumerate(counts) if n]
+        text = (getattr(_warnings, "last", "") or ", ".join(k.name for k in kinds)).rstrip(".")
+        diverged = any(k in DIVERGENCE_WARNINGS for k in kinds)
+        what = "the simulation diverged" if diverged else "MuJoCo could not step the world faithfully"
+        self._failure = f"{what} at t = {self.time_s:.3f} s: MuJoCo: {text}"
+        _warnings.last = ""
+        raise (PhysicsDivergence if diverged else PhysicsFault)(f"{self.world.source}: {self._failure}")
 
     def record_states(self, period_s: float) -> None:
         """Keep the joint positions every ``period_s`` from now on (and now), so that a video can
@@ -260,7 +297,7 @@ class Simulation:
         if trail_due:
             x, y, _ = self.pose()
             self.trail.append((x, y))
-            self._near = self._near_boulder(x, y)
+            self._near = self._near_obstacle(x, y)
         if state_due:
             self._keep_state()
         if pose_due:
@@ -269,14 +306,16 @@ class Simulation:
             else:
                 publisher.skip(time_ns)
 
-    def _near_boulder(self, x: float, y: float) -> bool:
-        if not len(self._boulder_xy):
+    def _near_obstacle(self, x: float, y: float) -> bool:
+        if not len(self._obstacles):
             return False
-        d = np.hypot(self._boulder_xy[:, 0] - x, self._boulder_xy[:, 1] - y)
+        # Where the obstacles are now: a non-static one (in a world run unguarded) may move.
+        xy = self.data.geom_xpos[self._obstacles, :2]
+        d = np.hypot(xy[:, 0] - x, xy[:, 1] - y)
         return bool(np.any(d < self._reach))
 
     def _check_contacts(self) -> None:
-        """Record rover–boulder touches of this step (a pair's new touch needs a gap first)."""
+        """Record rover–obstacle touches of this step (a pair's new touch needs a gap first)."""
         data = self.data
         geoms = data.contact.geom[: data.ncon]
         roles = self._role[geoms]
@@ -298,7 +337,7 @@ class Simulation:
 
     @property
     def contact_time_s(self) -> float:
-        """Total time any rover part touched any boulder (s)."""
+        """Total time any rover part touched any obstacle (s)."""
         return self._contact_steps * self.options.timestep_s
 
     def model_transform(self) -> Transform:
@@ -317,7 +356,7 @@ class Simulation:
         return None if self.pose_publisher is None else self.pose_publisher.latest
 
     def contacts(self) -> tuple[Contact, ...]:
-        """Every rover–boulder touch that started so far (one entry per link–boulder onset)."""
+        """Every rover–obstacle touch that started so far (one entry per link–obstacle onset)."""
         return tuple(self._contacts)
 
     def render(self, width: int = 640, height: int = 480, trail: bool = True) -> NDArray[np.uint8]:

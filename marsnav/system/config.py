@@ -15,8 +15,10 @@ limits in the SDF, the ROS parameters) is computed from these by :mod:`marsnav.s
 and every component is built from them by :mod:`marsnav.system.factory`. A configuration that
 cannot be run safely is refused when it is constructed, naming the key to change.
 
-``SystemConfig.from_dict`` is strict: an unknown key, a wrong type or an infeasible combination
-is a :class:`ConfigError` that names the key (``rover.align_tolerance_deg``), never ignored.
+``SystemConfig.from_dict`` is strict: an unknown key, a wrong type, a number outside its sane
+range (:data:`RANGES`, with why) or an infeasible combination is a :class:`ConfigError` that
+names the key (``rover.align_tolerance_deg``), never ignored; an error quotes at most a few
+hundred characters of the value (:func:`marsnav.env.config.quote`).
 See docs/ARCHITECTURE.md ("Configuration") for what each setting touches.
 """
 
@@ -27,13 +29,25 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from marsnav.env.config import ConfigError, EnvConfig
+from marsnav.env.config import ENV_RANGES, ConfigError, EnvConfig, Range, quote
 from marsnav.system.derived import Derived, derive
-from marsnav.system.sections import EXECUTION_MODES, FILTER_MODES, FilterConfig, RoverConfig
+from marsnav.system.sections import (
+    EXECUTION_MODES,
+    FILTER_MODES,
+    FILTER_RANGES,
+    ROVER_RANGES,
+    FilterConfig,
+    RoverConfig,
+)
 
-__all__ = ["EXECUTION_MODES", "FILTER_MODES", "SECTIONS", "FilterConfig", "RoverConfig", "SystemConfig"]
+__all__ = ["EXECUTION_MODES", "FILTER_MODES", "RANGES", "SECTIONS", "FilterConfig", "RoverConfig", "SystemConfig"]
 
 SECTIONS: dict[str, type] = {"env": EnvConfig, "rover": RoverConfig, "filter": FilterConfig}
+RANGES: dict[str, Range] = {f"{section}.{name}": bound for section, table in
+                            (("env", ENV_RANGES), ("rover", ROVER_RANGES), ("filter", FILTER_RANGES))
+                            for name, bound in table.items()}
+"""Every numeric setting's sane range under its dotted key: the sections' tables in one view
+(each section checks its own on construction)."""
 
 
 @dataclass(frozen=True)
@@ -129,21 +143,25 @@ def _section(kind: type, section: str, values: Mapping[str, Any]) -> Any:
 
 
 def _typed(key: str, value: Any, default: Any) -> Any:
-    """``value`` as the type of ``default``: ints are accepted for floats, nothing else converts."""
+    """``value`` as the type of ``default``: ints are accepted for floats, nothing else converts.
+    (Ranges are the sections' own checks, :data:`RANGES`.)"""
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise ConfigError(key, f"must be true or false, got {value!r}")
+            raise ConfigError(key, f"must be true or false, got {quote(value)}")
         return value
     if isinstance(default, int):
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(key, f"must be an integer, got {value!r}")
+            raise ConfigError(key, f"must be an integer, got {quote(value)}")
         return value
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(key, f"must be a number, got {value!r}")
-        return float(value)
+            raise ConfigError(key, f"must be a number, got {quote(value)}")
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond float's range (about 1.8e308)
+            raise ConfigError(key, f"must be a finite number, got {quote(value)}") from None
     if isinstance(default, str):
         if not isinstance(value, str):
-            raise ConfigError(key, f"must be a string, got {value!r}")
+            raise ConfigError(key, f"must be a string, got {quote(value)}")
         return value
     raise ConfigError(key, f"has an unsupported type {type(default).__name__}")  # a bug, not input

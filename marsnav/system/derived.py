@@ -10,13 +10,22 @@ margin that puts legal starts outside the safe set), naming the key to change.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from marsnav.env.config import ConfigError, EnvConfig
+from marsnav.env.config import ConfigError, EnvConfig, quote
+from marsnav.env.scenario import packing_problem, target_problem
 from marsnav.safety.deployment import DeploymentMargin
 from marsnav.system.sections import FilterConfig, RoverConfig
+
+MAX_EPISODE_CYCLES = 1_000_000
+"""The longest time limit a configuration may imply, in control cycles (F1's limit
+:func:`f1_max_cycles`; 11.6 days at 1 Hz). A turn rate, a time step or a guarded radius near 0
+makes that limit explode (a denormal turn rate divides to ``inf``); the closed loop keeps each live
+rover's path (16 B a cycle, 16 MB per rover at this bound), so a longer limit is work no
+campaign can finish, refused here rather than found out by a run."""
 
 
 @dataclass(frozen=True)
@@ -83,7 +92,10 @@ def f1_max_cycles(max_steps: int, step_m: float, slide_radius_m: float, turn_per
 
 def derive(env: EnvConfig, rover: RoverConfig, filt: FilterConfig) -> Derived:
     """The :class:`Derived` numbers of a configuration's sections; raises :class:`ConfigError`
-    naming the key to change when the combination cannot be run safely."""
+    naming the key to change when the combination cannot be run safely, would imply an episode
+    longer than :data:`MAX_EPISODE_CYCLES`, or leaves the placement rules no room
+    (:func:`check_placement`)."""
+    sections = {"env": env, "rover": rover, "filter": filt}
     step_m = env.speed_m_s * env.dt_s
     heading_error = 0.0 if rover.execution == "certified" else rover.align_tolerance_rad
     margin = None
@@ -97,16 +109,17 @@ def derive(env: EnvConfig, rover: RoverConfig, filt: FilterConfig) -> Derived:
                                   step_m=step_m)
         radius, wall = margin.guarded_radius_m, margin.wall_margin_m
     if radius is not None:
-        _check_filter(env, filt, radius, wall)
+        _check_filter(sections, radius, wall)
     turn = rover.max_turn_rate_rad_s * env.dt_s
+    cycles = _episode_cycles(sections, step_m, turn)
+    check_placement(env)
     return Derived(
         guarded_radius_m=radius,
         filter_clearance_m=None if radius is None else radius - env.boulder_radius_m,
         wall_margin_m=wall, margin=margin,
         max_turn_rate_rad_s=rover.max_turn_rate_rad_s, align_tolerance_rad=rover.align_tolerance_rad,
         turn_per_cycle_rad=turn,
-        f1_max_cycles=f1_max_cycles(env.max_steps, step_m, env.guarded_radius_m, turn)
-        if env.guarded_radius_m > 0 else env.max_steps + math.ceil(math.pi / turn),
+        f1_max_cycles=cycles,
         diff_drive=DiffDriveLimits(env.speed_m_s, rover.max_turn_rate_rad_s,
                                    rover.max_linear_acceleration_m_s2,
                                    rover.max_angular_acceleration_rad_s2),
@@ -115,20 +128,98 @@ def derive(env: EnvConfig, rover: RoverConfig, filt: FilterConfig) -> Derived:
     )
 
 
-def _check_filter(env: EnvConfig, filt: FilterConfig, radius: float, wall: float) -> None:
-    culprit = "filter.pose_error_m" if filt.mode == "deployment" else "env.clearance_m"
+_DEFAULT_SECTIONS: dict[str, Any] = {"env": EnvConfig(), "rover": RoverConfig(), "filter": FilterConfig()}
+
+
+def _culprit(sections: dict[str, Any], keys: tuple[str, ...]) -> str:
+    """The key an error about a combination names: the first of ``keys`` (the settings the
+    combination depends on, most likely culprit first) whose value differs from its default, i.e.
+    one the user set; else the first. A default configuration passes every check, so some key
+    of a refused combination was changed."""
+    for key in keys:
+        section, _, name = key.partition(".")
+        if getattr(sections[section], name) != getattr(_DEFAULT_SECTIONS[section], name):
+            return key
+    return keys[0]
+
+
+def _value(sections: dict[str, Any], key: str) -> Any:
+    section, _, name = key.partition(".")
+    return getattr(sections[section], name)
+
+
+def _episode_cycles(sections: dict[str, Any], step_m: float, turn: float) -> int:
+    """F1's time limit (:func:`f1_max_cycles`), or :class:`ConfigError` when it would exceed
+    :data:`MAX_EPISODE_CYCLES` (estimated in floats first, so that no ratio overflows)."""
+    env = sections["env"]
+    radius = env.guarded_radius_m
+    if turn > 0:
+        per_drive = step_m / radius / turn if radius > 0 else 0.0
+        estimate = env.max_steps * (1.0 + per_drive) + math.pi / turn
+    else:  # a turn rate so small that ω·Δt rounds to 0
+        estimate = math.inf
+    if not estimate <= MAX_EPISODE_CYCLES:  # also inf and nan
+        key = _culprit(sections, ("rover.max_turn_rate_deg_s", "env.max_steps", "env.dt_s",
+                                  "env.boulder_radius_m", "env.clearance_m", "env.speed_m_s"))
+        raise ConfigError(key, f"= {quote(_value(sections, key))} makes F1's time limit about "
+                          f"{estimate:.3g} control cycles (the first half turn, pi / (omega dt), plus "
+                          f"env.max_steps drive cycles and their turns), more than {MAX_EPISODE_CYCLES}; "
+                          "raise rover.max_turn_rate_deg_s or lower env.max_steps")
+    if radius > 0:
+        return f1_max_cycles(env.max_steps, step_m, radius, turn)
+    return env.max_steps + math.ceil(math.pi / turn)
+
+
+_PLACEMENT_KEYS = ("env.num_boulders", "env.min_boulder_separation_m", "env.map_size_m",
+                   "env.placement_margin_m", "env.min_target_distance_m")
+"""The settings the placement of a scenario depends on, in the order an error names them."""
+
+
+@functools.lru_cache(maxsize=256)
+def check_placement(env: EnvConfig) -> None:
+    """:class:`ConfigError` when the placement rules leave no room, naming the setting the user
+    changed (:func:`_culprit`): more boulders than disks of diameter ``min_boulder_separation_m``
+    can be packed into the placement square with the start and the target (the packing bound of
+    :func:`marsnav.env.scenario.packing_problem`, a proof), or a target distance beyond the
+    square's diagonal (:func:`~marsnav.env.scenario.target_problem`). A proof only, so a configuration is never refused that could run: the
+    rules also bind explicit scenarios (``marsnav world --scenario``, ``sim --world``), which need
+    no sampling. Between what rejection sampling manages and the bound (11 to 20 boulders on the
+    default map) :func:`~marsnav.env.scenario.sample_scenarios` gives up with its own one-line
+    error naming its budget.
+
+    Cached per rules: every :class:`~marsnav.system.config.SystemConfig` runs :func:`derive`.
+    """
+    sections = {"env": env}
+    for problem, keys in ((packing_problem(env), _PLACEMENT_KEYS),
+                          (target_problem(env), ("env.min_target_distance_m", "env.map_size_m",
+                                                 "env.placement_margin_m"))):
+        if problem is not None:
+            key = _culprit(sections, keys)
+            raise ConfigError(key, f"= {quote(_value(sections, key))} leaves the placement rules no room: "
+                              f"{problem}")
+
+
+def _check_filter(sections: dict[str, Any], radius: float, wall: float) -> None:
+    env, filt = sections["env"], sections["filter"]
     if radius < env.guarded_radius_m:
-        raise ConfigError("filter.footprint_m",
+        key = _culprit(sections, ("filter.footprint_m", "env.clearance_m"))
+        raise ConfigError(key,
                           f"gives a guarded radius of {radius:.3f} m, less than the env's rule "
                           f"env.boulder_radius_m + env.clearance_m = {env.guarded_radius_m:.3f} m: the "
                           "filter would let the rover break the clearance rule; raise filter.footprint_m")
     if env.num_boulders >= 2 and 2 * radius >= env.min_boulder_separation_m:
-        raise ConfigError(culprit,
+        keys = (("filter.pose_error_m", "filter.footprint_m", "env.boulder_radius_m",
+                 "env.min_boulder_separation_m", "env.speed_m_s", "env.dt_s", "rover.execution",
+                 "rover.align_tolerance_deg") if filt.mode == "deployment" else
+                ("env.clearance_m", "env.boulder_radius_m", "env.min_boulder_separation_m"))
+        raise ConfigError(_culprit(sections, keys),
                           f"makes the guarded radius {radius:.3f} m: two boulders "
                           f"env.min_boulder_separation_m = {env.min_boulder_separation_m} m apart "
                           "would leave no gap to drive through; lower it, env.boulder_radius_m or "
                           "filter.footprint_m")
     if wall >= env.placement_margin_m:
-        raise ConfigError("filter.pose_error_m",
+        key = _culprit(sections, ("filter.pose_error_m", "env.placement_margin_m", "env.speed_m_s",
+                                  "env.dt_s", "rover.execution", "rover.align_tolerance_deg"))
+        raise ConfigError(key,
                           f"makes the wall margin {wall:.3f} m, at least env.placement_margin_m = "
                           f"{env.placement_margin_m} m: a legal start would lie outside the safe set")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from marsnav.env.config import ConfigError
+from marsnav.env.config import ConfigError, Range, quote
 from marsnav.rover_spec import footprint
 from marsnav.safety.cbf_filter import SOLVERS
 
@@ -13,19 +13,14 @@ EXECUTION_MODES = ("assignment", "certified")
 FILTER_MODES = ("none", "assignment", "deployment")
 
 
-def _positive(section: str, name: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0):
-        raise ConfigError(f"{section}.{name}", f"must be a finite number > 0, got {value!r}")
-
-
-def _non_negative(section: str, name: str, value: float) -> None:
-    if not (math.isfinite(value) and value >= 0):
-        raise ConfigError(f"{section}.{name}", f"must be a finite number >= 0, got {value!r}")
-
-
 def _choice(section: str, name: str, value: str, choices: tuple[str, ...]) -> None:
-    if value not in choices:
-        raise ConfigError(f"{section}.{name}", f"must be one of {', '.join(choices)}, got {value!r}")
+    if not isinstance(value, str) or value not in choices:
+        raise ConfigError(f"{section}.{name}", f"must be one of {', '.join(choices)}, got {quote(value)}")
+
+
+def _check_ranges(section: str, config: object, ranges: dict[str, Range]) -> None:
+    for name, bound in ranges.items():
+        bound.check(f"{section}.{name}", getattr(config, name))
 
 
 @dataclass(frozen=True)
@@ -33,7 +28,8 @@ class RoverConfig:
     """How the deployed rover executes a safe velocity ``w*`` (fidelities F1–F3).
 
     The control period is the env's ``dt_s`` and the top speed the env's ``speed_m_s``: the
-    deployed rover runs the assignment's 1 Hz cycle at the assignment's speed.
+    deployed rover runs the assignment's 1 Hz cycle at the assignment's speed. Each numeric
+    setting's sane range, and why, is in :data:`ROVER_RANGES`.
     """
 
     execution: str = "certified"
@@ -63,16 +59,11 @@ class RoverConfig:
 
     def __post_init__(self) -> None:
         _choice("rover", "execution", self.execution, EXECUTION_MODES)
-        for name in ("max_turn_rate_deg_s", "align_tolerance_deg", "max_linear_acceleration_m_s2",
-                     "max_angular_acceleration_deg_s2"):
-            _positive("rover", name, getattr(self, name))
+        _check_ranges("rover", self, ROVER_RANGES)
         if self.align_tolerance_deg >= 90.0:
             raise ConfigError("rover.align_tolerance_deg", f"must be below 90 (degrees), got "
-                              f"{self.align_tolerance_deg!r}; driving more than 90° off the "
+                              f"{quote(self.align_tolerance_deg)}; driving more than 90° off the "
                               "commanded direction moves away from it")
-        if not 0.0 <= self.min_speed_fraction <= 1.0:
-            raise ConfigError("rover.min_speed_fraction",
-                              f"must lie in [0, 1], got {self.min_speed_fraction!r}")
 
     @property
     def max_turn_rate_rad_s(self) -> float:
@@ -93,7 +84,8 @@ def _footprint_circumradius_m() -> float:
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """The CBF safety filter and the error budget of what it guards."""
+    """The CBF safety filter and the error budget of what it guards (numeric ranges:
+    :data:`FILTER_RANGES`)."""
 
     mode: str = "deployment"
     """``none``: no filter. ``assignment``: guard the env's rule exactly (boulder radius +
@@ -123,10 +115,31 @@ class FilterConfig:
     def __post_init__(self) -> None:
         _choice("filter", "mode", self.mode, FILTER_MODES)
         if not isinstance(self.pocket_escape, bool):
-            raise ConfigError("filter.pocket_escape", f"must be true or false, got {self.pocket_escape!r}")
+            raise ConfigError("filter.pocket_escape", f"must be true or false, got {quote(self.pocket_escape)}")
         _choice("filter", "solver", self.solver, SOLVERS)
-        if not (math.isfinite(self.gamma) and 0.0 < self.gamma <= 1.0):
+        gamma = self.gamma
+        if not (isinstance(gamma, (int, float)) and not isinstance(gamma, bool) and 0.0 < gamma <= 1.0):
             raise ConfigError("filter.gamma", f"must lie in (0, 1] (the discrete CBF condition "
-                              f"h' >= (1 - gamma) h), got {self.gamma!r}")
-        _non_negative("filter", "pose_error_m", self.pose_error_m)
-        _non_negative("filter", "footprint_m", self.footprint_m)
+                              f"h' >= (1 - gamma) h), got {quote(gamma)}")
+        _check_ranges("filter", self, FILTER_RANGES)
+
+
+# Why each range: a turn rate up to 10 turns a second (a slow one makes F1's time limit long,
+# which derive bounds); the alignment tolerance below 90° (its own check says why); the
+# accelerations from a rover that takes 500 s (linear) or 100 s (angular) to reach 0.5 m/s or
+# 10°/s, to 100 g; the error budget and the footprint up to 100 m, beyond which derive's
+# checks refuse them against the map anyway.
+ROVER_RANGES: dict[str, Range] = {
+    "max_turn_rate_deg_s": Range(0.0, 3600.0, "deg/s, up to 10 turns a second", open_low=True),
+    "align_tolerance_deg": Range(0.0, 90.0, "degrees", open_low=True),
+    "min_speed_fraction": Range(0.0, 1.0, "a fraction of the filtered speed"),
+    "max_linear_acceleration_m_s2": Range(0.001, 1000.0, "m/s², up to 100 g"),
+    "max_angular_acceleration_deg_s2": Range(0.1, 100_000.0, "deg/s²"),
+}
+"""The sane range of every numeric :class:`RoverConfig` setting (checked on construction)."""
+FILTER_RANGES: dict[str, Range] = {
+    "gamma": Range(0.0, 1.0, "the CBF rate of h' >= (1 - gamma) h", open_low=True),
+    "pose_error_m": Range(0.0, 100.0, "metres"),
+    "footprint_m": Range(0.0, 100.0, "metres"),
+}
+"""The sane range of every numeric :class:`FilterConfig` setting (checked on construction)."""

@@ -12,12 +12,15 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import IO
 
 import numpy as np
+
+from marsnav.env.config import clip, quote
 
 
 @dataclass(frozen=True)
@@ -154,33 +157,74 @@ class RoverLogWriter:
         self.close()
 
 
+MAX_LINE_BYTES = 64 * 1024
+"""The longest line a log may have (a row is about 300 bytes, a ``#`` note a line of text): a
+longer one is not a log row, and reading it whole could hold a file's every byte at once."""
+
+
 def read_log(path: str | os.PathLike[str]) -> list[StepRecord]:
     """Read a rover log back; raises ``ValueError`` naming the file and line of a bad row.
 
     Blank lines and ``#`` lines are skipped. ``nan`` and ``inf`` are accepted as values (a log
-    records what happened), anything else that is not a number is an error.
+    records what happened), anything else that is not a number is an error, and so is a line
+    that is not UTF-8 text or longer than :data:`MAX_LINE_BYTES`. A path that is not a regular
+    file is called what it is (a FIFO is never opened: it would block).
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"rover log not found: {path}")
+    shown = clip(str(path))
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"rover log not found: {shown}") from None
+    except OSError as error:
+        raise OSError(f"rover log {shown} cannot be read ({error.strerror or error})") from None
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a directory" if stat.S_ISDIR(info.st_mode) else (
+            "a FIFO (named pipe)" if stat.S_ISFIFO(info.st_mode) else "not a regular file")
+        raise ValueError(f"rover log {shown} is {kind}; give the TXT log motion_command wrote")
     records: list[StepRecord] = []
-    with open(path, encoding="utf-8") as handle:
-        for number, line in enumerate(handle, start=1):
-            text = line.strip()
+    with open(path, "rb") as handle:
+        number = 0
+        while raw := handle.readline(MAX_LINE_BYTES + 1):
+            number += 1
+            if len(raw) > MAX_LINE_BYTES:
+                raise ValueError(f"{shown}:{number}: the line is longer than {MAX_LINE_BYTES} bytes; "
+                                 "this is not a rover log")
+            try:
+                text = raw.decode("utf-8").strip()
+            except UnicodeDecodeError:
+                raise ValueError(f"{shown}:{number}: not UTF-8 text; this is not a rover log") from None
             if not text or text.startswith(HEADER_PREFIX):
                 continue
             fields = text.split()
             if len(fields) not in (len(COLUMNS), len(LEGACY_COLUMNS)):
-                raise ValueError(f"{path}:{number}: expected {len(COLUMNS)} columns "
-                                 f"({' '.join(COLUMNS)}), got {len(fields)}: {text!r}")
+                raise ValueError(f"{shown}:{number}: expected {len(COLUMNS)} columns "
+                                 f"({' '.join(COLUMNS)}), got {len(fields)}: {quote(text)}")
             try:
                 values = [float(v) for v in fields]
             except ValueError:
                 bad = next(v for v in fields if not _is_float(v))
                 column = COLUMNS[fields.index(bad)]
-                raise ValueError(f"{path}:{number}: column {column} is not a number: {bad!r}") from None
+                raise ValueError(f"{shown}:{number}: column {column} is not a number: "
+                                 f"{quote(bad)}") from None
             records.append(StepRecord(*values))
     return records
+
+
+def drop_partial_row(path: str | os.PathLike[str]) -> bool:
+    """Cut a last line without its newline off the log at ``path`` (a row cut short: the
+    writing process was killed while writing it), so that the rows before it read back; True
+    when one was cut. Only for a log nobody writes any more. A missing file is left alone."""
+    path = Path(path)
+    try:
+        with open(path, "rb+") as handle:
+            data = handle.read()
+            if not data or data.endswith(b"\n"):
+                return False
+            handle.truncate(data.rfind(b"\n") + 1)
+            return True
+    except FileNotFoundError:
+        return False
 
 
 def _is_float(text: str) -> bool:

@@ -8,6 +8,7 @@ Ray cluster needs no shared file system. Results are yielded as they finish (any
 from __future__ import annotations
 
 import ctypes
+import itertools
 import multiprocessing
 import os
 import signal
@@ -16,6 +17,7 @@ import time
 from collections.abc import Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+from marsnav.env.config import quote
 from marsnav.system.config import SystemConfig
 from marsnav.verification.shard import run_shard
 from marsnav.verification.spec import Arrays, Shard
@@ -79,8 +81,18 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
             process.join()
 
 
-def run_local(jobs: list[Job], workers: int) -> Iterator[tuple[Shard, Arrays]]:
-    """On ``workers`` local processes (spawned: no fork of a threaded parent).
+MAX_WORKERS = 256
+"""The most local worker processes (or CPUs of a private Ray instance) a campaign starts: each is a
+process with its own interpreter and package (about 200 MB), and the shards in flight grow with
+them; beyond the machine's cores more only costs memory."""
+IN_FLIGHT_PER_WORKER = 2
+"""Jobs handed to the pool (or to Ray) per worker ahead of time: enough to keep every worker busy,
+few enough that a campaign of any size holds only a handful of tasks and results at once."""
+
+
+def run_local(jobs: Iterable[Job], workers: int) -> Iterator[tuple[Shard, Arrays]]:
+    """On ``workers`` local processes (spawned: no fork of a threaded parent), taking the jobs
+    lazily (at most :data:`IN_FLIGHT_PER_WORKER` per worker submitted at once).
 
     Each worker gets one BLAS thread: the shards are the parallelism, and oversubscribing two
     cores with 2 × n BLAS threads only slows everyone down. If the driver is interrupted (or
@@ -97,9 +109,11 @@ def run_local(jobs: list[Job], workers: int) -> Iterator[tuple[Shard, Arrays]]:
                                initargs=(os.getpid(),))
     finished = False
     try:
-        pending = {pool.submit(_call, job) for job in jobs}
+        queue = iter(jobs)
+        pending = {pool.submit(_call, job) for job in itertools.islice(queue, IN_FLIGHT_PER_WORKER * workers)}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            pending |= {pool.submit(_call, job) for job in itertools.islice(queue, len(done))}
             for future in done:
                 yield future.result()
         finished = True
@@ -110,7 +124,7 @@ def run_local(jobs: list[Job], workers: int) -> Iterator[tuple[Shard, Arrays]]:
             _stop_workers(pool)
 
 
-def run_ray(jobs: list[Job], address: str | None, workers: int) -> Iterator[tuple[Shard, Arrays]]:
+def run_ray(jobs: Iterable[Job], address: str | None, workers: int) -> Iterator[tuple[Shard, Arrays]]:
     """On Ray: ``address`` is a cluster (``ray://…``, ``host:port``), ``"auto"`` (the running
     cluster), or ``"local"`` / None (start a private local instance with ``workers`` CPUs).
 
@@ -127,17 +141,16 @@ def run_ray(jobs: list[Job], address: str | None, workers: int) -> Iterator[tupl
             try:
                 ray.init(address=address, include_dashboard=False, log_to_driver=False)
             except ConnectionError as error:
-                raise ValueError(f"cannot reach a Ray cluster at {address!r} ({error}); start one "
+                raise ValueError(f"cannot reach a Ray cluster at {quote(address)} ({error}); start one "
                                  "with `ray start --head`, or use --ray local") from error
         started = True
     try:
         remote = ray.remote(num_cpus=1)(_call)
-        limit = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
-        queue = list(jobs)
-        in_flight = []
-        while queue or in_flight:
-            while queue and len(in_flight) < limit:
-                in_flight.append(remote.remote(queue.pop(0)))
+        limit = max(2, IN_FLIGHT_PER_WORKER * int(ray.cluster_resources().get("CPU", 1)))
+        queue = iter(jobs)
+        in_flight = [remote.remote(job) for job in itertools.islice(queue, limit)]
+        while in_flight:
+            in_flight += [remote.remote(job) for job in itertools.islice(queue, limit - len(in_flight))]
             done, in_flight = ray.wait(in_flight, num_returns=1)
             for ref in done:
                 yield ray.get(ref)

@@ -9,19 +9,20 @@ import os
 import resource
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import marsnav
+from marsnav.env.config import quote
 from marsnav.env.rules import Event
 from marsnav.system.factory import build_filter
 from marsnav.verification import store
-from marsnav.verification.backends import Job, run_local, run_ray
+from marsnav.verification.backends import MAX_WORKERS, Job, run_local, run_ray
 from marsnav.verification.shard import WORST_PREFIX, campaign_scenarios
-from marsnav.verification.spec import Arrays, CampaignSpec, Row, Shard, row_config
+from marsnav.verification.spec import Arrays, CampaignSpec, Row, Shard, ShardPlan, row_config
 from marsnav.verification.summary import oracle_row, row_summary, worst_episodes
 
 SUMMARY = "summary.json"
@@ -60,12 +61,12 @@ def filter_radii(spec: CampaignSpec) -> tuple[float, ...]:
     return tuple(sorted(radii))
 
 
-def campaign_shards(spec: CampaignSpec) -> list[Shard]:
-    """Every shard of the campaign, including the oracles at the filters' radii."""
+def campaign_shards(spec: CampaignSpec) -> ShardPlan:
+    """Every shard of the campaign, including the oracles at the filters' radii (lazily)."""
     return spec.shards(filter_radii(spec))
 
 
-def _shard_arrays(out_dir: Path, shards: list[Shard], spec: CampaignSpec | None = None) -> list[Arrays]:
+def _shard_arrays(out_dir: Path, shards: Sequence[Shard], spec: CampaignSpec | None = None) -> list[Arrays]:
     parts = []
     for shard in sorted(shards, key=lambda s: s.lo):
         try:
@@ -80,7 +81,7 @@ def _shard_arrays(out_dir: Path, shards: list[Shard], spec: CampaignSpec | None 
     return parts
 
 
-def load_row(out_dir: Path, shards: list[Shard], spec: CampaignSpec | None = None) -> Arrays:
+def load_row(out_dir: Path, shards: Sequence[Shard], spec: CampaignSpec | None = None) -> Arrays:
     """Concatenate the per-episode arrays of one row's (or the oracle's) shards in episode order
     (each shard checked, and with ``spec`` its campaign key too)."""
     parts = _shard_arrays(out_dir, shards, spec)
@@ -95,7 +96,7 @@ def worst_trajectories(spec: CampaignSpec, out_dir: Path, count: int) -> list[di
     shards = spec.shards()
     per_row = max(1, count // max(1, len(spec.rows)))
     for row in spec.rows[:count]:
-        parts = _shard_arrays(out_dir, [s for s in shards if s.row == row], spec)
+        parts = _shard_arrays(out_dir, shards.of_row(row), spec)
         kept = {int(i): p[f"{WORST_PREFIX}trajectory_{j}"] for p in parts
                 for j, i in enumerate(p[f"{WORST_PREFIX}index"])}
         arrays = {name: np.concatenate([p[name] for p in parts]) for name in ("event", "steps",
@@ -119,14 +120,13 @@ def summarise(spec: CampaignSpec, out_dir: Path) -> dict[str, Any]:
     def oracle_at(radius: float | None) -> Arrays:
         if radius is not None and radius == spec.oracle_radius:
             radius = None
-        picked = [s for s in shards if s.row is None and s.oracle_radius_m == radius]
-        return load_row(out_dir, picked, spec)
+        return load_row(out_dir, shards.oracle(radius), spec)
 
     oracle = oracle_at(None)
     rows = []
     for row in spec.rows:
         info, label = filter_description(row, spec)
-        arrays = load_row(out_dir, [s for s in shards if s.row == row], spec)
+        arrays = load_row(out_dir, shards.of_row(row), spec)
         radius = None if info is None else float(info["guarded_radius_m"])
         filter_oracle = None if radius is None else oracle_at(radius)
         rows.append(row_summary(row, arrays, oracle, spec, info, label, filter_oracle, radius,
@@ -226,16 +226,18 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
         figures that vary between identical runs: this invocation's wall and CPU time (shard
         execution, not plotting), backend, and every earlier invocation on ``out_dir``.
     """
-    if not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise ValueError(f"workers must be an integer from 1 to {MAX_WORKERS}, got {quote(workers)}")
     out = Path(out_dir)
     # Describe every row up front: a missing filter or model fails before any work is done.
     for row in spec.rows:
         filter_description(row, spec)
     store.prepare(out, spec, resume)
     all_shards = campaign_shards(spec)
+    # At most MAX_SHARDS shards (CampaignSpec): the list of what is left is bounded; the jobs are
+    # built as the backend takes them.
     todo = [s for s in all_shards if not _finished(out, s, spec, warn)]
-    jobs: list[Job] = [(s, spec.seed, spec.block_size, spec.config, spec.oracle_radius) for s in todo]
+    jobs: Iterator[Job] = ((s, spec.seed, spec.block_size, spec.config, spec.oracle_radius) for s in todo)
     started = time.perf_counter()
     cpu_started = _cpu_seconds()
     bar = None
@@ -305,10 +307,10 @@ def _write_atomic(path: Path, text: str) -> None:
 def _plot_data(spec: CampaignSpec, out_dir: Path) -> list[tuple[Row, Arrays]]:
     """Each row's per-episode arrays, with ``oracle_time_s`` added, for the figures."""
     shards = spec.shards()
-    oracle = load_row(out_dir, [s for s in shards if s.row is None], spec)["oracle_length_m"]
+    oracle = load_row(out_dir, shards.oracle(), spec)["oracle_length_m"]
     data = []
     for row in spec.rows:
-        arrays = load_row(out_dir, [s for s in shards if s.row == row], spec)
+        arrays = load_row(out_dir, shards.of_row(row), spec)
         arrays["oracle_time_s"] = oracle / spec.config.env.speed_m_s
         data.append((row, arrays))
     return data

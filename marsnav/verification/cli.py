@@ -25,21 +25,27 @@ from pathlib import Path
 from marsnav.cli import (
     Interrupted,
     UsageError,
+    bounded_int,
     non_negative_int,
     output_dir,
     positive_float,
     positive_int,
 )
+from marsnav.env.config import clip, quote
+from marsnav.policy.signing import add_trust_arguments, require_trusted_policy, trusted_keys_of
 from marsnav.system.io import load_config
+from marsnav.verification.backends import MAX_WORKERS
 from marsnav.verification.spec import (
     BUILTIN_POLICIES,
     DEFAULT_SHARD_SIZES,
     FIDELITIES,
     FILTER_OFF,
     LEARNED_POLICIES,
+    MAX_EPISODES,
     CampaignSpec,
     PolicySpec,
     Row,
+    check_policy_name,
     filter_kind_for,
 )
 
@@ -56,15 +62,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fidelity", nargs="+", default=["F0", "F1"], choices=FIDELITIES)
     parser.add_argument("--filter", nargs="+", default=["off", "on"], choices=["off", "on"],
                         dest="filters", help="rows without and/or with the safety filter")
-    parser.add_argument("--episodes", type=int, default=10_000, help="scenarios per row")
+    parser.add_argument("--episodes", type=bounded_int(1, MAX_EPISODES, "the summary holds each row's "
+                                                       "per-episode arrays in memory"),
+                        default=10_000, help=f"scenarios per row (at most {MAX_EPISODES:,})")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("results/campaign"))
     parser.add_argument("--resume", action="store_true", help="continue the campaign in --out")
     parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                         help="run on Ray: a cluster address, 'auto', or 'local' (default when given "
                              "without a value: a private local instance with --workers CPUs)")
-    parser.add_argument("--workers", type=positive_int, default=min(2, os.cpu_count() or 1),
-                        help="local worker processes (default: min(2, cores))")
+    parser.add_argument("--workers", type=bounded_int(1, MAX_WORKERS, "one process or Ray CPU each"),
+                        default=min(2, os.cpu_count() or 1),
+                        help=f"local worker processes (default: min(2, cores); at most {MAX_WORKERS})")
     parser.add_argument("--models-dir", type=Path, default=Path("models"))
     parser.add_argument("--shard-size", type=positive_int, default=None,
                         help=f"episodes per shard for every fidelity (default {DEFAULT_SHARD_SIZES})")
@@ -74,25 +83,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--worst", type=non_negative_int, default=12, help="worst-episode trajectories to plot")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--no-progress", action="store_true")
+    add_trust_arguments(parser)
 
 
-def resolve_policy(text: str, models_dir: Path) -> PolicySpec:
+def resolve_policy(text: str, models_dir: Path, trusted_keys: tuple[Path, ...] = ()) -> PolicySpec:
     """``straight_line`` / ``random`` / ``ppo_cbf`` / ``NAME=PATH`` → a :class:`PolicySpec`.
 
-    Learned policies are loaded once here to record their weights hash and training filter.
+    Learned policies are loaded once here to record their weights hash and training filter, and
+    (with ``trusted_keys``) to check their signature; the shards load the file by that hash.
     """
     name, _, path = text.partition("=")
+    if path:
+        try:
+            check_policy_name(name)  # it names the shard files: no path may leave --out
+        except ValueError as error:
+            raise UsageError(f"--policies {clip(text, 80)}: {error}") from None
     if not path:
         if name in BUILTIN_POLICIES:
             return PolicySpec(name)
         if name not in LEARNED_POLICIES:
-            raise UsageError(f"--policies: unknown policy {name!r}; use one of "
+            raise UsageError(f"--policies: unknown policy {quote(name)}; use one of "
                              f"{', '.join((*BUILTIN_POLICIES, *LEARNED_POLICIES))} or NAME=PATH.npz")
         path = str(models_dir / Path(LEARNED_POLICIES[name]).name)
     from marsnav.policy import load_policy
 
     resolved = Path(path).resolve()
     policy = load_policy(resolved)
+    require_trusted_policy(policy, trusted_keys, str(resolved))
     config = policy.config.to_dict() if policy.config is not None else None
     fidelity = policy.metadata.get("training", {}).get("settings", {}).get("fidelity")
     return PolicySpec(name, str(resolved), policy.sha256, config, tuple(policy.observation_names), fidelity)
@@ -107,7 +124,8 @@ def build_spec(args: argparse.Namespace) -> CampaignSpec:
         if missing:
             print(f"marsnav verify: no model for {missing} in {args.models_dir}; running without them",
                   file=sys.stderr)
-    policies = [resolve_policy(n, args.models_dir) for n in names]
+    keys = trusted_keys_of(args)
+    policies = [resolve_policy(n, args.models_dir, keys) for n in names]
     rows = []
     for fidelity in args.fidelity:
         for policy in policies:

@@ -24,6 +24,7 @@ moved to ``shards/rejected/`` and the shard is run again.
 
 from __future__ import annotations
 
+import ast
 import functools
 import hashlib
 import json
@@ -35,6 +36,7 @@ from typing import Any
 import numpy as np
 
 import marsnav
+from marsnav.env.config import quote
 from marsnav.env.rules import Event
 from marsnav.verification.shard import EPISODE_FIELDS, ORACLE_FIELDS, WORST_PREFIX
 from marsnav.verification.spec import Arrays, CampaignSpec, Shard, row_config
@@ -52,34 +54,153 @@ OUTCOME_CODES = frozenset(int(e) for e in Event if e != Event.NONE)
 
 PACKAGE_DIR = Path(marsnav.__file__).resolve().parent
 """The installed package whose sources :func:`source_sha256` reads (the code that runs)."""
-ROLLOUT_SOURCES = ("env", "loop", "safety", "controllers", "system", "policy/loading.py",
-                   "policy/preprocessing.py", "sim", "verification/shard.py")
-"""The parts of the package (folders or files under it) whose code shapes a row shard's numbers:
-rules and scenarios, the closed loop, filter, controller, configuration and factory, the policy
-loader and its features, the physics, and the shard itself. Plots, tables, summaries and the
-command line are left out: changing them must not redo a campaign."""
-ORACLE_SOURCES = ("env", "verification/oracle.py", "verification/shard.py")
-"""The same for an oracle shard: the scenarios, the oracle and the shard."""
+ROLLOUT_ROOTS = ("marsnav.verification.shard",)
+"""Where a row shard's code starts: :func:`rollout_sources` follows its imports from there."""
+ORACLE_ROOTS = ("marsnav.verification.oracle", "marsnav.env.scenario")
+"""What an oracle shard runs beside the shard module itself: the oracle and the scenarios."""
+ORACLE_FILES = ("verification/shard.py",)
+"""Files an oracle shard's numbers depend on whose imports are not its own (the shard module
+dispatches to the oracle; its other imports serve the rows)."""
+NATIVE_SOURCES: dict[str, tuple[str, ...]] = {
+    "marsnav.sim.dart": ("../native/dart_plant/src", "../native/dart_plant/include",
+                         "../native/dart_plant/CMakeLists.txt"),
+}
+"""Native code a module loads, as paths relative to the package: the DART plant's library
+(``libmarsnav_dart.so``, built from these by ``make dart``). Hashed where they exist (a source
+checkout); an installed package ships none."""
+SOURCE_SUFFIXES = (".py", ".c", ".cc", ".cpp", ".h", ".hpp")
+"""The files of a source folder that are hashed (explicitly named files are hashed whatever
+their name, e.g. ``CMakeLists.txt``)."""
+
+
+def _module_file(package_dir: Path, name: str) -> Path | None:
+    """The file of module ``name`` (``marsnav.sim.plant``) in ``package_dir``, or None when it is
+    not a module of the package (a third-party module, or a name imported from a module)."""
+    parts = name.split(".")
+    if parts[0] != "marsnav":
+        return None
+    base = package_dir.joinpath(*parts[1:])
+    if (base / "__init__.py").is_file():
+        return base / "__init__.py"
+    return base.with_suffix(".py") if base.with_suffix(".py").is_file() else None
+
+
+def _imports(path: Path, name: str) -> set[str]:
+    """Every module name ``path`` (module ``name``) may import: ``import`` and ``from … import``
+    statements anywhere in it (functions' lazy imports included; relative ones resolved), and
+    ``import_module`` calls with a literal name. (A computed name, as ``marsnav.sim``'s lazy
+    attributes use, is not followed: no row reaches those; tests/test_verification.py checks the
+    list against the modules real rollouts import.)"""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_bytes(), str(path))):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
+                base = ".".join([*anchor, *([node.module] if node.module else [])])
+            found.add(base)
+            found.update(f"{base}.{alias.name}" for alias in node.names)  # a name may be a module
+        elif isinstance(node, ast.Call) and node.args and (
+                getattr(node.func, "id", None) == "import_module" or getattr(node.func, "attr", None) == "import_module"):
+            target = node.args[0]
+            if isinstance(target, ast.Constant) and isinstance(target.value, str):
+                found.add(target.value)
+    return found
+
+
+@functools.cache
+def import_closure(roots: tuple[str, ...], package_dir: Path = PACKAGE_DIR,
+                   follow_packages: bool = True) -> tuple[str, ...]:
+    """The package's files the modules ``roots`` run: each root, every module of the package they
+    import, transitively, and the ``__init__.py`` of every package on the way (which runs first).
+    With ``follow_packages`` the imports of those ``__init__`` files are followed too (every
+    module the process imports); without, they are hashed but not followed (a package re-exports
+    names; a module that uses one imports it itself, and that is followed). Native sources the
+    modules load (:data:`NATIVE_SOURCES`) are added where they exist. Paths relative to
+    ``package_dir``."""
+    files: set[Path] = set()
+    seen: set[str] = set()
+    todo = list(roots)
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        path = _module_file(package_dir, name)
+        if path is None:
+            continue
+        files.add(path)
+        parts = name.split(".")
+        for i in range(1, len(parts)):  # the packages on the way run their __init__ first
+            package = ".".join(parts[:i])
+            parent = _module_file(package_dir, package)
+            if parent is not None:
+                files.add(parent)
+                if follow_packages:
+                    todo.append(package)
+        todo += sorted(_imports(path, name))
+    relative = {os.path.relpath(f, package_dir) for f in files}
+    for module, native in NATIVE_SOURCES.items():
+        if module in seen and _module_file(package_dir, module) is not None:
+            relative.update(n for n in native if (package_dir / n).exists())
+    return tuple(sorted(p.replace(os.sep, "/") for p in relative))
+
+
+def rollout_sources(package_dir: Path = PACKAGE_DIR) -> tuple[str, ...]:
+    """The sources whose code shapes a row shard's numbers: everything the shard module runs
+    (:func:`import_closure` of :data:`ROLLOUT_ROOTS`, packages followed: rules and scenarios, the
+    closed loop, filter, controller, configuration, policy loader, the world writer, the rover,
+    the physics and its native plant). Derived from the imports, so it cannot fall behind the
+    code (tests/test_verification.py checks it covers every module real rollouts import); what
+    no row imports (plots, tables, the command line) is left out, so changing it redoes nothing."""
+    return import_closure(ROLLOUT_ROOTS, package_dir, follow_packages=True)
+
+
+def oracle_sources(package_dir: Path = PACKAGE_DIR) -> tuple[str, ...]:
+    """The same for an oracle shard: the oracle, the scenarios and the shard module itself. The
+    packages' ``__init__`` files on the way are hashed but not followed: what they import serves
+    the rows (``marsnav.verification`` imports the campaign's specs, and through them the filter),
+    and an oracle shard computes shortest paths with numpy and SciPy only."""
+    return tuple(sorted({*import_closure(ORACLE_ROOTS, package_dir, follow_packages=False), *ORACLE_FILES}))
+
+
+def __getattr__(name: str) -> tuple[str, ...]:
+    """``ROLLOUT_SOURCES`` and ``ORACLE_SOURCES``: the installed package's lists, derived on first
+    use (parsing the package takes a tenth of a second, which importing this module need not)."""
+    if name == "ROLLOUT_SOURCES":
+        return rollout_sources()
+    if name == "ORACLE_SOURCES":
+        return oracle_sources()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @functools.cache
 def source_sha256(sources: tuple[str, ...], package_dir: Path = PACKAGE_DIR) -> str:
-    """SHA-256 over the ``.py`` files of ``sources`` (paths under ``package_dir``), in path
-    order: each file's relative path, length and bytes. Computed once per process and sources."""
+    """SHA-256 over the files of ``sources`` (paths relative to ``package_dir``; a folder stands
+    for its files ending in :data:`SOURCE_SUFFIXES`), in path order: each file's relative path,
+    length and bytes. Computed once per process and sources."""
     files: set[Path] = set()
     for source in sources:
         path = package_dir / source
         if path.is_dir():
-            files.update(path.rglob("*.py"))
+            files.update(f for f in path.rglob("*") if f.is_file() and f.suffix in SOURCE_SUFFIXES
+                         and "__pycache__" not in f.parts)
         elif path.is_file():
             files.add(path)
         else:
             raise FileNotFoundError(f"{path} (a source the campaign key hashes) does not exist; "
                                     "reinstall marsnav")
+
+    def name(path: Path) -> str:
+        return os.path.relpath(path, package_dir).replace(os.sep, "/")
+
     digest = hashlib.sha256()
-    for path in sorted(files, key=lambda f: f.relative_to(package_dir).as_posix()):
+    for path in sorted(files, key=name):
         data = path.read_bytes()
-        digest.update(path.relative_to(package_dir).as_posix().encode("utf-8") + b"\0")
+        digest.update(name(path).encode("utf-8") + b"\0")
         digest.update(len(data).to_bytes(8, "little") + data)
     return digest.hexdigest()
 
@@ -89,12 +210,19 @@ class ShardRejected(ValueError):
 
 
 def shard_path(out_dir: Path, shard: Shard) -> Path:
-    return out_dir / SHARD_DIR / f"{shard.key}.npz"
+    """``out_dir/shards/<shard key>.npz``; ``ValueError`` for a key that is not one plain file name
+    (policy names are checked where they are made, :func:`~marsnav.verification.spec.check_policy_name`;
+    this keeps every path the store writes inside the campaign folder whatever made the key)."""
+    name = f"{shard.key}.npz"
+    if name.startswith(".") or any(c in name for c in ("/", "\\", "\0")) or Path(name).name != name:
+        raise ValueError(f"shard key {quote(shard.key)} is not a plain file name: it would leave "
+                         f"{out_dir / SHARD_DIR}")
+    return out_dir / SHARD_DIR / name
 
 
 def shard_key(spec: CampaignSpec, shard: Shard) -> dict[str, Any]:
     """Everything a shard's numbers depend on, as JSON: what a stored shard must match."""
-    sources = ORACLE_SOURCES if shard.row is None else ROLLOUT_SOURCES
+    sources = oracle_sources() if shard.row is None else rollout_sources()
     key: dict[str, Any] = {"format": SHARD_FORMAT, "seed": spec.seed, "block_size": spec.block_size,
                            "lo": shard.lo, "hi": shard.hi, "scenario_rules": spec.config.to_dict()["env"],
                            "code": {"marsnav_version": marsnav.__version__,
@@ -150,10 +278,10 @@ def check_arrays(shard: Shard, arrays: Arrays) -> None:
     for name in per_episode:
         array = arrays[name]
         if array.shape != (n,) or array.dtype.kind not in "biuf":
-            raise ShardRejected(f"array {name!r} is {array.dtype} of shape {array.shape}, expected "
+            raise ShardRejected(f"array {quote(name)} is {array.dtype} of shape {array.shape}, expected "
                                 f"{n} numbers (episodes {shard.lo}..{shard.hi - 1})")
         if np.any(np.isnan(array)):
-            raise ShardRejected(f"array {name!r} holds NaN")
+            raise ShardRejected(f"array {quote(name)} holds NaN")
     if shard.row is None:
         if np.any(arrays["oracle_length_m"] < 0):
             raise ShardRejected("oracle_length_m holds negative lengths")
@@ -167,7 +295,7 @@ def check_arrays(shard: Shard, arrays: Arrays) -> None:
                             f"{sorted(OUTCOME_CODES)})")
     for name in ("steps", "time_s", "interventions", "path_length_m"):
         if np.any(arrays[name] < 0) or not np.all(np.isfinite(arrays[name])):
-            raise ShardRejected(f"array {name!r} holds negative or non-finite values")
+            raise ShardRejected(f"array {quote(name)} holds negative or non-finite values")
     index = arrays[f"{WORST_PREFIX}index"]
     if index.ndim != 1 or index.dtype.kind not in "iu" or len(index) > n or np.any(
             (index < shard.lo) | (index >= shard.hi)):

@@ -39,6 +39,10 @@ motion_command:
 command_watchdog:
   ros__parameters:
     command_grace_s: 0.2
+    cmd_vel_publishers:
+    - motion_command
+    stop_publishers:
+    - command_watchdog
 sim:
   ros__parameters:
     backend: physics
@@ -50,6 +54,10 @@ sim:
     command_latency_ms: 0.0
     command_grace_s: 0.2
     require_watchdog: true
+    cmd_vel_publishers:
+    - motion_command
+    stop_publishers:
+    - command_watchdog
     max_missing_commands: 8
     drop_fraction: 0.0
     delay_cycles: 0

@@ -11,15 +11,23 @@ controller's (the Gazebo bridge maps both onto DiffDrive's Gazebo topic; the sim
 both); being a topic of its own, the watchdog never takes its own zeros for fresh commands, and
 nothing needs to know who published a message (Jazzy's message info does not say).
 
+**One controller per rover.** Every check it also looks at who publishes on the two command
+topics (:mod:`marsnav.deploy.graph_guard`): a publisher on ``/rover_blue_cmd_vel`` that is not
+one of ``cmd_vel_publishers`` (default ``motion_command``), or on ``/rover_blue_cmd_vel_stop``
+that is not one of ``stop_publishers`` (default ``command_watchdog``), is a fault: it publishes a
+zero Twist (waiting for its subscribers to acknowledge it), names the publisher (node and
+namespace) and exits with status 1. (In a Gazebo setup the bridge only subscribes both topics,
+``ROS_TO_GZ``, so it is no publisher there.)
+
 Every 10 ms of wall time (a plain loop: the node has no callbacks, so no executor) it takes the
 commands that arrived, then reads ``/clock``
 (:class:`marsnav_ros.common.PolledClock`), then decides (:class:`marsnav.deploy.core.CommandWatchdog`):
 in that order, so that a command the middleware already delivered is never judged stale because
 the watchdog was scheduled late (under lockstep the clock jumps a period at a time).
 
-Parameters: the system configuration (for ``env.dt_s``), ``use_sim_time`` and
+Parameters: the system configuration (for ``env.dt_s``), ``use_sim_time``,
 ``command_grace_s`` (s, default :data:`marsnav.deploy.params.COMMAND_GRACE_S`; >= 0 and below one
-period).
+period), ``cmd_vel_publishers`` and ``stop_publishers`` (node names).
 """
 
 from __future__ import annotations
@@ -28,9 +36,11 @@ import sys
 import time
 
 from geometry_msgs.msg import Twist
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from marsnav.deploy.core import CommandWatchdog
+from marsnav.deploy.graph_guard import ForeignPublisher
 from marsnav.deploy.params import (
     COMMAND_WATCHDOG_DEFAULTS,
     TOPICS,
@@ -42,12 +52,14 @@ from marsnav_ros.common import (
     POLL_PERIOD_S,
     PolledClock,
     StopRequest,
+    command_guard,
     declare_parameters,
+    publishers_of,
     reader_node,
     run,
-    take_all,
     unread,
 )
+from marsnav_ros.rclpy_private import take_all
 
 
 class CommandWatchdogNode(Node):
@@ -61,10 +73,13 @@ class CommandWatchdogNode(Node):
         self.inbox = reader_node(self, "inbox")
         self.cmd_sub = self.inbox.create_subscription(Twist, TOPICS["cmd_vel"], unread, 10)
         self.clock = PolledClock(self)  # polled by check()
+        self.guard = command_guard(self, params)
+        self.topic_publishers = publishers_of(self)
         self.get_logger().info(f"stops the rover on {TOPICS['stop_cmd_vel']} after {self.core.limit_s:.2f} s "
                                f"without a fresh command on {TOPICS['cmd_vel']}")
 
     def check(self) -> None:
+        self.guard_commands()
         self.clock.poll()
         if not self.clock.started:
             return  # no /clock yet: nothing can be judged (commands wait in the reader)
@@ -82,6 +97,17 @@ class CommandWatchdogNode(Node):
             age = now - (self.core.last_fresh_s or now)
             self.get_logger().warning(f"t={now:.2f} s: no fresh command for {age:.2f} s: zero Twist "
                                       f"(stop {self.core.stops}), repeated while stale")
+
+    def guard_commands(self) -> None:
+        """A publisher on a command topic that is not the graph's own: zero Twist, acknowledged
+        (bounded), then :class:`ForeignPublisher` (the node exits 1 naming it)."""
+        try:
+            self.guard.check(self.topic_publishers)
+        except ForeignPublisher as error:
+            self.stop_pub.publish(Twist())
+            self.stop_pub.wait_for_all_acked(Duration(seconds=1.0))
+            self.get_logger().error(f"{error}; zero Twist sent, exiting")
+            raise
 
     def loop(self, stop: StopRequest) -> None:
         """Check every :data:`POLL_PERIOD_S` of wall time until a signal: the node has no

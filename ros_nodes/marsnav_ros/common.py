@@ -3,6 +3,8 @@
 * :func:`declare_parameters` declares a node's run parameters and the whole system
   configuration, and refuses by name a parameter the node does not declare (rclpy would ignore
   it silently).
+* :func:`publishers_of`: the ``(node, namespace)`` of every publisher of a topic, for the guard
+  of the command topics (:mod:`marsnav.deploy.graph_guard`).
 * :class:`PolledClock`: under ``use_sim_time`` the node's clock follows ``/clock``, read when the
   node needs the time instead of in a Python callback per message. Gazebo's bridge, and the sim
   node when free-running, publish ``/clock`` every physics step (5000 messages per wall second
@@ -13,6 +15,9 @@
   be able to publish a zero Twist *before* the context goes. We take the signals ourselves,
   leave the spin loop, let the node say goodbye (also after any exception: ``finally``), then
   shut down.
+
+The only private rclpy the nodes use lives in :mod:`marsnav_ros.rclpy_private` (the time source
+and ``take_message``, both for the ``/clock`` flood).
 """
 
 from __future__ import annotations
@@ -27,11 +32,14 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from marsnav.deploy.graph_guard import PublisherGuard, check_allowed
 from marsnav.deploy.params import CONFIG_DEFAULTS, TOPICS, check_declared
+from marsnav_ros.rclpy_private import take_all, time_source
 
 POLL_PERIOD_S = 0.01
 """Wall seconds between two reads of ``/clock`` by a node that acts on time (timers, watchdogs):
@@ -48,11 +56,42 @@ def declare_parameters(node: Node, defaults: dict[str, Any]) -> dict[str, Any]:
         node.declare_parameter(name, value)
     for name, value in CONFIG_DEFAULTS.items():
         node.declare_parameter(name, value, ParameterDescriptor(dynamic_typing=True))
-    # rclpy keeps every override for this node (from -p and parameters files) here and ignores
-    # those never declared; there is no public accessor.
-    given = getattr(node, "_parameter_overrides", {})
+    given = given_parameters(node)
     check_declared(node.get_name(), given, [name for name in given if node.has_parameter(name)])
     return {name: node.get_parameter(name).value for name in (*defaults, *CONFIG_DEFAULTS)}
+
+
+def given_parameters(node: Node) -> list[str]:
+    """The names of every parameter given to ``node`` (``-p``, parameters files, its own section
+    or ``/**``), declared or not. rclpy keeps a node's overrides to itself and ignores those
+    never declared; its public way to see them is a node that declares every override it is
+    given: a short-lived twin of ``node`` (same name and namespace, so the same overrides apply,
+    no services, no rosout, not on sim time: it never subscribes ``/clock``)."""
+    twin = rclpy.create_node(node.get_name(), namespace=node.get_namespace(), context=node.context,
+                             automatically_declare_parameters_from_overrides=True,
+                             start_parameter_services=False, enable_rosout=False,
+                             parameter_overrides=[Parameter("use_sim_time", value=False)])
+    try:
+        return list(twin.list_parameters([], 0).names)
+    finally:
+        twin.destroy_node()
+
+
+def command_guard(node: Node, params: dict[str, Any]) -> PublisherGuard:
+    """Who may publish on the command topics, from the node's ``cmd_vel_publishers`` and
+    ``stop_publishers`` parameters (names relative to the node's namespace)."""
+    return PublisherGuard({TOPICS["cmd_vel"]: check_allowed(params["cmd_vel_publishers"], "cmd_vel_publishers"),
+                           TOPICS["stop_cmd_vel"]: check_allowed(params["stop_publishers"], "stop_publishers")},
+                          node.get_namespace())
+
+
+def publishers_of(node: Node) -> Callable[[str], list[tuple[str, str, tuple[int, ...]]]]:
+    """``topic -> [(node name, namespace, gid), ...]``: the publishers of a topic the node's
+    participant has discovered (rclpy's ``get_publishers_info_by_topic``)."""
+    def publishers(topic: str) -> list[tuple[str, str, tuple[int, ...]]]:
+        return [(info.node_name, info.node_namespace, tuple(info.endpoint_gid))
+                for info in node.get_publishers_info_by_topic(topic)]
+    return publishers
 
 
 def steady_clock() -> Clock:
@@ -64,7 +103,7 @@ def detach_clock(node: Node) -> Any:
     """Stop rclpy's time source of ``node`` from subscribing ``/clock`` (its subscription would
     wake the executor for every message); the node's clock stays on ROS time under
     ``use_sim_time``, at the last time set. Returns the time source."""
-    source = node._time_source  # noqa: SLF001 - rclpy has no public handle on it
+    source = time_source(node)
     source.detach_node()
     return source
 
@@ -80,18 +119,6 @@ def reader_node(node: Node, suffix: str, context: rclpy.Context | None = None) -
     in ``node``'s context (DDS participant) unless another is given."""
     return rclpy.create_node(f"{node.get_name()}_{suffix}", context=context or node.context,
                              use_global_arguments=False, start_parameter_services=False, enable_rosout=False)
-
-
-def take_all(subscription: Any, msg_type: type) -> list[tuple[Any, dict[str, Any]]]:
-    """Every message queued in a subscription of a :func:`reader_node`, oldest first, with its
-    message info."""
-    taken = []
-    with subscription.handle:
-        while True:
-            message = subscription.handle.take_message(msg_type, False)
-            if message is None:
-                return taken
-            taken.append(message)
 
 
 class PolledClock:

@@ -12,7 +12,11 @@ name, exit status 2).
 It publishes a zero Twist — DiffDrive would otherwise hold the last command forever —
 
 * on arrival in the target square (and stays stopped),
-* on non-finite input (pose, distance, direction) or a failing policy/filter, with an error log,
+* on non-finite input (pose, distance, direction) or a failing policy/filter (an exception, a
+  NaN or infinite action), with an error log; such a cycle is a flagged row of the log (its pose
+  and obstacle data, no decision, zero command) after a ``#`` line saying what failed, and after
+  ``max_failed_cycles`` (3) failed cycles in a row the node ends with a fault naming the last
+  failure (and so the policy): exit status 1, the zero Twist of ``finally``,
 * when the clock jumps backwards (a simulation reset): its state is cleared as well,
 * on shutdown (SIGINT/SIGTERM) and after any exception (``finally``), before the context goes.
 
@@ -38,6 +42,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float32
 
 from marsnav.deploy.core import (
+    CycleResult,
     MotionCore,
     StaleRows,
     Watchdog,
@@ -51,6 +56,8 @@ from marsnav.deploy.params import (
     config_of,
     validate_motion_command,
 )
+from marsnav.policy.signing import configured_keys, require_trusted_policy, split_key_list
+from marsnav.system.safety_settings import parameter_config, unfiltered_warning
 from marsnav.telemetry.log import RoverLogWriter, StepRecord
 from marsnav_ros.common import PolledClock, declare_parameters, run
 
@@ -81,7 +88,11 @@ class MotionCommandNode(Node):
         super().__init__("motion_command")
         params = declare_parameters(self, MOTION_COMMAND_DEFAULTS)
         validate_motion_command(params)
-        config = config_of(params)
+        policy = load_deployed_policy(params["policy"])
+        keys = configured_keys(split_key_list(params["trusted_keys"]))  # and MARSNAV_TRUSTED_KEYS
+        require_trusted_policy(policy, keys, params["policy"])
+        # The parameters' filter, margins and limits, which the policy's may only tighten.
+        config = parameter_config(config_of(params), getattr(policy, "config", None), params["policy"])
         if params["world_file"]:
             scenario = checked_scenario(params["world_file"], config)
             target, boulders = scenario.target, scenario.boulders
@@ -89,11 +100,11 @@ class MotionCommandNode(Node):
             target = list(params["target"])
             flat = list(params["obstacles"])
             boulders = [flat[i:i + 2] for i in range(0, len(flat), 2)]
-        policy = load_deployed_policy(params["policy"])
         self.fail_after = fault_after_cycles()
         self.period_s = config.env.dt_s
         self.stale_cycles = params["stale_cycles"]
-        self.core = MotionCore(policy, target, boulders, config)
+        self.core = MotionCore(policy, target, boulders, config, policy_name=params["policy"],
+                               max_failed_cycles=params["max_failed_cycles"])
         self.log = RoverLogWriter(params["log_path"])
         self.cmd_pub = self.create_publisher(Twist, TOPICS["cmd_vel"], 10)
         self.create_subscription(Pose, TOPICS["pose"], self.on_pose, 10)
@@ -114,6 +125,9 @@ class MotionCommandNode(Node):
         self.get_logger().info(
             f"policy {params['policy']}, filter {config.filter.mode}, execution {config.rover.execution}, "
             f"target {[float(v) for v in target]}, log {params['log_path']}")
+        warning = unfiltered_warning("motion_command", config, "parameter filter.mode none")
+        if warning:
+            self.get_logger().warning(warning)
 
     def reset_state(self) -> None:
         """Forget every input and cycle (start-up, and a clock that went backwards)."""
@@ -212,7 +226,7 @@ class MotionCommandNode(Node):
         # Non-finite input is caught by the core: zero Twist and an error, never a NaN command.
         command = self.core.step(x, y, yaw, self.distance, self.direction)
         if command.error is not None:
-            self.stop(f"t={now:.1f} s: {command.error}")
+            self.failed_cycle(now, command)
             return
         d = command.decision
         self.log.write(StepRecord.of_cycle(now, command.position, yaw, d.direction[0], d.velocity[0],
@@ -225,6 +239,18 @@ class MotionCommandNode(Node):
             self.stale_reason = None
         if command.arrived:
             self.get_logger().info(f"target reached at t={now:.1f} s: stopped", once=True)
+
+    def failed_cycle(self, now: float, command: CycleResult) -> None:
+        """A cycle without a decision: zero Twist, a note and a flagged row in the log, and the
+        end of the run once ``max_failed_cycles`` failed in a row (:class:`DecisionFailed`)."""
+        self.stop(f"t={now:.1f} s: {command.error} (failed cycle {command.failed_cycles} of at most "
+                  f"{self.core.max_failed_cycles} in a row)")
+        self.log.note(f"t={now:.3f} s: no decision: {command.error}")
+        assert self.direction is not None and self.distance is not None
+        self.log.write(StepRecord.of_stale(now, command.position, command.yaw_rad, self.direction, self.distance,
+                                           self.core.target))
+        self.rows.row(now)
+        self.core.check_failures(command)
 
     def write_stale_rows(self, now: float) -> None:
         """A flagged row for every cycle missed before ``now`` (last known pose and obstacle data)."""

@@ -21,8 +21,18 @@ has been in force ``env.dt_s + command_grace_s`` without a fresh one is treated 
 sim's own stale-command rule: DiffDrive would hold it forever), and the zero Twists of the
 ``command_watchdog`` node (on ``/rover_blue_cmd_vel_stop``, which Gazebo's bridge maps onto
 DiffDrive's topic too) are applied like any command, in the order of arrival, but never count as
-the controller's. ``drop_fraction`` and ``delay_cycles`` inject pose-message
-faults. The episode is :class:`marsnav.deploy.simcore.SimCore`. At the end the sim writes
+the controller's. Every backend limits the commands as DiffDrive does (the kinematic one with the
+configuration's limits, :class:`marsnav.deploy.simcore.KinematicRover`); a non-finite command
+counts as zero. ``drop_fraction`` and ``delay_cycles`` inject pose-message faults.
+
+**One controller per rover.** While it takes the commands (at least every
+:data:`GUARD_EVERY_S` of wall time, and at every control cycle) the sim looks at who publishes on
+the two command topics (:mod:`marsnav.deploy.graph_guard`; parameters ``cmd_vel_publishers``,
+default ``motion_command``, and ``stop_publishers``, default ``command_watchdog``). A publisher
+that is not the graph's own is a fault, found at the sim time it was discovered (the sim owns the
+clock): the rover is stopped at once and held (every later command refused) until it is at rest,
+the episode ends ``foreign_publisher`` with the publisher named in the result's ``error``, and the
+sim exits 1. The episode is :class:`marsnav.deploy.simcore.SimCore`. At the end the sim writes
 ``result_path`` (JSON), ``states_path`` (the physics states for a video rendered elsewhere) or
 renders ``video_path`` itself, and exits.
 """
@@ -43,6 +53,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from marsnav.deploy.core import quaternion_from_yaw, scenario_of
+from marsnav.deploy.graph_guard import ForeignPublisher
 from marsnav.deploy.params import (
     EPISODE_STARTED,
     SIM_DEFAULTS,
@@ -56,13 +67,15 @@ from marsnav.deploy.simcore import Pacer, PoseFaults, SimCore, contact_dict, mak
 from marsnav.env.rules import Event
 from marsnav_ros.common import (
     StopRequest,
+    command_guard,
     declare_parameters,
     one_line,
+    publishers_of,
     reader_node,
     run,
-    take_all,
     unread,
 )
+from marsnav_ros.rclpy_private import take_all
 
 SPIN_AHEAD_S = 0.001
 """A free-running sim runs the physics steps due within this much wall time (s) back to back,
@@ -76,6 +89,13 @@ BATCH_S = 0.01
 """At most this much sim time (s) of physics in one call between two looks at the commands
 received; the steps still publish /clock one by one (MuJoCo runs them in one call where its
 DiffDrive is steady: the same physics, less Python per step)."""
+GUARD_EVERY_S = 0.005
+"""While taking commands the sim looks at the command topics' publishers at least this often
+(wall s; about 40 us a look): a foreign publisher is found within 50 ms of sim time of its
+discovery at 10x real time, and in lockstep at the sim time it was discovered."""
+HALT_PERIODS = 3
+"""After a foreign publisher the sim runs at most this many periods (the rover held at zero)
+for the rover to come to rest before it ends the episode."""
 
 
 class SimNode(Node):
@@ -89,13 +109,17 @@ class SimNode(Node):
         self.period_s = config.env.dt_s
         self.timeout_s = command_timeout_s(p)
         recording = bool(p["video_path"] or p["states_path"])
-        rover = make_backend(p["backend"], p["world_file"], video_state_period_s(p) if recording else None)
+        rover = make_backend(p["backend"], p["world_file"], video_state_period_s(p) if recording else None,
+                             limits=config.derived.diff_drive)
         self.core = SimCore(rover, self.scenario, config, p["initial_yaw_rad"], command_timeout_s=self.timeout_s,
                             latency_s=p["command_latency_ms"] / 1000.0)
         self.faults = PoseFaults(p["drop_fraction"], p["delay_cycles"], p["fault_seed"])
         self.clock_pub = self.create_publisher(Clock, TOPICS["clock"], 10)
         self._clock_msg = Clock(clock=Time(sec=0, nanosec=0))
         self.pose_pub = self.create_publisher(Pose, TOPICS["pose"], 10)
+        self.guard = command_guard(self, p)
+        self.topic_publishers = publishers_of(self)
+        self._guarded_at = -math.inf
         # Taken by the episode loop itself (no executor: no Python between the physics steps
         # but the loop's own, see marsnav_ros.common.reader_node).
         self.inbox_node = reader_node(self, "inbox")
@@ -118,9 +142,18 @@ class SimNode(Node):
                                f"stale command after {self.timeout_s:g} s, world {p['world_file'] or p['scenario_json']}")
 
     # --- topics ---------------------------------------------------------------------------------
+    def guard_commands(self, force: bool = False) -> None:
+        """:class:`ForeignPublisher` when a command topic has a publisher that is not the
+        graph's own (looked at every :data:`GUARD_EVERY_S` of wall time, or now with ``force``)."""
+        now = time.monotonic()
+        if self.core.halted is None and (force or now - self._guarded_at >= GUARD_EVERY_S):
+            self._guarded_at = now
+            self.guard.check(self.topic_publishers)
+
     def collect(self) -> None:
         """Take the commands that arrived (now, at the core's time), both topics merged in the
-        order the middleware received them."""
+        order the middleware received them; first, who publishes them (:meth:`guard_commands`)."""
+        self.guard_commands()
         arrived = [(info.get("received_timestamp") or 0, order, source, msg)
                    for source, sub in self.cmd_subs.items()
                    for order, (msg, info) in enumerate(take_all(sub, Twist))]
@@ -131,9 +164,9 @@ class SimNode(Node):
         linear, angular = float(msg.linear.x), float(msg.angular.z)
         self.received.append([self.core.time_s, linear, angular, source])
         if not (math.isfinite(linear) and math.isfinite(angular)):
-            # A real DiffDrive would take it; we refuse and say so: it is a controller bug.
-            self.get_logger().error(f"non-finite command ({linear}, {angular}) from the {source} ignored")
-            return
+            # A real DiffDrive would pass it to the wheels; it counts as zero, and we say so.
+            self.get_logger().error(f"non-finite command ({linear}, {angular}) from the {source}: taken as zero")
+            linear = angular = 0.0
         self.inbox.append((source, linear, angular))
         if source == "controller":
             self.controller_arrived = True
@@ -197,6 +230,7 @@ class SimNode(Node):
                  TOPICS["stop_cmd_vel"]: (watchdog, 1), TOPICS["distance"]: (1, 1), TOPICS["direction"]: (1, 1)}
 
         def missing() -> list[str]:
+            self.guard_commands(force=True)  # a foreign publisher before the start: no episode
             return [f"{t} ({self.count_publishers(t)}/{pubs} publishers, {self.count_subscribers(t)}/{subs} "
                     "subscribers)" for t, (pubs, subs) in needs.items()
                     if self.count_publishers(t) < pubs or self.count_subscribers(t) < subs]
@@ -228,7 +262,9 @@ class SimNode(Node):
         self.faults.filter(pose, first=True)
 
     def sampled(self, event: Event) -> None:
-        """A period boundary: record the pose and publish it (unless a fault drops it)."""
+        """A period boundary: look at the command topics' publishers, record the pose and publish
+        it (unless a fault drops it)."""
+        self.guard_commands(force=True)  # every control cycle
         pose = self.core.pose()
         self.trajectory.append([self.core.time_s, *pose])
         out = self.faults.filter(pose)
@@ -258,6 +294,11 @@ class SimNode(Node):
             event = self.run_lockstep(stop) if self.p["lockstep"] else self.run_free(stop)
         except TimeoutError:
             raise
+        except ForeignPublisher as error:
+            self.error = one_line(error)
+            event = "foreign_publisher"
+            self.halt(error)
+            raise
         except Exception as error:
             self.error = one_line(error)
             event = "error"
@@ -268,6 +309,19 @@ class SimNode(Node):
             episode_wall_s = time.monotonic() - episode_wall0
             if event is not Event.NONE or stop:
                 self.finish(event, episode_wall_s, graph_s)
+
+    def halt(self, error: ForeignPublisher) -> None:
+        """Stop the rover now and for good (the core refuses every later command), and run on
+        until it is at rest (at most :data:`HALT_PERIODS` periods), the clock and poses going out."""
+        self.get_logger().error(f"t={self.core.time_s:.2f} s: {error}")
+        self.core.halt("foreign_publisher")
+        self.inbox.clear()
+        for _ in range(HALT_PERIODS):
+            if self.core.at_rest:
+                break
+            sample = self.core.run_period()
+            self.publish_clock()
+            self.sampled(sample)
 
     def stalled(self) -> str:
         self.get_logger().error(f"no command from the controller for {self.missing} cycles: ending the episode")
@@ -352,6 +406,8 @@ class SimNode(Node):
             "poses_dropped": self.faults.dropped,
             "missing_commands": int(sum(1 for c in self.commands if not c[3])),
             "stops": self.core.stop_records(),
+            "halted": None if self.core.halted is None else {"reason": self.core.halted,
+                                                             "time_s": self.core.halted_at_s},
             "error": self.error,
             "scenario": self.scenario.to_dict(),
             "final_pose": list(self.core.pose()),

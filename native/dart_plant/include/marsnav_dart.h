@@ -23,14 +23,15 @@ extern "C" {
 #endif
 
 /* Bumped whenever a signature or struct below changes; the Python wrapper checks it. */
-#define MARSNAV_DART_ABI_VERSION 2
+#define MARSNAV_DART_ABI_VERSION 3
 
 enum marsnav_dart_status {
   MARSNAV_DART_OK = 0,
   MARSNAV_DART_EINVAL = 1,   /* a bad argument: non-finite command, bad duration, NULL */
   MARSNAV_DART_EWORLD = 2,   /* the world file, or a model/link/joint it should contain */
   MARSNAV_DART_EENGINE = 3,  /* the dartsim plugin: missing, unloadable, lacking a feature */
-  MARSNAV_DART_EPHYSICS = 4  /* the simulation itself failed (non-finite state, exception) */
+  MARSNAV_DART_EPHYSICS = 4, /* the simulation itself failed (an engine error, a failed world) */
+  MARSNAV_DART_EDIVERGED = 5 /* the state diverged: non-finite, or a rover link beyond 10 km */
 };
 
 typedef struct marsnav_dart marsnav_dart; /* opaque */
@@ -50,10 +51,11 @@ typedef struct {
   marsnav_dart_limits angular; /* rad/s, rad/s^2, rad/s^3 */
 } marsnav_dart_drive;
 
-/* The start of one touch between a rover link and a boulder model. */
+/* The start of one touch between a rover link and an obstacle: any collision shape of any other
+ * model but a <plane> (the ground), whatever the model's name. */
 typedef struct {
   double time_s;
-  const char *boulder; /* boulder model name; owned by the handle, valid until destroy */
+  const char *boulder; /* obstacle model name; owned by the handle, valid until destroy */
   const char *link;    /* rover link name; owned by the handle */
   double position[3];  /* contact point, world frame (m) */
   double depth_m;      /* penetration depth (m, >= 0) */
@@ -69,7 +71,7 @@ MARSNAV_DART_API const char *marsnav_dart_default_plugin(void);
  * configures it: the world's <physics><dart><collision_detector> and <dart><solver><solver_type>
  * if it has them, else dartsim's defaults (ODE, Dantzig); the step is <max_step_size>.
  * rover_model is the model whose model-frame pose is reported and whose collisions count for
- * boulder contacts. plugin_path NULL or "" means: $MARSNAV_DART_PLUGIN, else
+ * obstacle contacts. A <max_step_size> outside [1e-4, 0.01] s is EWORLD. plugin_path NULL or "" means: $MARSNAV_DART_PLUGIN, else
  * marsnav_dart_default_plugin(). NULL on error. */
 MARSNAV_DART_API marsnav_dart *marsnav_dart_create(const char *world_path, const char *rover_model,
                                                    const char *plugin_path);
@@ -88,10 +90,15 @@ MARSNAV_DART_API int marsnav_dart_set_drive(marsnav_dart *sim, const char *const
                                             size_t n_right, const marsnav_dart_drive *drive);
 /* A cmd_vel Twist (linear.x, angular.z), held until the next; non-finite is EINVAL. */
 MARSNAV_DART_API int marsnav_dart_command(marsnav_dart *sim, double linear_m_s, double angular_rad_s);
-/* Run `seconds` of sim time: a non-negative whole number of physics steps. EPHYSICS when a step
- * diverges (non-finite rover state, or a link beyond 10 km) or ODE reports an internal error;
- * the world then refuses every further step. */
+/* Run `seconds` of sim time: a non-negative whole number of physics steps, at most 1000000
+ * (more, or non-finite, negative or not whole, is EINVAL and steps nothing). EDIVERGED when a
+ * step diverges (non-finite rover state, or a link beyond 10 km), EPHYSICS when ODE reports an
+ * internal error; the world then refuses every further step (EPHYSICS). EINVAL, stepping
+ * nothing, when the states being recorded would exceed 256 MiB. */
 MARSNAV_DART_API int marsnav_dart_advance(marsnav_dart *sim, double seconds);
+/* The same for a count of steps (0 .. 1000000): a caller stepping in short chunks lets its own
+ * signal handlers run between them. */
+MARSNAV_DART_API int marsnav_dart_advance_steps(marsnav_dart *sim, long long steps);
 
 /* Model-frame pose (x m, y m, yaw rad), as PosePublisher reports it. */
 MARSNAV_DART_API int marsnav_dart_pose(const marsnav_dart *sim, double out_x_y_yaw[3]);
@@ -103,7 +110,7 @@ MARSNAV_DART_API double marsnav_dart_step_size(const marsnav_dart *sim); /* phys
 MARSNAV_DART_API size_t marsnav_dart_contact_count(const marsnav_dart *sim);
 MARSNAV_DART_API int marsnav_dart_get_contact(const marsnav_dart *sim, size_t index,
                                           marsnav_dart_contact *out);
-/* Total sim time during which any rover collision touched any boulder (s). */
+/* Total sim time during which any rover collision touched any obstacle (s). */
 MARSNAV_DART_API double marsnav_dart_contact_time(const marsnav_dart *sim);
 
 /* Every contact point DART found in the last step, all pairs (wheels on the ground included). */

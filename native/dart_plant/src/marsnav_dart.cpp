@@ -13,9 +13,14 @@
 //               velocity commands (SetJointVelocityCommandFeature: a DART servo per wheel);
 //   Update      Physics steps the world by <max_step_size> (ForwardStep);
 //   PostUpdate  DiffDrive passes the held cmd_vel through gz::math::SpeedLimiter (linear and
-//               angular) into new wheel speeds; rover-boulder contacts of the step are read from
-//               DART's collision result of the step (the list GetContactsFromLastStepFeature
+//               angular) into new wheel speeds; rover-obstacle contacts of the step are read
+//               from DART's collision result of the step (the list GetContactsFromLastStepFeature
 //               converts); the 10 Hz trail point and, when recording, the rover's link poses.
+//
+// An obstacle is every collision shape of every model but the rover's, except the ground
+// planes, whatever the model is called: a world the Python check refuses, run anyway, reports
+// every touch. Every step loop has a budget (kMaxStepsPerCall, kMaxStateBytes) and the step is
+// bounded at load (kMinStepS, kMaxStepS), so no call runs unbounded or silently does nothing.
 
 #include "marsnav_dart.h"
 
@@ -32,6 +37,7 @@
 #include <stdexcept>
 #include <string>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include <cstdarg>
@@ -40,6 +46,7 @@
 #include <cxxabi.h>
 #include <dlfcn.h>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 
 #include <dart/collision/CollisionObject.hpp>
@@ -69,8 +76,10 @@
 #include <ignition/plugin/Loader.hh>
 #include <ignition/plugin/PluginPtr.hh>
 
+#include <sdf/Collision.hh>
 #include <sdf/Console.hh>
 #include <sdf/Element.hh>
+#include <sdf/Geometry.hh>
 #include <sdf/Joint.hh>
 #include <sdf/Link.hh>
 #include <sdf/Model.hh>
@@ -109,7 +118,22 @@ using ShapeNodeKey = const dart::dynamics::ShapeNode *;
 constexpr double kTrailPeriodS = 0.1;  // the video's trail, as Simulation.TRAIL_PERIOD_S
 constexpr double kContactGapS = 0.5;   // as Simulation.CONTACT_GAP_S: a pushing rover makes and
                                        // breaks contact points every few steps
-constexpr const char *kBoulderPrefix = "boulder_";
+// The world's step bounds, as marsnav/sdf/physics.py (MIN_STEP_S, MAX_STEP_S) says why: below
+// 0.1 ms a run takes hours (a step costs the same whatever its length; 1e-9 s never ends), above
+// 10 ms the step skips DiffDrive's ramps.
+constexpr double kMinStepS = 1e-4;
+constexpr double kMaxStepS = 0.01;
+// Most steps one advance may run, as marsnav/sim/timestep.py (MAX_STEPS_PER_CALL).
+constexpr int64_t kMaxStepsPerCall = 1000000;
+// Most memory the recorded states may take (a state is 2 + 7 * links doubles): an episode's
+// video at one state per 4 ms step takes under 40 MB.
+constexpr std::size_t kMaxStateBytes = std::size_t{256} << 20;
+// Smallest mass (kg) and principal moment (kg m^2) of a moving link, as marsnav/sdf/physics.py
+// (MIN_LINK_MASS_KG, MIN_LINK_INERTIA_KG_M2) says why: a 1e-9 kg link makes the LCP matrix so
+// ill-conditioned that an assertion of Debian's DART (BoxedLcpConstraintSolver, isSymmetric)
+// aborts the process, which no handler of ours can catch.
+constexpr double kMinLinkMassKg = 1e-3;
+constexpr double kMinLinkInertiaKgM2 = 1e-6;
 constexpr std::size_t kPoseDoubles = 7;  // x, y, z, qw, qx, qy, qz of one link
 constexpr const char *kPluginEnv = "MARSNAV_DART_PLUGIN";
 // A rover this far from the world origin has left any world (the ground box is 2100 m wide):
@@ -292,8 +316,10 @@ struct Twist {
   double ang = 0.0;
 };
 
-// `seconds` as a whole number of `stepS` steps, at least `atLeast` (0 or 1); otherwise the
-// EINVAL naming the call, as marsnav.sim.timestep.whole_steps words it.
+// `seconds` as a whole number of `stepS` steps, at least `atLeast` (0 or 1) and at most
+// kMaxStepsPerCall; otherwise the EINVAL naming the call, as marsnav.sim.timestep.whole_steps
+// words it. The bound is checked on the double, before the conversion: 1e17 s would overflow
+// int64_t (undefined; in practice a negative count, and a loop that never ran).
 int64_t wholeSteps(const char *call, double seconds, double stepS, int64_t atLeast) {
   const double exact = seconds / stepS;
   const double whole = std::round(exact);
@@ -304,7 +330,47 @@ int64_t wholeSteps(const char *call, double seconds, double stepS, int64_t atLea
         << " multiple of the " << stepS << " s timestep";
     throw Failure(MARSNAV_DART_EINVAL, out.str());
   }
+  if (whole > static_cast<double>(kMaxStepsPerCall)) {
+    std::ostringstream out;
+    out << call << "(" << seconds << ") is " << whole << " steps of the " << stepS
+        << " s timestep, more than the " << kMaxStepsPerCall
+        << " one call may run; advance in shorter calls";
+    throw Failure(MARSNAV_DART_EINVAL, out.str());
+  }
   return static_cast<int64_t>(whole);
+}
+
+// Remotery's settings, as far as this library touches them: the head of rmtSettings in the
+// Remotery that ign-common4's profiler library bundles (profiler/src/Remotery/lib/Remotery.h:
+// rmtU16 port; rmtBool reuse_open_port; rmtBool limit_connections_to_localhost; ...).
+struct RemoterySettingsHead {
+  unsigned short port;
+  unsigned int reuse_open_port;
+  unsigned int limit_connections_to_localhost;
+};
+
+// Debian builds the dartsim plugin with ign-common's profiler (IGN_PROFILE in ForwardStep), so
+// the first step of a process starts Remotery, whose server listens on port 17815 of every
+// interface: anyone on the network could connect to a simulation, and a second simulating
+// process cannot bind the port and prints "Error launching Remotery" on stderr. ign-common sets
+// no address (RemoteryProfilerImpl sets the port only from $RMT_PORT, and queue sizes, on the
+// settings it gets from _rmt_Settings(), which initialises them once per process), so setting
+// Remotery's own fields before the first step binds the server to 127.0.0.1 and, unless
+// $RMT_PORT names a port to profile on, to a port the kernel picks (0): no two processes clash.
+// A build without the profiler has no such symbol, and nothing listens.
+void bindProfilerToLoopback() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    // Already loaded with the plugin; this handle only finds it (and keeps it loaded).
+    void *profiler = dlopen("libignition-common4-profiler.so.4", RTLD_NOW | RTLD_NOLOAD);
+    if (!profiler) return;
+    using Settings = RemoterySettingsHead *(*)();
+    const auto settings = reinterpret_cast<Settings>(dlsym(profiler, "_rmt_Settings"));
+    if (!settings) return;
+    RemoterySettingsHead *head = settings();
+    head->limit_connections_to_localhost = 1;
+    if (!std::getenv("RMT_PORT")) head->port = 0;
+  });
 }
 
 }  // namespace
@@ -345,14 +411,14 @@ struct marsnav_dart {
   Twist target, last0, last1;
   double leftSpeed = 0.0, rightSpeed = 0.0;
 
-  // Contacts: collision shapes (DART shape nodes) of the rover's links and of the boulders. The
-  // name vectors are filled once in create and never grow, so the c_str() pointers handed out
-  // in contacts stay valid.
-  std::unordered_map<ShapeNodeKey, std::size_t> roverLinkOfShape, boulderOfShape;
-  std::vector<std::string> linkNames, boulderNames;
+  // Contacts: collision shapes (DART shape nodes) of the rover's links and of the obstacles
+  // (every other model's, but the ground planes). The name vectors are filled once in create and
+  // never grow, so the c_str() pointers handed out in contacts stay valid.
+  std::unordered_map<ShapeNodeKey, std::size_t> roverLinkOfShape, obstacleOfShape;
+  std::vector<std::string> linkNames, obstacleNames;
   std::vector<LinkPtr> roverLinks;  // in linkNames' order
   std::size_t lastStepContacts = 0;  // every contact point of the last step (all pairs)
-  std::vector<int64_t> lastTouch;  // step of the last touch per (link, boulder); -1: never
+  std::vector<int64_t> lastTouch;  // step of the last touch per (link, obstacle); -1: never
   int64_t gapSteps = 1, contactSteps = 0;
   std::vector<marsnav_dart_contact> contacts;
 
@@ -369,12 +435,14 @@ struct marsnav_dart {
             const std::string &pluginFile);
   void loadEngine(const std::string &pluginFile);
   void configureWorld(const sdf::Physics *physics);
-  void indexShapes();
+  void indexShapes(const sdf::World &sdfWorld);
+  void checkInertia() const;
   void setDrive(const std::vector<std::string> &left, const std::vector<std::string> &right,
                 const marsnav_dart_drive &drive);
   std::vector<JointPtr> findJoints(const std::vector<std::string> &names, const char *side);
   void command(double linear, double angular);
   void advance(double seconds);
+  void advanceSteps(int64_t n);
   void stepOnce();
   void checkState() const;
   void updateDrive();
@@ -393,7 +461,9 @@ void marsnav_dart::loadEngine(const std::string &pluginFile) {
                   "dartsim plugin not found: " + pluginFile +
                       " (install libignition-physics5-dartsim-plugin5, or set " + kPluginEnv + ")");
   }
-  if (loader.LoadLib(pluginFile).empty()) {
+  const bool loaded = !loader.LoadLib(pluginFile).empty();
+  if (loaded) bindProfilerToLoopback();  // before the first step starts the profiler
+  if (!loaded) {
     // The Loader only prints why; dlopen says it again, for the message.
     std::string why = "it exports no ignition plugins";
     if (void *library = dlopen(pluginFile.c_str(), RTLD_LAZY | RTLD_LOCAL)) {
@@ -450,8 +520,13 @@ void marsnav_dart::load(const std::string &path, const char *text, const std::st
   const sdf::World *sdfWorld = root.WorldByIndex(0);
   const sdf::Physics *physics = sdfWorld->PhysicsDefault();
   const double maxStep = physics ? physics->MaxStepSize() : 0.001;
-  if (!(maxStep > 0.0) || !std::isfinite(maxStep))
-    throw Failure(MARSNAV_DART_EWORLD, path + ": <physics><max_step_size> must be > 0");
+  if (!(maxStep >= kMinStepS && maxStep <= kMaxStepS)) {
+    std::ostringstream out;
+    out << path << ": <physics><max_step_size> " << maxStep << " s is outside [" << kMinStepS
+        << ", " << kMaxStepS << "] s (a smaller step makes a run take hours, a larger one skips "
+        << "DiffDrive's ramps)";
+    throw Failure(MARSNAV_DART_EWORLD, out.str());
+  }
   // gz-sim keeps the step as a steady_clock duration (integer nanoseconds); so do we.
   step = std::chrono::duration_cast<std::chrono::steady_clock::duration>(
       std::chrono::duration<double>(maxStep));
@@ -490,6 +565,7 @@ void marsnav_dart::load(const std::string &path, const char *text, const std::st
   if (!roverSkeleton)
     throw Failure(MARSNAV_DART_EENGINE, path + ": dartsim built no skeleton '" + rover + "'");
   configureWorld(physics);
+  checkInertia();
 
   ModelPtr model = world->GetModel(rover);
   if (!model) throw Failure(MARSNAV_DART_EWORLD, path + ": dartsim built no model '" + rover + "'");
@@ -503,9 +579,9 @@ void marsnav_dart::load(const std::string &path, const char *text, const std::st
     linkNames.push_back(roverLinks.back()->GetName());
   }
 
-  // 3. Which collision shapes are the rover's links and which are boulders.
-  indexShapes();
-  lastTouch.assign(linkNames.size() * boulderNames.size(), -1);
+  // 3. Which collision shapes are the rover's links and which are obstacles.
+  indexShapes(*sdfWorld);
+  lastTouch.assign(linkNames.size() * obstacleNames.size(), -1);
   gapSteps = std::max<int64_t>(1, std::llround(kContactGapS / stepS));
   trailEvery = std::max<int64_t>(1, std::llround(kTrailPeriodS / stepS));
 
@@ -544,15 +620,47 @@ void marsnav_dart::configureWorld(const sdf::Physics *physics) {
   solver = world->GetSolver();
 }
 
-void marsnav_dart::indexShapes() {
-  // dartsim names each model's skeleton after the model and each link's body node after the
-  // link; the collision shapes are the shape nodes with a CollisionAspect.
+void marsnav_dart::checkInertia() const {
+  for (std::size_t i = 0; i < dartWorld->getNumSkeletons(); ++i) {
+    const dart::dynamics::SkeletonPtr skeleton = dartWorld->getSkeleton(i);
+    if (!skeleton->isMobile()) continue;  // a static model: no dynamics, no LCP rows of its own
+    for (std::size_t b = 0; b < skeleton->getNumBodyNodes(); ++b) {
+      const dart::dynamics::BodyNode *body = skeleton->getBodyNode(b);
+      const Eigen::Matrix3d moment = body->getInertia().getMoment();
+      const double smallest = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(moment).eigenvalues()(0);
+      if (body->getMass() >= kMinLinkMassKg && smallest >= kMinLinkInertiaKgM2) continue;
+      std::ostringstream out;
+      out << source << ": model '" << skeleton->getName() << "' link '" << body->getName()
+          << "': mass " << body->getMass() << " kg, smallest principal moment " << smallest
+          << " kg m^2; a moving link needs at least " << kMinLinkMassKg << " kg and "
+          << kMinLinkInertiaKgM2 << " kg m^2, or the physics solver breaks down";
+      throw Failure(MARSNAV_DART_EWORLD, out.str());
+    }
+  }
+}
+
+void marsnav_dart::indexShapes(const sdf::World &sdfWorld) {
+  // dartsim names each model's skeleton after the model, each link's body node after the link,
+  // and each collision's shape node "<link>:<collision>" (SDFFeatures.cc, AttachSdfCollision);
+  // the collision shapes are the shape nodes with a CollisionAspect. The ground is every
+  // <plane> collision (dartsim builds it as a 2100 m box, so it is found in the SDF, by name).
+  std::unordered_set<std::string> ground;  // "<model>\n<link>:<collision>"
+  for (uint64_t m = 0; m < sdfWorld.ModelCount(); ++m) {
+    const sdf::Model *model = sdfWorld.ModelByIndex(m);
+    for (uint64_t l = 0; l < model->LinkCount(); ++l) {
+      const sdf::Link *link = model->LinkByIndex(l);
+      for (uint64_t c = 0; c < link->CollisionCount(); ++c) {
+        const sdf::Collision *collision = link->CollisionByIndex(c);
+        if (collision->Geom() && collision->Geom()->Type() == sdf::GeometryType::PLANE)
+          ground.insert(model->Name() + "\n" + link->Name() + ":" + collision->Name());
+      }
+    }
+  }
   for (std::size_t i = 0; i < dartWorld->getNumSkeletons(); ++i) {
     const dart::dynamics::SkeletonPtr skeleton = dartWorld->getSkeleton(i);
     const std::string &name = skeleton->getName();
     const bool isRover = name == roverName;
-    if (!isRover && name.rfind(kBoulderPrefix, 0) != 0) continue;
-    if (!isRover) boulderNames.push_back(name);
+    const std::size_t obstacle = obstacleNames.size();  // this model's index, if it is one
     for (std::size_t b = 0; b < skeleton->getNumBodyNodes(); ++b) {
       const dart::dynamics::BodyNode *body = skeleton->getBodyNode(b);
       std::size_t link = 0;
@@ -566,10 +674,12 @@ void marsnav_dart::indexShapes() {
       }
       for (const dart::dynamics::ShapeNode *shape :
            body->getShapeNodesWith<dart::dynamics::CollisionAspect>()) {
-        if (isRover)
+        if (isRover) {
           roverLinkOfShape[shape] = link;
-        else
-          boulderOfShape[shape] = boulderNames.size() - 1;
+        } else if (!ground.count(name + "\n" + shape->getName())) {
+          obstacleOfShape[shape] = obstacle;
+          if (obstacleNames.size() == obstacle) obstacleNames.push_back(name);
+        }
       }
     }
   }
@@ -683,7 +793,7 @@ void marsnav_dart::checkState() const {
                                                  " m from the origin (limit " +
                                                  std::to_string(kMaxDistanceM) + " m)")
       << "; check the commands and the world's DiffDrive limits";
-  throw Failure(MARSNAV_DART_EPHYSICS, out.str());
+  throw Failure(MARSNAV_DART_EDIVERGED, out.str());
 }
 
 void marsnav_dart::recordStates(double periodS) {
@@ -712,10 +822,10 @@ void marsnav_dart::linkPoses(double *out) const {
 void marsnav_dart::checkContacts() {
   // The contacts of this step as DART's constraint solver found them: the list that dartsim's
   // GetContactsFromLastStep converts one by one into ign-physics contacts (with a CompositeData
-  // each), read in place. Shape-node pointers identify the rover links and boulders exactly.
+  // each), read in place. Shape-node pointers identify the rover links and obstacles exactly.
   const dart::collision::CollisionResult &result = dartWorld->getLastCollisionResult();
   lastStepContacts = result.getNumContacts();
-  if (boulderOfShape.empty()) return;
+  if (obstacleOfShape.empty()) return;
   const std::size_t firstNew = contacts.size();
   bool touching = false;
   for (std::size_t i = 0; i < lastStepContacts; ++i) {
@@ -723,20 +833,20 @@ void marsnav_dart::checkContacts() {
     const ShapeNodeKey a = contact.collisionObject1->getShapeFrame()->asShapeNode();
     const ShapeNodeKey b = contact.collisionObject2->getShapeFrame()->asShapeNode();
     auto link = roverLinkOfShape.find(a);
-    auto boulder = boulderOfShape.find(b);
-    if (link == roverLinkOfShape.end() || boulder == boulderOfShape.end()) {
+    auto obstacle = obstacleOfShape.find(b);
+    if (link == roverLinkOfShape.end() || obstacle == obstacleOfShape.end()) {
       link = roverLinkOfShape.find(b);
-      boulder = boulderOfShape.find(a);
-      if (link == roverLinkOfShape.end() || boulder == boulderOfShape.end()) continue;
+      obstacle = obstacleOfShape.find(a);
+      if (link == roverLinkOfShape.end() || obstacle == obstacleOfShape.end()) continue;
     }
     touching = true;
-    int64_t &last = lastTouch[link->second * boulderNames.size() + boulder->second];
+    int64_t &last = lastTouch[link->second * obstacleNames.size() + obstacle->second];
     const bool onset = last < 0 || steps - last > gapSteps;
     last = steps;
     if (!onset) continue;
     marsnav_dart_contact out{};
     out.time_s = static_cast<double>(steps) * stepS;
-    out.boulder = boulderNames[boulder->second].c_str();
+    out.boulder = obstacleNames[obstacle->second].c_str();
     out.link = linkNames[link->second].c_str();
     for (int k = 0; k < 3; ++k) out.position[k] = contact.point[k];
     out.depth_m = std::max(0.0, contact.penetrationDepth);
@@ -751,12 +861,29 @@ void marsnav_dart::checkContacts() {
   if (touching) ++contactSteps;
 }
 
-void marsnav_dart::advance(double seconds) {
+void marsnav_dart::advance(double seconds) { advanceSteps(wholeSteps("advance", seconds, stepS, 0)); }
+
+void marsnav_dart::advanceSteps(int64_t n) {
   if (!failure.empty()) {
     throw Failure(MARSNAV_DART_EPHYSICS,
                   "this world failed earlier and cannot step again (" + failure + "); build a new one");
   }
-  const int64_t n = wholeSteps("advance", seconds, stepS, 0);
+  if (n < 0 || n > kMaxStepsPerCall) {
+    throw Failure(MARSNAV_DART_EINVAL, "advance_steps(" + std::to_string(n) + ") must be within [0, " +
+                                           std::to_string(kMaxStepsPerCall) + "] steps");
+  }
+  // The recorded states' budget, checked before a step is taken, so that a refusal leaves the
+  // world as it was.
+  if (stateEvery) {
+    const std::size_t kept = states.size() / stateSize();
+    const std::size_t more = static_cast<std::size_t>((steps % stateEvery + n) / stateEvery);
+    if ((kept + more) * stateSize() * sizeof(double) > kMaxStateBytes) {
+      throw Failure(MARSNAV_DART_EINVAL,
+                    "recording " + std::to_string(kept + more) + " states would take more than " +
+                        std::to_string(kMaxStateBytes >> 20) +
+                        " MiB; record them less often (record_states with a longer period)");
+    }
+  }
   try {
     for (int64_t i = 0; i < n; ++i) stepOnce();
   } catch (const std::exception &error) {
@@ -869,6 +996,11 @@ int marsnav_dart_command(marsnav_dart *sim, double linear_m_s, double angular_ra
 int marsnav_dart_advance(marsnav_dart *sim, double seconds) {
   if (!sim) return nullHandle();
   return guarded([&] { sim->advance(seconds); });
+}
+
+int marsnav_dart_advance_steps(marsnav_dart *sim, long long steps) {
+  if (!sim) return nullHandle();
+  return guarded([&] { sim->advanceSteps(static_cast<int64_t>(steps)); });
 }
 
 int marsnav_dart_pose(const marsnav_dart *sim, double out_x_y_yaw[3]) {
