@@ -17,10 +17,13 @@ DART_LIB := $(DART_DIR)/build/libmarsnav_dart.so
 JAZZY_VENV  := .venv-jazzy
 JAZZY_BIN   := $(JAZZY_VENV)/bin
 JAZZY_STAMP := $(JAZZY_VENV)/.installed
+# The suite runs on every core (pytest-xdist); each ROS test holds a ROS domain of its own (a lease
+# in marsnav.deploy.graph), so tests on two workers never hear each other.
+PYTEST_WORKERS ?= 2
 # The ROS tests: every test module that carries the `ros` marker.
 ROS_TESTS = $(shell grep -l 'pytest.mark.ros' tests/test_*.py)
 
-.PHONY: venv venv-jazzy dart test test-slow test-jazzy demo lint bench clean
+.PHONY: venv venv-jazzy dart test test-slow test-jazzy demo lint bench dist clean
 
 venv: $(STAMP) $(DEBIAN_STAMP) $(DART_LIB)
 
@@ -55,7 +58,7 @@ $(JAZZY_STAMP): pyproject.toml
 
 # The default suite (ROS 2 Kilted in .venv), then the ROS tests again against Jazzy.
 test: venv
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS)
 	$(MAKE) --no-print-directory test-jazzy
 
 test-slow: venv
@@ -63,7 +66,7 @@ test-slow: venv
 
 # The ROS tests against Jazzy and the slim install; tests that need MuJoCo skip there, saying so.
 test-jazzy: $(JAZZY_STAMP)
-	$(JAZZY_BIN)/python -m pytest -m 'ros and not slow' $(ROS_TESTS)
+	$(JAZZY_BIN)/python -m pytest -n $(PYTEST_WORKERS) -m 'ros and not slow' $(ROS_TESTS)
 
 demo: venv
 	$(BIN)/marsnav demo
@@ -75,5 +78,11 @@ bench: venv
 	$(BIN)/marsnav bench env
 	$(BIN)/marsnav bench filter
 
+# The sdist and the wheel (package data: the policies, both worlds, configs/, the ROS package), checked.
+dist: venv
+	rm -rf dist
+	$(BIN)/python -m build --outdir dist .
+	$(BIN)/twine check --strict dist/*
+
 clean:
-	rm -rf $(VENV) $(JAZZY_VENV) build install log *.egg-info .pytest_cache runs $(DART_DIR)/build
+	rm -rf $(VENV) $(JAZZY_VENV) build dist install log *.egg-info .pytest_cache runs $(DART_DIR)/build

@@ -39,7 +39,9 @@ from pathlib import Path
 from types import FrameType
 from typing import Any, NoReturn
 
+from marsnav import __version__
 from marsnav.env.config import ConfigError, clip, quote
+from marsnav.system.reading import file_kind
 
 DEBUG_ENV = "MARSNAV_DEBUG"
 """Set to 1 to get the traceback of an unexpected exception instead of its one-line summary."""
@@ -57,7 +59,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("marsnav.sim.cli", "run one closed-loop episode in physics (F2)"),
     "deploy": ("marsnav.deploy.cli", "run one episode through the real ROS 2 graph"),
     "plot": ("marsnav.deploy.plot_cli", "redraw the deployment plots from a rover log"),
-    "analyze": ("marsnav.controllers.analysis_cli", "heading-loop analysis (python-control) and the F0-vs-F1 turning cost"),
+    "analyze": ("marsnav.analysis.cli", "heading-loop analysis (python-control) and the F0-vs-F1 turning cost"),
     "bench": ("marsnav.benchmarks.cli", "benchmarks, one JSON line each"),
     "report": ("marsnav.report.cli", "write docs/REPORT.md from results/ and models/"),
     "config": ("marsnav.system.cli", "show the effective system configuration (and what it implies)"),
@@ -68,7 +70,7 @@ OPTIONAL_MODULES: dict[str, tuple[str, ...]] = {
     "plots": ("matplotlib",),
     "train": ("torch", "stable_baselines3", "gymnasium", "tensorboard"),
     "verify": ("scipy", "osqp", "cvxpy", "z3", "control", "ray", "tqdm"),
-    "sim": ("mujoco", "imageio", "imageio_ffmpeg"),
+    "sim": ("mujoco", "imageio", "imageio_ffmpeg", "PIL"),
     "sign": ("cryptography",),
     "ros": ("rclpy", "std_msgs", "geometry_msgs", "rosgraph_msgs", "rmw_fastrtps_cpp", "ament_package",
             "colcon_core", "colcon_ros", "colcon_python_setup_py"),
@@ -202,7 +204,7 @@ def output_dir(path: Path, flag: str = "--out") -> Path:
     work, so that no result is computed and then lost."""
     info = _stat(path, flag)
     if info is not None and not stat.S_ISDIR(info.st_mode):
-        kind = "a file" if stat.S_ISREG(info.st_mode) else _kind(info.st_mode)
+        kind = file_kind(info.st_mode) or "a file"
         raise UsageError(f"{flag} {clip(str(path))} is {kind}, not a folder; give a folder (it is created "
                          "if missing)")
     try:
@@ -224,7 +226,7 @@ def output_file(path: Path, flag: str = "--out", suffix: str | None = None) -> P
         raise UsageError(f"{flag} {clip(str(path))} is a folder; give a file name"
                          + (f" ending in {suffix}" if suffix else ""))
     if info is not None and not stat.S_ISREG(info.st_mode):
-        raise UsageError(f"{flag} {clip(str(path))} is {_kind(info.st_mode)}, not a file; give a file name")
+        raise UsageError(f"{flag} {clip(str(path))} is {file_kind(info.st_mode)}, not a file; give a file name")
     if suffix is not None and path.suffix.lower() != suffix:
         raise UsageError(f"{flag} {clip(str(path))} must end in {suffix}")
     size = len(os.fsencode(path.name))
@@ -233,14 +235,6 @@ def output_file(path: Path, flag: str = "--out", suffix: str | None = None) -> P
                          f"{size} bytes, more than a file system takes ({NAME_MAX_BYTES}))")
     output_dir(path.parent if str(path.parent) else Path("."), flag=f"the folder of {flag}")
     return path
-
-
-def _kind(mode: int) -> str:
-    for test, name in ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISSOCK, "a socket"),
-                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device")):
-        if test(mode):
-            return name
-    return "not a regular file"
 
 
 class CommandParser(argparse.ArgumentParser):
@@ -270,8 +264,6 @@ def build_parser() -> argparse.ArgumentParser:
         description="Safe rover navigation on a 25 x 25 m Mars map: PPO policy, CBF-QP safety "
         "filter, heading controller, Monte Carlo verification, physics and ROS 2 nodes.",
     )
-    from marsnav import __version__
-
     parser.add_argument("--version", action="version", version=f"marsnav {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, help_text) in COMMANDS.items():

@@ -12,8 +12,9 @@ Stages, each writing into ``--out`` (default ``demo_output/``):
    the assignment's deliverables (``rover_log.txt``, the three plots, ``rover.mp4``).
 5. ``REPORT.md`` — the report, generated from the models, the campaign and the deployment.
 
-The shipped models, world and full-scale results are in ``models/``, ``sdf/`` and ``results/``;
-the demo recomputes everything but the training (``marsnav train`` takes a few minutes per policy).
+The defaults are the policies and the world that ship with the package (:mod:`marsnav.resources`;
+``models/`` and ``sdf/`` in the checkout, whose ``results/`` holds the full-scale campaigns), so
+``marsnav demo`` runs the same from any directory; it recomputes everything but the training (``marsnav train`` takes a few minutes per policy).
 """
 
 from __future__ import annotations
@@ -26,31 +27,37 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+from marsnav import resources
+from marsnav.cli import main as marsnav
+from marsnav.cli import output_dir
+from marsnav.compose import rollout
+from marsnav.compose.episode import run_episode
+from marsnav.controllers import StraightLinePolicy
+from marsnav.deploy.orchestrator import run_deployment
+from marsnav.env import Event, sample_scenarios
+from marsnav.env.render import MapRenderer
+from marsnav.policy import load_policy
+from marsnav.system.io import resolve_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("demo_output"), help="output folder")
     parser.add_argument("--seed", type=int, default=2026, help="scenario seed of the campaign and pictures")
     parser.add_argument("--episodes", type=int, default=2000, help="campaign episodes per row")
-    parser.add_argument("--policy", type=Path, default=ROOT / "models" / "ppo_cbf_f1.npz",
-                        help="the exported policy to deploy (default: the one trained for deployment)")
-    parser.add_argument("--f0-policy", type=Path, default=ROOT / "models" / "ppo_cbf.npz",
-                        help="the exported policy of the F0 pictures (default: the assignment's)")
-    parser.add_argument("--world", type=Path, default=ROOT / "sdf" / "mars_world.sdf",
-                        help="the SDF world of the physics episode and the ROS deployment")
+    parser.add_argument("--policy", type=Path, default=None,
+                        help="the exported policy to deploy (default: the shipped one trained for "
+                             f"deployment, {resources.DEPLOYED_POLICY})")
+    parser.add_argument("--f0-policy", type=Path, default=None,
+                        help=f"the exported policy of the F0 pictures (default: the shipped "
+                             f"assignment's, {resources.ASSIGNMENT_POLICY})")
+    parser.add_argument("--world", type=Path, default=None,
+                        help="the SDF world of the physics episode and the ROS deployment (default: "
+                             "the shipped one)")
 
 
 def episodes_stage(out: Path, policy_path: Path, seed: int) -> dict[str, Any]:
     """Four scenarios side by side: the straight line (no filter) against ppo_cbf + its filter."""
     import imageio.v3 as iio
-
-    from marsnav.controllers import StraightLinePolicy
-    from marsnav.env import Event, sample_scenarios
-    from marsnav.env.render import MapRenderer
-    from marsnav.policy import load_policy
-    from marsnav.system import rollout
-    from marsnav.system.io import resolve_config
 
     policy = load_policy(policy_path)
     config = resolve_config(None, policy.config)  # a policy's metadata may only add conservatism
@@ -75,8 +82,6 @@ def episodes_stage(out: Path, policy_path: Path, seed: int) -> dict[str, Any]:
 
 
 def campaign_stage(out: Path, seed: int, episodes: int) -> dict[str, Any]:
-    from marsnav.cli import main as marsnav
-
     campaign = out / "campaign"
     code = marsnav(["verify", "--fidelity", "F0", "F1", "--filter", "off", "on", "--episodes", str(episodes),
                     "--seed", str(seed), "--out", str(campaign), "--resume"])
@@ -88,23 +93,15 @@ def campaign_stage(out: Path, seed: int, episodes: int) -> dict[str, Any]:
 
 
 def physics_stage(out: Path, world: Path, policy_path: Path) -> dict[str, Any]:
-    from marsnav.policy import load_policy
-    from marsnav.sim import run_episode
-    from marsnav.system.io import resolve_config
-
     policy = load_policy(policy_path)
-    return run_episode(world, policy, out / "physics", resolve_config(None, policy.config), video=True)
+    return run_episode(world, policy, out / "physics", resolve_config(None, policy.config), video=True).to_dict()
 
 
 def deploy_stage(out: Path, world: Path, policy_path: Path) -> dict[str, Any]:
-    from marsnav.deploy import run_deployment
-
     return run_deployment(world, policy_path, out / "deploy").to_dict()
 
 
 def report_stage(out: Path) -> dict[str, Any]:
-    from marsnav.cli import main as marsnav
-
     report = out / "REPORT.md"
     code = marsnav(["report", "--out", str(report), "--results", str(out / "campaign"),
                     "--deploy", str(out / "deploy")])
@@ -114,12 +111,14 @@ def report_stage(out: Path) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from marsnav.cli import output_dir
-
     out: Path = output_dir(args.out).resolve()  # one line naming --out (exit 2) if unusable
-    for required in (args.policy, args.f0_policy, args.world):
+    # The shipped defaults (resources.MissingData names one the install lacks: exit 1).
+    args.policy = args.policy or resources.shipped_policy(resources.DEPLOYED_POLICY)
+    args.f0_policy = args.f0_policy or resources.shipped_policy(resources.ASSIGNMENT_POLICY)
+    args.world = args.world or resources.shipped_world("harmonic")
+    for flag, required in (("--policy", args.policy), ("--f0-policy", args.f0_policy), ("--world", args.world)):
         if not required.is_file():
-            raise FileNotFoundError(f"{required} is missing; it ships with the repository")
+            raise FileNotFoundError(f"{flag} {required} does not exist")
     stages = [
         ("episodes", lambda: episodes_stage(out, args.f0_policy, args.seed)),
         ("campaign", lambda: campaign_stage(out, args.seed, args.episodes)),

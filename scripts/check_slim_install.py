@@ -101,20 +101,22 @@ def one_cycle(policy_path: Path, world_path: Path) -> dict[str, object]:
 def one_dart_second(world_path: Path) -> dict[str, float] | None:
     """One second at top speed on the sim node's DART backend; where the rover went (None: the
     DART library is not there)."""
-    from marsnav.deploy.simcore import make_backend
+    from marsnav.deploy.core import checked_scenario
+    from marsnav.deploy.simcore import SimCore, make_backend
     from marsnav.sim.dart import DartUnavailable
     from marsnav.system.config import SystemConfig
 
     config = SystemConfig()
     try:
-        rover = make_backend("dart", str(world_path))
+        plant = make_backend("dart", str(world_path))
     except DartUnavailable:
         return None
-    x0, y0, _ = rover.pose()
-    rover.apply(config.env.speed_m_s, 0.0)
-    rover.advance(1.0)
-    x, y, _ = rover.pose()
-    rover.close()
+    sim = SimCore(plant, checked_scenario(str(world_path), config), config)
+    x0, y0, _ = sim.pose()
+    sim.receive((config.env.speed_m_s, 0.0))
+    sim.run_period()  # one control period: env.dt_s, 1 s
+    x, y, _ = sim.pose()
+    sim.close()
     return {"moved_m": math.hypot(x - x0, y - y0)}
 
 

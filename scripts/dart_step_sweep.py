@@ -2,7 +2,7 @@
 
 ``python scripts/dart_step_sweep.py [--steps 0.001 0.002 0.004 0.005] [--repeats 3]
 [--out results/f2/dart_step_sweep.json]`` runs the open-loop tracking runs of
-``marsnav bench sim`` (``marsnav.sim.bench.TRACKING_RUNS``) in DART on the shipped world, once per
+``marsnav bench sim`` (``marsnav.benchmarks.physics.TRACKING_RUNS``) in DART on the shipped world, once per
 step, and prints a Markdown table: what each run covers, its difference from the first step's
 (the reference, Gazebo's 1 ms default), and the speed against real time and against the
 reference measured in the same run.
@@ -14,8 +14,8 @@ import argparse
 import json
 from pathlib import Path
 
+from marsnav.benchmarks.physics import tracking
 from marsnav.sdf.world import PHYSICS_STEP_S, SHIPPED_WORLD
-from marsnav.sim.bench import tracking
 from marsnav.sim.dart import load_dart_world_text
 
 

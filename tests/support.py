@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from marsnav.compose import build_controller, build_filter
 from marsnav.controllers import HeadingController
 from marsnav.safety import CBFFilter
-from marsnav.system import SystemConfig, build_controller, build_filter
+from marsnav.system import SystemConfig
 
 DEFAULT = SystemConfig()
 """The defaults: the deployment filter and the certified execution rule."""

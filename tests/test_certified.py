@@ -21,12 +21,13 @@ from hypothesis import given
 from hypothesis import strategies as st
 from support import ASSIGNMENT_EXECUTION, config, prove
 
+from marsnav.compose import build_filter, build_stack, rollout
 from marsnav.env import sample_scenarios
 from marsnav.env.observation import ASSIGNMENT_OBSERVATION
 from marsnav.interfaces import Command
 from marsnav.loop.plants import UnicyclePlant
 from marsnav.safety import barriers, largest_speed_along
-from marsnav.system import SystemConfig, build_filter, build_stack, rollout
+from marsnav.system import SystemConfig
 
 z3 = pytest.importorskip("z3")
 

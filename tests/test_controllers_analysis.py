@@ -14,9 +14,7 @@ from hypothesis import strategies as st
 from support import ASSIGNMENT_RULE
 from support import controller as default_controller
 
-from marsnav.cli import main
-from marsnav.controllers import cycles_to_align
-from marsnav.controllers.heading_analysis import (
+from marsnav.analysis.heading_analysis import (
     analyze_heading,
     closed_loop,
     closed_loop_pole,
@@ -24,6 +22,8 @@ from marsnav.controllers.heading_analysis import (
     step_response,
     transfer_function_text,
 )
+from marsnav.cli import main
+from marsnav.controllers import cycles_to_align
 
 
 @given(st.floats(0.01, 3.0), st.sampled_from([0.5, 1.0, 2.0]))

@@ -22,11 +22,11 @@ import numpy as np
 import pytest
 from support import ASSIGNMENT_EXECUTION
 
+from marsnav.analysis.fidelity_cost import summarize
+from marsnav.compose import rollout
 from marsnav.controllers import StraightLinePolicy
-from marsnav.controllers.fidelity_cost import summarize
 from marsnav.env import DEFAULT_CONFIG, sample_scenarios
 from marsnav.env.rules import Event
-from marsnav.system import rollout
 
 SEED = 0
 HEADING_ERROR_BOUND_M = DEFAULT_CONFIG.step_length_m * 2 * math.sin(math.radians(1.0) / 2)

@@ -136,6 +136,7 @@ def test_stop_in_target_zeroes_the_command_exactly_inside_the_closed_square(dx, 
     out = stop_in_target(linear, angular, position, target, 1.0)
     inside = max(abs(dx), abs(dy)) <= 1.0
     assert (float(out[0]), float(out[1])) == ((0.0, 0.0) if inside else (linear, angular))
+    assert bool(out[2]) == inside
 
 
 def test_straight_line_policy_points_at_the_target():

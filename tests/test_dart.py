@@ -27,13 +27,20 @@ if not dart.library_path().is_file():
 import mujoco  # noqa: E402
 from support import config  # noqa: E402
 
+from marsnav.benchmarks.physics import (  # noqa: E402
+    TRACKING_RUNS,
+    TRACKING_TOLERANCE,
+    TURN_RAD_S,
+    agreement,
+    track,
+)
+from marsnav.compose import rollout  # noqa: E402
 from marsnav.controllers import StraightLinePolicy  # noqa: E402
 from marsnav.env import Scenario  # noqa: E402
 from marsnav.env.rules import Event  # noqa: E402
 from marsnav.env.scenario import ScenarioBatch  # noqa: E402
 from marsnav.sdf import SHIPPED_WORLD, SdfError, world_sdf  # noqa: E402
 from marsnav.sdf.world import PHYSICS_STEP_S  # noqa: E402
-from marsnav.sim.bench import TRACKING_RUNS, TRACKING_TOLERANCE, TURN_RAD_S, agreement, track  # noqa: E402
 from marsnav.sim.dart import (  # noqa: E402
     DartPlant,
     DartUnavailable,
@@ -41,7 +48,6 @@ from marsnav.sim.dart import (  # noqa: E402
     load_dart_world_text,
 )
 from marsnav.sim.diff_drive import DiffDrive  # noqa: E402
-from marsnav.system import rollout  # noqa: E402
 
 SHIPPED_TEXT = SHIPPED_WORLD.read_text()
 

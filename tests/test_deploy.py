@@ -10,7 +10,6 @@ import pytest
 pytest.importorskip("rclpy")
 
 from marsnav.cli import main  # noqa: E402
-from marsnav.deploy import run_deployment  # noqa: E402
 from marsnav.deploy.core import load_deployed_policy  # noqa: E402
 from marsnav.deploy.graph import build_workspace  # noqa: E402
 from marsnav.deploy.orchestrator import (  # noqa: E402
@@ -18,6 +17,7 @@ from marsnav.deploy.orchestrator import (  # noqa: E402
     DEFAULT_WORLD,
     DeploymentResult,
     deployment_config,
+    run_deployment,  # noqa: E402
 )
 from marsnav.deploy.parity import f3_vs_f2  # noqa: E402
 from marsnav.system import SystemConfig  # noqa: E402

@@ -13,6 +13,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from support import DEFAULT, config
 
+from marsnav.compose import build_filter, rollout
 from marsnav.controllers import StraightLinePolicy
 from marsnav.deploy.core import (
     MAX_FAILED_CYCLES,
@@ -45,7 +46,7 @@ from marsnav.deploy.params import (
 from marsnav.deploy.simcore import (
     BACKENDS,
     KINEMATIC_TICK_S,
-    KinematicRover,
+    DiffDriveUnicyclePlant,
     Pacer,
     PoseFaults,
     SimCore,
@@ -57,7 +58,7 @@ from marsnav.env.rules import Event
 from marsnav.interfaces import Command
 from marsnav.loop.tracker import EpisodeTracker
 from marsnav.safety.cbf_filter import CBFFilter
-from marsnav.system import ConfigError, build_filter, rollout
+from marsnav.system import ConfigError
 
 NO_FILTER = config(**{"filter.mode": "none"})
 FAR_BOULDERS = [[22.0, 2.0], [2.0, 22.0]]
@@ -370,14 +371,17 @@ def test_a_non_finite_command_is_zero(bad, limited) -> None:
     x, y, _ = sim.pose()
     sim.run_period()
     assert sim.pose()[:2] == (x, y) and all(math.isfinite(v) for v in sim.pose())
-    # The rover itself takes a non-finite twist as zero too (DiffDrive would pass it on).
-    sim.rover.apply(0.5, 0.0)
-    sim.rover.advance(1.0)
-    sim.rover.apply(math.nan, 0.0)
-    x, y, _ = sim.rover.pose()
-    sim.rover.advance(1.0)
-    sim.rover.advance(1.0)
-    assert math.hypot(sim.rover.pose()[0] - x, sim.rover.pose()[1] - y) <= (0.125 + 1e-9 if limited else 0.0)
+    # The plant itself takes a non-finite twist as zero too (DiffDrive would pass it on).
+    plant = sim.plant
+    plant.dt_s = 1.0
+    plant.apply(ONE, Command(None, np.array([0.5]), np.array([0.0])))
+    plant.advance(ONE)
+    plant.apply(ONE, Command(None, np.array([math.nan]), np.array([0.0])))
+    x, y = plant.pose(ONE)[0][0]
+    plant.advance(ONE)
+    plant.advance(ONE)
+    x1, y1 = plant.pose(ONE)[0][0]
+    assert math.hypot(x1 - x, y1 - y) <= (0.125 + 1e-9 if limited else 0.0)
 
 
 @pytest.mark.parametrize("command", [(50.0, 0.0), (-50.0, 0.0), (0.0, 50.0), (50.0, -50.0)])
@@ -389,8 +393,8 @@ def test_the_kinematic_backend_applies_diff_drives_limits(command) -> None:
     assert (limits.linear_velocity_m_s, limits.linear_acceleration_m_s2) == (0.5, 1.0)
     scenario = Scenario(np.array([12.5, 12.5]), np.array([22.0, 22.0]), np.array(FAR_BOULDERS))
     sim = SimCore(make_backend("kinematic", None, limits=limits), scenario, DEFAULT)
-    rover = sim.rover
-    assert isinstance(rover, KinematicRover) and rover.drive.params == diff_drive_params(limits)
+    plant = sim.plant
+    assert isinstance(plant, DiffDriveUnicyclePlant) and plant.drives[0].params == diff_drive_params(limits)
     poses = [sim.pose()]
     sim.receive(command)
     for _ in range(3):
@@ -454,6 +458,27 @@ def test_halt_stops_the_rover_for_good() -> None:
     assert sim.held == (0.0, 0.0) and sim.pose() == before and sim.at_rest
     sim.halt("again")  # once only
     assert sim.halted == "foreign_publisher" and [s.reason for s in sim.stops] == ["foreign_publisher"]
+
+
+def test_the_sim_backends_are_the_plants_of_f1_and_f2() -> None:
+    """F3's rover is the plant code of F1 and F2 (issue 21, item 2): the kinematic backend is
+    F1's UnicyclePlant behind DiffDrive's limiters, the physics backends F2's PhysicsPlant on the
+    world file, each a batch of one driven by SimCore."""
+    from marsnav.loop.plants import UnicyclePlant
+
+    kinematic = make_backend("kinematic", None, limits=DEFAULT.derived.diff_drive)
+    assert isinstance(kinematic, DiffDriveUnicyclePlant) and isinstance(kinematic.unicycle, UnicyclePlant)
+    assert kinematic.tick_s == KINEMATIC_TICK_S
+    pytest.importorskip("mujoco", reason="the physics backend needs MuJoCo (pip install '.[sim]')")
+    from marsnav.deploy.orchestrator import DEFAULT_WORLD
+    from marsnav.sdf import read_scenario
+    from marsnav.sim.plant import PhysicsPlant
+
+    physics = make_backend("physics", str(DEFAULT_WORLD))
+    assert isinstance(physics, PhysicsPlant)
+    sim = SimCore(physics, read_scenario(DEFAULT_WORLD), DEFAULT)
+    assert sim.tick_s == physics.sims[0].timestep_s == 0.002 and sim.simulation is physics.sims[0]
+    sim.close()
 
 
 def test_backends_need_their_inputs() -> None:

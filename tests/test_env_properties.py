@@ -4,10 +4,10 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
+from marsnav.compose.rover_vec_env import MarsRoverVecEnv
 from marsnav.env import (
     DEFAULT_CONFIG,
     MarsRoverEnv,
-    MarsRoverVecEnv,
     nearest_obstacle,
     rules,
     sample_scenario,

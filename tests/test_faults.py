@@ -27,11 +27,12 @@ from hypothesis import strategies as st
 import marsnav
 from marsnav import cli
 from marsnav.cli import main
+from marsnav.compose import build_filter
 from marsnav.env.rover_env import MarsRoverEnv
 from marsnav.env.scenario import Scenario
 from marsnav.safety.cbf_filter import MAX_NOMINAL_SPEED_FACTOR, SOLVERS
 from marsnav.sdf.world import write_world
-from marsnav.system import SystemConfig, build_filter
+from marsnav.system import SystemConfig
 from marsnav.verification import store
 from marsnav.verification.campaign import campaign_shards
 from marsnav.verification.cli import build_spec

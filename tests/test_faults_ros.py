@@ -890,8 +890,10 @@ def test_an_undeclared_parameter_in_a_parameters_file_is_refused_too(workspace, 
 @pytest.mark.slow
 @PHYSICS
 def test_a_deployment_with_video_takes_at_most_15_s_of_wall_time(workspace, tmp_path) -> None:
-    """The shipped world, physics, lockstep, with video: rendered in its own process after the
-    episode. The bound is 15 s on an idle machine, scaled by the load of the shared machine."""
+    """The shipped world, physics, lockstep, with video: rendered in its own processes beside and
+    after the episode. The episode (everything but the wait for the film) takes at most 15 s on
+    an idle machine, scaled by the load of the shared machine; the film (1280×720 at 30 fps,
+    interpolated from the physics states) is done at most 30 s after the episode."""
     out = tmp_path / "run"
     env, tag = tagged_env()
     load = os.getloadavg()[0] / os.cpu_count()
@@ -902,6 +904,9 @@ def test_a_deployment_with_video_takes_at_most_15_s_of_wall_time(workspace, tmp_
     assert (code, err) == (0, []), err
     summary = read_json(out / "summary.json")
     assert summary["files"]["video"] == "rover.mp4" and (out / "rover.mp4").read_bytes()[4:8] == b"ftyp"
-    assert summary["sim_time_s"] >= 5 * wall or load > 1.0, (wall, summary["sim_time_s"], load)
-    assert wall <= 15.0 * max(1.0, load), (wall, load, summary["timings_s"])
+    film_wait = summary["timings_s"]["video"]
+    episode_wall = wall - film_wait
+    assert summary["sim_time_s"] >= 5 * episode_wall or load > 1.0, (episode_wall, summary["sim_time_s"], load)
+    assert episode_wall <= 15.0 * max(1.0, load), (episode_wall, load, summary["timings_s"])
+    assert film_wait <= 30.0 * max(1.0, load), (film_wait, load, summary["timings_s"])
     assert no_survivors(tag) == []

@@ -453,9 +453,12 @@ def test_a_foreign_command_publisher_stops_the_rover_and_is_named(workspace, tmp
     # (it finds the publisher too) when the rover was already stopped.
     assert started is not None and result["halted"]["reason"] == "foreign_publisher"
     assert 0.0 <= result["halted"]["time_s"] - started <= 1.2, (result["halted"], started)
-    stop = next(s for s in result["stops"] if s["time_s"] >= started)
-    assert stop["time_s"] <= result["halted"]["time_s"] and stop["reason"] in ("foreign_publisher", "watchdog"), stop
-    assert stop["at_rest_s"] is not None
+    stops = [s for s in result["stops"] if started <= s["time_s"] <= result["halted"]["time_s"]]
+    assert stops and all(s["reason"] in ("foreign_publisher", "watchdog") for s in stops), result["stops"]
+    # The stop in force at the halt brings the rover to rest (a watchdog zero a cycle before the
+    # halt is superseded by the halt's own stop, which is then the one that comes to rest).
+    stop = stops[-1]
+    assert stop["at_rest_s"] is not None, result["stops"]
     # Never beyond the limits: at most v*dt between two samples, and standing still once at rest.
     trajectory = result["trajectory"]
     steps = [math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in zip(trajectory, trajectory[1:])]

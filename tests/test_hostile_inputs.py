@@ -38,6 +38,9 @@ from marsnav.verification.backends import MAX_WORKERS
 from marsnav.verification.spec import MAX_EPISODES, MAX_SHARDS, CampaignSpec, PolicySpec, Row
 
 ROOT = Path(__file__).resolve().parents[1]
+PROMPT_S = 5.0
+"""How soon a refusal of unbounded work must come: the defects took a minute or more (and grew
+without bound); the refusals take milliseconds, so this leaves room for a loaded machine."""
 LONG_NAME = "a" * 300  # one path component longer than any file system takes (255 bytes)
 
 
@@ -202,7 +205,7 @@ def test_a_yaml_alias_bomb_is_refused_within_a_second(levels: int, tmp_path: Pat
     assert path.stat().st_size < 1024
     started = time.perf_counter()
     line = one_config_error(*config_show(capsys, path)[::2], "env.speed_m_s")
-    assert time.perf_counter() - started < 1.0
+    assert time.perf_counter() - started < PROMPT_S
     assert "uses the YAML alias *a (line 2)" in line and "no anchors or aliases" in line
 
 
@@ -275,7 +278,7 @@ def test_an_error_quotes_at_most_a_few_hundred_characters_in_bounded_time() -> N
     started = time.perf_counter()
     for value in (nested, "y" * 10**6, 10**5000, {str(i): i for i in range(10**5)}, b"z" * 10**6):
         assert len(quote(value)) <= QUOTE_LIMIT + 40
-    assert time.perf_counter() - started < 1.0
+    assert time.perf_counter() - started < PROMPT_S
     assert quote("short") == "'short'" and quote(0.5) == "0.5"
 
 
@@ -353,12 +356,24 @@ def test_an_out_path_that_is_a_fifo_or_under_a_file_names_out(tmp_path: Path,
 
 
 # -- campaigns: bounded work, names that stay inside --out -------------------------------------------
+def test_an_evaluation_too_large_to_hold_is_refused_at_once(capsys: pytest.CaptureFixture[str]) -> None:
+    """``evaluate --episodes 10**12`` ended in "unexpected MemoryError": it runs one batch."""
+    from marsnav.policy.evaluate_cli import MAX_EPISODES as EVALUATE_MAX
+
+    started = time.perf_counter()
+    code, _, err = run(capsys, "evaluate", "--policy", str(ROOT / "models" / "ppo_cbf.npz"),
+                       "--episodes", str(10**12))
+    assert time.perf_counter() - started < PROMPT_S
+    assert code == 2 and len(err) == 1, err
+    assert f"argument --episodes: must be at most {EVALUATE_MAX:,}" in err[0] and "marsnav verify" in err[0]
+
+
 def test_a_campaign_too_large_to_hold_is_refused_at_once(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """``--episodes 10**12`` planned every shard up front (3 GB after 40 s and growing)."""
     started = time.perf_counter()
     code, _, err = run(capsys, "verify", "--policies", "straight_line", "--episodes", str(10**12),
                        "--out", str(tmp_path / "c"))
-    assert time.perf_counter() - started < 1.0
+    assert time.perf_counter() - started < PROMPT_S
     assert code == 2 and len(err) == 1, err
     assert f"argument --episodes: must be at most {MAX_EPISODES:,}" in err[0] and str(10**12) in err[0]
     assert not (tmp_path / "c").exists()
@@ -371,7 +386,7 @@ def test_a_campaign_too_large_to_hold_is_refused_at_once(tmp_path: Path, capsys:
     plan = spec.shards((2.5,))
     assert len(plan) == 2 * 1000 + 4 * 1000 and plan[-1].hi == MAX_EPISODES
     assert len(plan.of_row(rows[3])) == 1000 and plan.oracle(2.5)[0].oracle_radius_m == 2.5
-    assert time.perf_counter() - started < 1.0
+    assert time.perf_counter() - started < PROMPT_S
     with pytest.raises(ValueError, match="episodes must be at most"):
         CampaignSpec(rows=rows, episodes=MAX_EPISODES + 1, seed=0)
     with pytest.raises(ValueError, match=f"more than {MAX_SHARDS:,}"):

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from support import DEFAULT
 
+from marsnav.compose import rollout, tangent_policy
 from marsnav.env import sample_scenarios
 from marsnav.env.observation import ASSIGNMENT_OBSERVATION, build_observation
 from marsnav.env.rules import nearest_obstacle
 from marsnav.policy.evaluation import held_out
-from marsnav.system import rollout, tangent_policy
 
 R = DEFAULT.derived.guarded_radius_m
 

@@ -11,6 +11,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from support import ASSIGNMENT_EXECUTION, ASSIGNMENT_RULE, DEFAULT, controller
 
+from marsnav.compose import rollout
 from marsnav.controllers import RandomDirectionPolicy, StraightLinePolicy
 from marsnav.controllers import cycles_to_align as cycles_to_align_with
 from marsnav.env import ConfigError, ScenarioBatch, sample_scenarios
@@ -19,7 +20,6 @@ from marsnav.env.rules import Event, in_target
 from marsnav.interfaces import Command
 from marsnav.loop.plants import UnicyclePlant
 from marsnav.loop.stack import ControlStack
-from marsnav.system import rollout
 
 STEP_RAD = math.radians(10.0)
 TOL_RAD = math.radians(1.0)

@@ -8,11 +8,11 @@ from hypothesis import given
 from hypothesis import strategies as st
 from support import DEFAULT, config, deployment_filter
 
+from marsnav.compose import build_stack, rollout
 from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.env.rules import Event
 from marsnav.env.scenario import ScenarioBatch
 from marsnav.safety.pockets import PocketRule, escape_pockets
-from marsnav.system import build_stack, rollout
 
 # A rover along the bottom wall, its target beyond a boulder whose guarded disk reaches into the
 # wall margin (found by a 10⁵-episode F0 campaign of the shipped policy: it waited there 200 s).
@@ -72,3 +72,41 @@ def test_the_rule_keeps_the_speed_and_only_swaps_in_a_tangent(position, boulders
 def test_no_boulders_no_change():
     w = np.array([[0.3, -0.4]])
     np.testing.assert_array_equal(escape_pockets(np.array([[1.0, 1.0]]), np.zeros((1, 0, 2)), w, 2.0, 0.1, 25.0, 0.5), w)
+
+
+@pytest.mark.parametrize("pocket_escape", [True, False])
+def test_the_single_env_and_the_batched_env_decide_with_the_factorys_stack(pocket_escape):
+    """One path at F0: the single env (``single_env``, the wrapper) and ``MarsRoverVecEnv`` decide
+    with the stack ``build_stack`` builds, pocket rule included, so the pocket frees (or, with the
+    rule off, holds) the rover in all three exactly as in the F0 rollout."""
+    from marsnav.compose.filtered_env import SafetyFilterWrapper, single_env
+    from marsnav.compose.rover_vec_env import MarsRoverVecEnv
+    from marsnav.env.rover_env import MarsRoverEnv
+
+    system = config(**{"filter.pocket_escape": pocket_escape})
+    factory = build_stack(system, "F0")
+    single = single_env(system)
+    wrapped = SafetyFilterWrapper(MarsRoverEnv(config=system.env), deployment_filter(), pocket_escape=pocket_escape)
+    batched = MarsRoverVecEnv(1, safety_filter=deployment_filter(), config=system.env, pocket_escape=pocket_escape)
+    assert single.stack.pocket_rule == wrapped.stack.pocket_rule == batched.stack.pocket_rule == factory.pocket_rule
+    episode = rollout("F0", StraightLinePolicy(), POCKET, system, record_trajectories=True)
+    expected = Event.REACHED_TARGET if pocket_escape else Event.TIMEOUT
+    assert episode.event.tolist() == [expected]
+    obs = batched.reset_to(POCKET)
+    for env in (single, wrapped):
+        env.reset(options={"scenario": POCKET[0]})
+    trail, event, done = [POCKET.rover[0]], None, False
+    while not done:
+        action = StraightLinePolicy().act(obs)
+        obs, _, dones, infos = batched.step(action)
+        steps = [env.step(action[0]) for env in (single, wrapped)]
+        assert steps[0][0].tobytes() == steps[1][0].tobytes()
+        done = bool(dones[0])
+        trail.append(single.unwrapped.position)
+        if done:
+            event = infos[0]["event"]
+            assert steps[0][4]["event"] == steps[1][4]["event"] == event
+        else:
+            assert steps[0][0].tobytes() == obs[0].tobytes()
+    assert event == Event(expected).label
+    np.testing.assert_array_equal(np.array(trail), episode.trajectories[0])

@@ -18,13 +18,14 @@ import pytest
 from support import DEFAULT, config, deployment_filter
 
 from marsnav.cli import main
+from marsnav.compose import build_filter, rollout
 from marsnav.env import RewardConfig, Scenario, ScenarioBatch
 from marsnav.env.observation import ASSIGNMENT_OBSERVATION
 from marsnav.policy.evaluation import straight_line_lower_bound_steps, summarize
 from marsnav.policy.export import random_observations
 from marsnav.policy.loading import PolicyFileError, load_policy, weights_sha256
 from marsnav.policy.preprocessing import affine_scaling, features
-from marsnav.system import ConfigError, SystemConfig, build_filter, rollout
+from marsnav.system import ConfigError, SystemConfig
 
 NO_FILTER = config(**{"filter.mode": "none"})
 """What ``marsnav train --no-filter`` trains under: the defaults with ``filter.mode: none``."""
@@ -308,11 +309,13 @@ def test_deployment_path_imports_no_torch_in_the_policy_modules() -> None:
     root = Path(__file__).resolve().parents[1] / "marsnav" / "policy"
     # numpy-only marsnav modules (test_npz_loads_with_torch_unavailable imports them all with
     # torch and SB3 blocked): the observation layouts and the system configuration.
+    # (io and warnings: the .zip reader's stdlib imports, at the top; file_format: the keys and
+    # error loading and signing share, checked here too)
     allowed = {"__future__", "argparse", "base64", "binascii", "collections.abc", "dataclasses", "hashlib",
-               "json", "os", "zipfile", "pathlib", "typing", "numpy", "numpy.typing",
-               "marsnav.policy.preprocessing", "marsnav.policy.loading", "marsnav.env.observation",
-               "marsnav.system.config"}
-    for name in ("loading.py", "preprocessing.py", "signing.py"):
+               "io", "json", "os", "warnings", "zipfile", "pathlib", "typing", "numpy", "numpy.typing",
+               "marsnav.policy.preprocessing", "marsnav.policy.loading", "marsnav.policy.signing",
+               "marsnav.policy.file_format", "marsnav.env.observation", "marsnav.system.config"}
+    for name in ("loading.py", "preprocessing.py", "signing.py", "file_format.py"):
         tree = ast.parse((root / name).read_text())
         top_level = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
         modules = {a.name for n in top_level if isinstance(n, ast.Import) for a in n.names}

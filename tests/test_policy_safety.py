@@ -444,11 +444,11 @@ def test_the_ros_node_checks_its_trusted_keys_parameter(tmp_path: Path, capsys: 
     checked against them."""
     from marsnav.deploy.core import load_deployed_policy
     from marsnav.deploy.params import MOTION_COMMAND_DEFAULTS
+    from marsnav.policy.loading import require_trusted_policy
     from marsnav.policy.signing import (
         TRUSTED_KEYS_ENV,
         configured_keys,
         node_environment,
-        require_trusted_policy,
         split_key_list,
     )
 

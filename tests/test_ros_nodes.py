@@ -24,6 +24,7 @@ rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import Pose, Twist  # noqa: E402
 from std_msgs.msg import Float32  # noqa: E402
 
+from marsnav.compose import rollout  # noqa: E402
 from marsnav.controllers import StraightLinePolicy  # noqa: E402
 from marsnav.deploy.core import (  # noqa: E402
     MotionCore,
@@ -49,7 +50,7 @@ from marsnav.deploy.params import COMMAND_GRACE_S, config_of, graph_parameters, 
 from marsnav.deploy.simcore import SimCore, make_backend  # noqa: E402
 from marsnav.env import Scenario, ScenarioBatch, nearest_obstacle, sample_scenario  # noqa: E402
 from marsnav.env.rules import Event  # noqa: E402
-from marsnav.system import SystemConfig, rollout  # noqa: E402
+from marsnav.system import SystemConfig  # noqa: E402
 from marsnav.telemetry import read_log  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -419,6 +420,15 @@ def test_f3_lockstep_equals_the_kinematic_loop_and_f1s_events(install, tmp_path)
         assert len(result["trajectory"]) == len(expected["trajectory"])
         np.testing.assert_allclose(result["trajectory"], expected["trajectory"], atol=1e-4)
         np.testing.assert_allclose(result["final_pose"][:2], expected["trajectory"][-1][1:3], atol=1e-4)
+        # Every row's obstacle data is the detector's answer to that row's pose, never the previous
+        # pose's (the straight-line policy ignores it, so the trajectory alone would not tell).
+        detector = ObstacleDetector(scenario.boulders, config.env.boulder_radius_m)
+        rows = read_log(result["log_path"])
+        assert len(rows) == result["cycles"] + 1
+        for row in rows:
+            reading = detector.detect(row.x_m, row.y_m)
+            assert (row.obstacle_distance_m, (row.obstacle_dx, row.obstacle_dy)) == (
+                float(np.float32(reading.distance_m)), reading.direction), row
         f1 = rollout("F1", StraightLinePolicy(), ScenarioBatch.stack([scenario]), config)
         assert result["event"] == Event(int(f1.event[0])).label
         assert int(f1.steps[0]) <= result["cycles"] <= int(f1.steps[0]) + 1

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from scipy.optimize import nnls
 from support import ASSIGNMENT, assignment_filter
 
+from marsnav.compose import build_filter
 from marsnav.env import EnvConfig, rules, sample_scenario, sample_scenarios
 from marsnav.safety import (
     CBFFilter,
@@ -23,7 +24,7 @@ from marsnav.safety import (
     residuals,
     satisfies,
 )
-from marsnav.system import SystemConfig, build_filter
+from marsnav.system import SystemConfig
 
 SOLVERS = ("exact", "osqp", "cvxpy")
 FILTERS = {s: assignment_filter(**{"filter.solver": s}) for s in SOLVERS}

@@ -8,11 +8,12 @@ import pytest
 from support import ASSIGNMENT, DEFAULT, assignment_filter, config, deployment_filter
 
 import marsnav  # noqa: F401  (registers the env)
+from marsnav.compose import rollout
+from marsnav.compose.filtered_env import SafetyFilterWrapper
+from marsnav.compose.rover_vec_env import MarsRoverVecEnv
 from marsnav.controllers.nominal import RandomDirectionPolicy, StraightLinePolicy
-from marsnav.env import EnvConfig, MarsRoverEnv, MarsRoverVecEnv, sample_scenarios
+from marsnav.env import EnvConfig, MarsRoverEnv, sample_scenarios
 from marsnav.env.rules import Event
-from marsnav.safety import SafetyFilterWrapper
-from marsnav.system import rollout
 
 NO_FILTER = config(**{"filter.mode": "none"})
 

@@ -16,8 +16,8 @@ z3 = pytest.importorskip("z3")
 
 from support import ASSIGNMENT_EXECUTION, DEFAULT, prove  # noqa: E402
 
+from marsnav.compose import build_filter  # noqa: E402
 from marsnav.safety.deployment import DeploymentMargin  # noqa: E402
-from marsnav.system import build_filter  # noqa: E402
 
 EXECUTION_CONFIGS = {
     "assignment": ASSIGNMENT_EXECUTION,

@@ -10,12 +10,12 @@ import pytest
 from support import ASSIGNMENT, DEFAULT, config
 
 from marsnav.cli import main
+from marsnav.compose import rollout
+from marsnav.compose.episode import EpisodeSummary, run_episode
 from marsnav.controllers import StraightLinePolicy
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario, ScenarioBatch, sample_scenarios
 from marsnav.sdf import write_world
-from marsnav.sim import run_episode
-from marsnav.system import rollout
 from marsnav.telemetry.log import read_log
 
 # Short episodes (the placement rules would make them ~30+ cycles): target 5 m ahead-left.
@@ -64,18 +64,22 @@ def test_f2_with_the_deployment_filter_goes_around_without_contact():
 def test_run_episode_writes_log_plots_video_and_summary(tmp_path):
     world = write_world(tmp_path / "free.sdf", FREE)
     summary = run_episode(world, StraightLinePolicy(), tmp_path / "out", ASSIGNMENT,
-                          frames_per_cycle=1, fps=5, size=(96, 64))
-    assert summary["event"] == "reached_target"
-    assert summary["contacts"] == 0
-    files = summary["files"]
+                          fps=5, size=(96, 64))
+    assert summary.event == "reached_target"
+    assert summary.contacts == 0
+    files = summary.files
     for key in ("log", "video", "trajectory", "orientation", "obstacle_distance"):
         assert (tmp_path / "out" / files[key].split("/")[-1]).is_file(), key
     records = read_log(files["log"])
-    assert len(records) == summary["cycles"] + 1  # one per cycle plus the final stop
+    assert len(records) == summary.cycles + 1  # one per cycle plus the final stop
     assert records[0].time_s == 0.0 and records[1].time_s == 1.0
     assert (records[0].x_m, records[0].y_m) == (5.0, 5.0)
     assert records[-1].linear_m_s == 0.0 and records[-1].angular_rad_s == 0.0
-    assert json.loads((tmp_path / "out" / "summary.json").read_text())["cycles"] == summary["cycles"]
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["cycles"] == summary.cycles
+    # the summary is a typed result written from its one to_dict: the file reads back as itself
+    written = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert EpisodeSummary.from_dict(written) == summary and summary.to_dict() == written
+    assert "filter" not in written  # only `marsnav sim` records its filter
 
 
 def test_sim_command_runs_an_episode(tmp_path, capsys):
@@ -103,10 +107,10 @@ def test_shipped_world_episode_with_video(tmp_path):
     from marsnav.sdf.world import SHIPPED_WORLD
 
     summary = run_episode(SHIPPED_WORLD, StraightLinePolicy(), tmp_path, DEFAULT)
-    assert summary["event"] == "reached_target"
-    assert summary["contacts"] == 0
-    assert summary["filter_interventions"] > 0
-    # Speed is measured by `python -m marsnav.sim.bench`, not asserted here (DESIGN.md §9).
+    assert summary.event == "reached_target"
+    assert summary.contacts == 0
+    assert summary.filter_interventions > 0
+    # Speed is measured by `python -m marsnav.benchmarks.physics`, not asserted here (DESIGN.md §9).
 
 
 @pytest.mark.slow

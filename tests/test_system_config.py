@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from marsnav.compose import build_controller, build_filter, rollout
 from marsnav.controllers import StraightLinePolicy
 from marsnav.deploy.core import MotionCore
 from marsnav.deploy.params import config_of, graph_parameters
@@ -25,7 +26,7 @@ from marsnav.env import ConfigError, sample_scenarios
 from marsnav.sdf import parse_world, world_sdf
 from marsnav.sdf.check import check_world
 from marsnav.sdf.plugins import DiffDriveParams, PosePublisherParams
-from marsnav.system import SystemConfig, build_controller, build_filter, load_config, rollout
+from marsnav.system import SystemConfig, load_config
 from marsnav.system.io import parse_config_text
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -5,9 +5,10 @@ import pytest
 from stable_baselines3.common.vec_env import VecEnv
 from support import assignment_filter, config
 
+from marsnav.compose import rollout
+from marsnav.compose.rover_vec_env import MarsRoverVecEnv
 from marsnav.controllers import StraightLinePolicy
-from marsnav.env import DEFAULT_CONFIG, Event, MarsRoverEnv, MarsRoverVecEnv, sample_scenarios
-from marsnav.system import rollout
+from marsnav.env import DEFAULT_CONFIG, Event, MarsRoverEnv, sample_scenarios
 
 N_SCENARIOS = 100
 """25 per noise level: every outcome occurs (seeds 11 and 12: 48 reached_target, 32 collision,

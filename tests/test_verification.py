@@ -12,13 +12,14 @@ import time
 import numpy as np
 import pytest
 
-import marsnav.policy
 from marsnav.cli import main
+from marsnav.compose import build_filter, rollout
 from marsnav.controllers import StraightLinePolicy
 from marsnav.env import sample_scenarios
 from marsnav.env.observation import ASSIGNMENT_OBSERVATION, HEADING_OBSERVATION
 from marsnav.loop.tracker import EpisodeTracker
-from marsnav.system import SystemConfig, build_filter, rollout
+from marsnav.system import SystemConfig
+from marsnav.verification import cli as verify_cli
 from marsnav.verification import plots, shard, store
 from marsnav.verification.campaign import (
     campaign_shards,
@@ -30,7 +31,13 @@ from marsnav.verification.cli import resolve_policy
 from marsnav.verification.report import markdown_table
 from marsnav.verification.shard import WORST_PER_SHARD, campaign_scenarios
 from marsnav.verification.spec import CampaignSpec, PolicySpec, Row, filter_kind_for, row_config
-from marsnav.verification.summary import chord_factor, faster_than_oracle, worst_episodes
+from marsnav.verification.summary import (
+    OracleSummary,
+    RowSummary,
+    chord_factor,
+    faster_than_oracle,
+    worst_episodes,
+)
 
 STRAIGHT = PolicySpec("straight_line")
 SHARDS = {"F0": 100, "F1": 100, "F2": 20}
@@ -90,6 +97,13 @@ def test_campaign_figures_are_consistent(serial_run):
     out, summary = serial_run
     assert summary["marsnav_version"]
     assert summary["campaign"]["seed"] == 7
+    # the rows are typed results written from one to_dict: each reads back as itself, key order kept
+    written = json.loads((out / "summary.json").read_text())
+    for row in written["rows"]:
+        assert list(RowSummary.from_dict(row).to_dict().items()) == list(row.items())
+    assert list(OracleSummary.from_dict(written["oracle"]).to_dict().items()) == list(written["oracle"].items())
+    with pytest.raises(ValueError, match="unknown nonsense"):
+        RowSummary.from_dict({**written["rows"][0], "nonsense": 1})
     off, on, f1 = summary["rows"]
     for row in summary["rows"]:
         assert sum(row["counts"].values()) == row["episodes"] == 300
@@ -533,7 +547,7 @@ class _ToyLearned:
 def test_learned_policy_rows_use_their_training_filter(tmp_path, monkeypatch):
     trained = SystemConfig()  # the deployment filter, as ppo_cbf was trained
     loaded = {"policy": _ToyLearned(trained)}
-    monkeypatch.setattr(marsnav.policy, "load_policy", lambda path: loaded["policy"])  # resolve_policy
+    monkeypatch.setattr(verify_cli, "load_policy", lambda path: loaded["policy"])  # resolve_policy
     monkeypatch.setattr(shard, "load_policy", lambda path: loaded["policy"])  # the shards
     shard._load_learned.cache_clear()
     model = tmp_path / "toy.npz"

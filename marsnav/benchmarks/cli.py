@@ -12,7 +12,7 @@ BENCHMARKS = {
     "env": ("marsnav.benchmarks.env", "single env vs DummyVecEnv vs the batched env (steps/s)"),
     "filter": ("marsnav.benchmarks.filter", "exact vs OSQP vs CVXPY safety filter (latency, batched throughput)"),
     "train": ("marsnav.benchmarks.train", "PPO on the batched env vs on DummyVecEnv of single envs (steps/s)"),
-    "sim": ("marsnav.sim.bench", "F2 physics, MuJoCo and DART side by side: tracking and x real time"),
+    "sim": ("marsnav.benchmarks.physics_cli", "F2 physics, MuJoCo and DART side by side: tracking and x real time"),
 }
 
 

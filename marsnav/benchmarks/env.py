@@ -12,7 +12,8 @@ import numpy as np
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from marsnav.benchmarks.timing import emit, median_seconds
-from marsnav.env import MarsRoverEnv, MarsRoverVecEnv
+from marsnav.compose.rover_vec_env import MarsRoverVecEnv
+from marsnav.env import MarsRoverEnv
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -20,12 +20,12 @@ import time
 
 import numpy as np
 
+from marsnav.compose.factory import build_filter
+from marsnav.compose.fidelities import rollout
 from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.env import sample_scenarios
 from marsnav.safety import SOLVERS, CBFFilter
 from marsnav.system.config import SystemConfig
-from marsnav.system.factory import build_filter
-from marsnav.system.fidelities import rollout
 from marsnav.system.io import load_config
 
 TARGETS = {"exact_single_us_max": 20.0, "speedup_vs_cvxpy_min": 50.0, "batched_per_s_min": 1_000_000.0}

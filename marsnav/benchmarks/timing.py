@@ -9,6 +9,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
+from marsnav import __version__
+
 
 def median_seconds(fn: Callable[[], object], repeats: int) -> float:
     """Median wall time of ``repeats`` calls of ``fn`` (after one warm-up call)."""
@@ -23,10 +27,6 @@ def median_seconds(fn: Callable[[], object], repeats: int) -> float:
 
 def emit(name: str, figures: dict[str, Any]) -> dict[str, Any]:
     """Print the benchmark's single JSON line (with the machine it ran on) and return it."""
-    import numpy as np
-
-    from marsnav import __version__
-
     line = {"benchmark": name, "marsnav": __version__, "python": platform.python_version(),
             "numpy": np.__version__, "machine": platform.machine(), **figures}
     print(json.dumps(line, sort_keys=False))

@@ -7,7 +7,10 @@ steps; only the env differs:
 * batched: the closed loop's ``VecEnv`` on the F0 plant (all rovers stepped at once in numpy,
   the filter batched), as ``marsnav train`` builds it;
 * baseline: ``DummyVecEnv`` of single ``MarsRoverEnv``s, each wrapped in
-  ``marsnav.safety.SafetyFilterWrapper`` when the filter is on (one QP per rover per step).
+  ``marsnav.compose.filtered_env.SafetyFilterWrapper`` when the filter is on
+  (``marsnav.compose.filtered_env.single_env``) (one QP per rover
+  per step), which decides with the same control stack as the batched env (the pocket rule
+  included): both sides run the same control law.
 
 The runs alternate (baseline, batched, baseline, ...) so that a load spike on the shared machine
 hits both; the figure is the ratio of median steps/s, printed as one JSON line with the medians.
@@ -20,6 +23,14 @@ import json
 import statistics
 import time
 from typing import Any
+
+import torch
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+from marsnav.compose.filtered_env import single_env
+from marsnav.policy.train import TrainSettings, build_model, make_env
+from marsnav.system.io import load_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,15 +50,6 @@ def _timed_learn(model, timesteps: int) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-    from stable_baselines3.common.logger import Logger
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
-
-    from marsnav.env import MarsRoverEnv
-    from marsnav.policy.train import TrainSettings, build_model, make_env
-    from marsnav.system.factory import build_filter
-    from marsnav.system.io import load_config
-
     base = TrainSettings()
     n_envs = args.n_envs or base.n_envs
     settings = TrainSettings(n_envs=n_envs, seed=args.seed, eval_seed=args.seed + 1,
@@ -65,12 +67,7 @@ def run(args: argparse.Namespace) -> int:
     def dummy():
         def make(i: int):
             def thunk():
-                env = MarsRoverEnv(reward=reward, config=config.env)
-                cbf = build_filter(config)
-                if cbf is not None:
-                    from marsnav.safety import SafetyFilterWrapper
-
-                    env = SafetyFilterWrapper(env, cbf)
+                env = single_env(config, reward)
                 env.reset(seed=args.seed + i)
                 return env
             return thunk

@@ -12,7 +12,7 @@ heading is within the alignment tolerance, drives straight ahead. Two rules deci
 
 The rule is written once, as the pure function :func:`heading_command`, which broadcasts over a
 leading batch axis; :class:`HeadingController` holds the limits (built from the system
-configuration by :func:`marsnav.system.build_controller`).
+configuration by :func:`marsnav.compose.build_controller`).
 """
 
 from __future__ import annotations
@@ -109,16 +109,19 @@ def heading_command(
 
 
 def stop_in_target(linear_m_s: ArrayLike, angular_rad_s: ArrayLike, position_m: ArrayLike,
-                   target_m: ArrayLike, target_half_size_m: float) -> tuple[FloatArray, FloatArray]:
+                   target_m: ArrayLike, target_half_size_m: float,
+                   ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
     """The assignment's §6 step 5: a zero command where the reference point is in the target.
 
-    The target square is the env's (:func:`marsnav.env.rules.in_target`, closed).
+    The target square is the env's (:func:`marsnav.env.rules.in_target`, closed). Returns the
+    commands and where the rover is in the target: the one judgement of arrival, which the
+    decision carries (:attr:`marsnav.loop.stack.Decision.arrived`) so no caller judges it again.
     Shapes: commands ``()`` / ``(N,)``, positions ``(2,)`` / ``(N, 2)``, metres.
     """
     inside = in_target(_finite(position_m, "position_m", "m"), _finite(target_m, "target_m", "m"),
                        target_half_size_m)
     return (np.where(inside, 0.0, np.asarray(linear_m_s, dtype=np.float64)),
-            np.where(inside, 0.0, np.asarray(angular_rad_s, dtype=np.float64)))
+            np.where(inside, 0.0, np.asarray(angular_rad_s, dtype=np.float64)), np.asarray(inside))
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,7 @@ class TangentPolicy:
         boulder_radius_m: the boulders' radius (m): the observation's ``d`` is to their edge.
         target_half_size_m: half side of the target square (m).
 
-    Build it for a configuration with :func:`marsnav.system.tangent_policy`.
+    Build it for a configuration with :func:`marsnav.compose.tangent_policy`.
     """
 
     metadata: dict = {"name": "tangent"}

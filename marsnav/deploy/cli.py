@@ -29,13 +29,14 @@ from marsnav.deploy.orchestrator import (
 from marsnav.deploy.params import max_command_latency_ms
 from marsnav.deploy.parity import FREE_RUNNING_FILE, PARITY_FILE, f3_vs_f2, free_running_vs_lockstep
 from marsnav.deploy.simcore import BACKENDS
+from marsnav.policy.loading import require_trusted_file
 from marsnav.policy.signing import (
     add_trust_arguments,
     node_environment,
-    require_trusted_file,
     trusted_keys_of,
 )
 from marsnav.sdf.schema import SdfError
+from marsnav.sim.film import FilmSettings, add_film_arguments
 from marsnav.system.config import FILTER_MODES
 from marsnav.system.safety_settings import unfiltered_warning
 
@@ -57,7 +58,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "and in the summary)")
     parser.add_argument("--workspace", type=Path, default=None,
                         help="colcon workspace to build into or reuse (default: OUT/ros_ws)")
-    parser.add_argument("--no-video", action="store_true", help="skip rover.mp4 (faster)")
+    parser.add_argument("--no-video", action="store_true", help="skip the film rover.mp4 (faster)")
+    add_film_arguments(parser)
     parser.add_argument("--free-running", action="store_true",
                         help="the sim's clock runs at --rtf against the wall clock and publishes /clock "
                              "every physics step, as Gazebo does (default: lockstep, deterministic)")
@@ -136,7 +138,8 @@ def run(args: argparse.Namespace) -> int:
             print(warning, file=sys.stderr)
         if args.parity:
             return _parity(args, config)
-        summary = run_deployment(args.world, args.policy, args.out, config=config, video=not args.no_video,
+        film = False if args.no_video else FilmSettings(speed=args.video_speed, camera=args.camera)
+        summary = run_deployment(args.world, args.policy, args.out, config=config, video=film,
                                  backend=args.backend, workspace=args.workspace, timeout_s=args.timeout,
                                  free_running=args.free_running, real_time_factor=args.rtf,
                                  command_latency_ms=args.command_latency_ms or 0.0, env=node_environment(trusted))

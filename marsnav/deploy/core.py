@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from marsnav.compose.factory import build_stack
 from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.env import rules
 from marsnav.env.observation import build_observation
@@ -37,7 +38,6 @@ from marsnav.policy.loading import load_npz
 from marsnav.sdf.check import check_scenario, check_world
 from marsnav.sdf.reader import read_world
 from marsnav.system.config import SystemConfig
-from marsnav.system.factory import build_stack
 
 STRAIGHT_LINE = "straight_line"
 """The ``policy`` parameter value of the classical baseline (no model file)."""
@@ -183,8 +183,8 @@ class MotionCore:
         if not (math.isfinite(linear) and math.isfinite(angular)):
             return self._failed(position, yaw, f"non-finite command ({linear}, {angular}); stopping")
         self.failed_cycles = 0
-        arrived = bool(rules.in_target(position, self.target, self.config.env.target_half_size_m))
-        return CycleResult(linear, angular, decision, position, yaw, arrived)
+        assert decision.arrived is not None  # the motion core always decides with a controller
+        return CycleResult(linear, angular, decision, position, yaw, bool(decision.arrived[0]))
 
     def _failed(self, position: NDArray[np.float64], yaw: float, error: str) -> CycleResult:
         self.failed_cycles += 1

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+from marsnav import resources
 from marsnav.deploy.params import (
     EPISODE_STARTED,
     NODE_EXECUTABLES,
@@ -41,11 +42,12 @@ from marsnav.deploy.params import (
 )
 from marsnav.deploy.shm import ShmFiles
 
-ROOT = Path(__file__).resolve().parents[2]
-ROS_NODES_DIR = ROOT / "ros_nodes"
+ROS_NODES_DIR = resources.ros_package_source()
+"""The package's source, shipped as package data (``ros_nodes/`` in the checkout)."""
 PACKAGE = "marsnav_ros"
 PACKAGE_DATA = ("sdf/mars_world*.sdf", "models/*.npz", "models/*.json")
-"""Repository files the package installs besides its sources (a change rebuilds it)."""
+"""Files beside the package's source (in the checkout, or the installed package's data) that it
+installs besides its sources (a change rebuilds it)."""
 DOMAIN_IDS = range(1, 101)
 """ROS domains a deployment picks from: the range safe for every DDS vendor."""
 PARENT_DEATH_SIGNAL = signal.SIGTERM
@@ -117,15 +119,35 @@ def stop_child(process: subprocess.Popen, timeout_s: float = 10.0) -> int:
 def _source_files(source: Path) -> list[Path]:
     files = [p for p in source.rglob("*") if p.is_file() and "__pycache__" not in p.parts]
     if source == ROS_NODES_DIR:
-        files += [p for pattern in PACKAGE_DATA for p in ROOT.glob(pattern)]
+        files += [p for pattern in PACKAGE_DATA for p in source.parent.glob(pattern)]
     return sorted(files)
+
+
+def _staged_source(source: Path, workspace: Path) -> Path:
+    """What colcon builds: ``source`` itself in a checkout; outside one (an installed wheel, whose
+    package data is no place to build in) a copy in ``workspace/src`` with the files of
+    :data:`PACKAGE_DATA` beside it, where its ``setup.py`` looks for them."""
+    checkout = resources.source_checkout()
+    if checkout is not None and source.is_relative_to(checkout):
+        return source
+    staged = workspace / "src"
+    shutil.rmtree(staged, ignore_errors=True)
+    shutil.copytree(source, staged / source.name, ignore=shutil.ignore_patterns("__pycache__"))
+    if source == ROS_NODES_DIR:
+        for pattern in PACKAGE_DATA:
+            for path in source.parent.glob(pattern):
+                target = staged / path.relative_to(source.parent)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(path, target)
+    return staged / source.name
 
 
 def build_workspace(workspace: str | os.PathLike[str], source: Path = ROS_NODES_DIR,
                     force: bool = False) -> Path:
     """``colcon build`` the package into ``workspace`` (reused when up to date; one build at a
     time per workspace); returns the install space. Build output goes to
-    ``workspace/colcon_build.log``."""
+    ``workspace/colcon_build.log``. Outside a checkout (an installed wheel) colcon builds a copy of
+    the shipped source in ``workspace/src`` (:func:`_staged_source`)."""
     workspace = Path(workspace).resolve()
     install = workspace / "install"
     stamp = install / PACKAGE / ".marsnav_source_stamp"
@@ -134,8 +156,8 @@ def build_workspace(workspace: str | os.PathLike[str], source: Path = ROS_NODES_
     workspace.mkdir(parents=True, exist_ok=True)
     with open(workspace / ".build.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # another deployment building the same workspace: wait
-        signature = "\n".join(f"{p.relative_to(ROOT) if p.is_relative_to(ROOT) else p} {p.stat().st_mtime_ns}"
-                              for p in _source_files(source))
+        signature = "\n".join(f"{p.relative_to(source.parent) if p.is_relative_to(source.parent) else p} "
+                              f"{p.stat().st_mtime_ns}" for p in _source_files(source))
         if not force and stamp.is_file() and stamp.read_text() == signature:
             return install
         colcon = Path(sys.executable).parent / "colcon"
@@ -144,7 +166,8 @@ def build_workspace(workspace: str | os.PathLike[str], source: Path = ROS_NODES_
             if found is None:
                 raise FileNotFoundError("colcon not found: install the ros extra (pip install -e '.[ros]')")
             colcon = Path(found)
-        cmd = [str(colcon), "--log-base", str(workspace / "log"), "build", "--base-paths", str(source),
+        cmd = [str(colcon), "--log-base", str(workspace / "log"), "build", "--base-paths",
+               str(_staged_source(source, workspace)),
                "--build-base", str(workspace / "build"), "--install-base", str(install)]
         log = workspace / "colcon_build.log"
         with open(log, "w") as handle:

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from marsnav import resources
 from marsnav.deploy.core import STRAIGHT_LINE, load_deployed_policy, scenario_of
 from marsnav.deploy.graph import (
     DeployInterrupted,
@@ -55,15 +56,16 @@ from marsnav.deploy.params import SIM_DEFAULTS, graph_parameters, max_command_la
 from marsnav.deploy.video import render_command
 from marsnav.env.scenario import Scenario
 from marsnav.sdf.world import SHIPPED_WORLD
+from marsnav.sim.film import FilmSettings
 from marsnav.system.config import SystemConfig
 from marsnav.system.io import resolve_config
+from marsnav.telemetry import plots
 from marsnav.telemetry.log import StepRecord, drop_partial_row, read_log
 from marsnav.telemetry.plots import plot_all
 
-ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_WORLD = SHIPPED_WORLD
-DEFAULT_POLICY = ROOT / "models" / "ppo_cbf_f1.npz"
-"""The policy trained for deployment (F1, heading in the observation)."""
+DEFAULT_POLICY = resources.shipped_policy(resources.DEPLOYED_POLICY)
+"""The policy trained for deployment (F1, heading in the observation), shipped as package data."""
 RENDER_NICENESS = 10
 """The render process gets ready during the episode on the CPU the nodes leave idle."""
 RENDER_TIMEOUT_S = 600.0
@@ -78,12 +80,13 @@ def plots_available() -> bool:
 
 
 def _display(path: Path) -> str:
-    """Repository-relative when inside the repository (a summary that reads the same anywhere)."""
+    """Relative to the checkout (an editable install) or to the shipped data (an installed wheel:
+    ``models/ppo_cbf_f1.npz`` either way) when inside it: a summary that reads the same anywhere."""
     resolved = path.resolve()
-    try:
-        return resolved.relative_to(ROOT).as_posix()
-    except ValueError:
-        return str(resolved)
+    for root in (resources.source_checkout(), resources.data_dir().resolve()):
+        if root is not None and resolved.is_relative_to(root):
+            return resolved.relative_to(root).as_posix()
+    return str(resolved)
 
 
 def _sha256(path: Path) -> str:
@@ -199,7 +202,7 @@ class _Episode:
 
 
 def _run_graph(out: Path, config: SystemConfig, *, world: Path | None, policy: str, backend: str,
-               scenario_json: Path | None, video: bool, workspace: str | os.PathLike[str] | None,
+               scenario_json: Path | None, video: bool | FilmSettings, workspace: str | os.PathLike[str] | None,
                domain_id: int | None, timeout_s: float, free_running: bool, real_time_factor: float,
                command_latency_ms: float, env: Mapping[str, str] | None,
                after_episode: Callable[[dict[str, Any]], Any] | None, sim_overrides: dict[str, Any]) -> _Episode:
@@ -240,8 +243,12 @@ def _run_graph(out: Path, config: SystemConfig, *, world: Path | None, policy: s
                 # renders once the sim has written its states, while the nodes stop and the plots
                 # are drawn. It never runs beside the control loop but to wait.
                 with open(out / "ros_logs" / "render.log", "w") as render_log:  # the child keeps its copy
-                    render = spawn(render_command(states_path, world, out / "rover.mp4",
-                                                  params["sim"].get("video_fps", SIM_DEFAULTS["video_fps"]),
+                    film = video if isinstance(video, FilmSettings) else FilmSettings()
+                    render = spawn(render_command(states_path, world, out / "rover.mp4", film, log_path=log_path,
+                                                  nominal_speed_m_s=config.env.speed_m_s,
+                                                  boulder_radius_m=config.env.boulder_radius_m,
+                                                  guarded_radius_m=config.derived.guarded_radius_m,
+                                                  title=f"marsnav deploy · ROS 2 graph ({backend})",
                                                   wait_s=timeout_s + 60.0),
                                    env=ros_environment(lease.domain_id, environ), stdout=render_log,
                                    niceness=RENDER_NICENESS)
@@ -464,13 +471,14 @@ class DeploymentResult:
 
 def run_deployment(world: str | os.PathLike[str] | None = None, policy: str | os.PathLike[str] | None = None,
                    out_dir: str | os.PathLike[str] = "deploy_output", *, config: SystemConfig | None = None,
-                   video: bool = True, backend: str = "physics",
+                   video: bool | FilmSettings = True, backend: str = "physics",
                    workspace: str | os.PathLike[str] | None = None, timeout_s: float = 900.0,
                    free_running: bool = False, real_time_factor: float = 1.0, command_latency_ms: float = 0.0,
                    domain_id: int | None = None, env: Mapping[str, str] | None = None,
                    **sim_overrides: Any) -> DeploymentResult:
-    """The demo's deployment: one episode, the plots, the video and ``summary.json``
-    (``config``: default the policy's own, see :func:`deployment_config`; the other arguments
+    """The demo's deployment: one episode, the plots, the film and ``summary.json``
+    (``config``: default the policy's own, see :func:`deployment_config`; ``video``: True for the
+    default film, a :class:`~marsnav.sim.film.FilmSettings` for another; the other arguments
     those of :func:`run_episode`). Whatever happens once the episode has started (a node
     killed, stopped or failing, the sim dying or hanging, the timeout, SIGINT/SIGTERM), the
     summary, the log rows written so far and the plots are kept, and the faults named."""
@@ -559,8 +567,6 @@ def run_deployment(world: str | os.PathLike[str] | None = None, policy: str | os
 
 def _import_pyplot() -> None:
     os.setpriority(os.PRIO_PROCESS, 0, RENDER_NICENESS)  # this thread only (Linux): after the nodes
-    from marsnav.telemetry import plots
-
     plots._pyplot()  # noqa: SLF001 - the one place that picks the backend
 
 

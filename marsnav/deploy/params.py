@@ -20,11 +20,14 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from marsnav import rover_spec
 from marsnav.deploy.core import MAX_FAILED_CYCLES
 from marsnav.deploy.graph_guard import CMD_VEL_PUBLISHERS, STOP_PUBLISHERS, check_allowed
 from marsnav.deploy.simcore import BACKENDS
 from marsnav.env.scenario import Scenario
+from marsnav.sim.film import STATE_PERIOD_S
 from marsnav.system.config import SystemConfig
 
 NODE_EXECUTABLES = ("obstacle_detector", "motion_command", "command_watchdog", "sim")
@@ -103,8 +106,8 @@ SIM_DEFAULTS: dict[str, Any] = {
     "result_path": "",
     "states_path": "",           # recorded physics states for a video rendered by another process
     "video_path": "",            # render the MP4 here at the end (ros2 launch; marsnav deploy renders itself)
-    "video_fps": 10,             # video frames per second of playback
-    "video_speedup": 10,         # sim seconds per video second (a state kept every speedup / fps s)
+    "video_fps": 30,             # film frames per second (marsnav.sim.film.FILM_FPS)
+    "video_speedup": 4,          # sim seconds per film second (marsnav.sim.film.FILM_SPEED)
 }
 
 PER_RUN_SIM_PARAMETERS = ("world_file", "scenario_json", "result_path", "states_path", "video_path")
@@ -291,8 +294,9 @@ def validate_sim(params: Mapping[str, Any]) -> None:
 
 
 def video_state_period_s(params: Mapping[str, Any]) -> float:
-    """Sim seconds between the recorded states of the video (one frame each)."""
-    return params["video_speedup"] / params["video_fps"]
+    """Sim seconds between the recorded states of the film: the film interpolates its frames
+    between them, whatever its speed and frame rate (:data:`marsnav.sim.film.STATE_PERIOD_S`)."""
+    return STATE_PERIOD_S
 
 
 def graph_parameters(world_file: str, policy: str, log_path: str, config: SystemConfig, *,
@@ -324,8 +328,6 @@ def ros_parameters_yaml(config: SystemConfig) -> str:
     section under ``ros__parameters`` (ROS flattens them to the dotted keys the nodes declare),
     and the run defaults of ``motion_command``, ``command_watchdog`` and ``sim``. The shipped
     file is this text for ``SystemConfig()``."""
-    import yaml
-
     document = {
         "/**": {"ros__parameters": config.to_dict()},
         "motion_command": {"ros__parameters": {"stale_cycles": MOTION_COMMAND_DEFAULTS["stale_cycles"]}},

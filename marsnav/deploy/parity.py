@@ -1,7 +1,7 @@
 """The ROS graph against its references, on seeded scenarios.
 
 * :func:`f3_vs_f2`: F3 (the node processes, sim node on the MuJoCo or DART backend, lockstep)
-  against the same engine's F2 (:func:`marsnav.system.fidelities.rollout` in-process: ``F2`` or
+  against the same engine's F2 (:func:`marsnav.compose.fidelities.rollout` in-process: ``F2`` or
   ``F2-dart``) with the same policy and filter: same
   events and 0 contacts is the goal; the graph's lockstep speed is measured on the way.
 * :func:`free_running_vs_lockstep`: F3 free-running (the sim's clock at a real-time factor,
@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from marsnav.compose.fidelities import rollout
 from marsnav.deploy.core import load_deployed_policy
 from marsnav.deploy.graph import DeployInterrupted, build_workspace
 from marsnav.deploy.orchestrator import DEFAULT_POLICY, INTERRUPTS, _display, run_episode
@@ -31,7 +32,6 @@ from marsnav.env.rules import Event
 from marsnav.env.scenario import sample_scenarios
 from marsnav.sdf.world import write_world
 from marsnav.system.config import SystemConfig
-from marsnav.system.fidelities import rollout
 
 PARITY_FILE = "parity.json"
 FREE_RUNNING_FILE = "parity_free_running.json"

@@ -10,8 +10,10 @@ from typing import Any
 from marsnav.cli import output_dir
 from marsnav.env.config import ConfigError, clip, quote
 from marsnav.env.scenario import Scenario
+from marsnav.sdf import read_scenario
 from marsnav.system.config import SystemConfig
 from marsnav.system.io import load_config
+from marsnav.telemetry.plots import plot_all
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,8 +40,6 @@ def scenario_for(log: Path, world: Path | None, config_path: Path | None
         except ConfigError as error:
             raise ValueError(f"{clip(str(summary))}: config: {error}") from None
     if world is not None:
-        from marsnav.sdf import read_scenario
-
         return read_scenario(world), config
     if "scenario" in data:
         try:
@@ -69,8 +69,6 @@ def _summary(path: Path) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from marsnav.telemetry.plots import plot_all
-
     scenario, config = scenario_for(args.log, args.world, args.config)
     out = output_dir(args.out if args.out is not None else args.log.parent)
     paths = plot_all(args.log, scenario, out, config.env, guarded_radius_m=config.derived.guarded_radius_m)

@@ -2,9 +2,11 @@
 
 :class:`SimCore` runs one rover under the twists that arrive over ROS, one physics step (tick) at
 a time or a whole control period at once, and judges every 1 Hz sample with the closed loop's
-:class:`marsnav.loop.tracker.EpisodeTracker` exactly as at F1 and F2. The rover is F1's unicycle
-(``kinematic``) or the physics built from the SDF world (``physics``: MuJoCo; ``dart``: Gazebo's
-own engine), behind the small :class:`Rover` interface. Every backend executes a command through
+:class:`marsnav.loop.tracker.EpisodeTracker` exactly as at F1 and F2. The rover is a
+:class:`marsnav.interfaces.Plant` driven as a batch of one, the plant code of F1 and F2: F1's
+unicycle behind DiffDrive's limiters (``kinematic``, :class:`DiffDriveUnicyclePlant`) or F2's
+:class:`marsnav.sim.plant.PhysicsPlant` on the SDF world (``physics``: MuJoCo; ``dart``: Gazebo's
+own engine). Every backend executes a command through
 DiffDrive's speed limiters: the physics backends through the world's DiffDrive plugin, the
 kinematic one through :class:`marsnav.sim.diff_drive.DiffDrive` with the configuration's limits
 (``config.derived.diff_drive``, the numbers the world is written and checked with), so no command,
@@ -36,9 +38,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from marsnav.compose.fidelities import episode_limit
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario, ScenarioBatch
-from marsnav.interfaces import Command
+from marsnav.interfaces import Command, FloatArray, Plant, Rows
 from marsnav.loop.plants import UnicyclePlant
 from marsnav.loop.tracker import EpisodeBatch, EpisodeTracker
 from marsnav.rover_spec import (
@@ -50,6 +53,8 @@ from marsnav.rover_spec import (
 )
 from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits
 from marsnav.sim.diff_drive import DiffDrive
+from marsnav.sim.film import state_period_s as whole_period
+from marsnav.sim.plant import PhysicsPlant, engine_loader
 from marsnav.sim.timestep import whole_steps
 from marsnav.system.config import SystemConfig
 from marsnav.system.derived import DiffDriveLimits
@@ -66,21 +71,23 @@ SOURCES = ("controller", "watchdog")
 """Who sent a command: the controller (motion_command) or the command watchdog's safety stop."""
 
 
-class Rover(Protocol):
-    """One rover the sim node drives: a physics simulation of the world, or F1's unicycle."""
+class SimPlant(Plant, Protocol):
+    """A sim-node backend: a :class:`marsnav.interfaces.Plant` (driven by :class:`SimCore` as a
+    batch of one) whose advance runs ``dt_s``, which SimCore sets to the span it needs (whole
+    physics steps: to the next command taking effect, the next stale-command stop, the next
+    period boundary), the way F1 and F2 set it to the control period."""
 
-    tick_s: float
-    """The physics step (s): the smallest advance, and the /clock period when free-running."""
-    trail: list[tuple[float, float]]
-    """Sampled path of the reference point so far (m)."""
-    contact_time_s: float
+    dt_s: float
+    """The span of the next :meth:`advance` (s)."""
 
-    def start(self, scenario: Scenario, yaw_rad: float) -> None: ...
-    def apply(self, linear_m_s: float, angular_rad_s: float) -> None: ...
-    def advance(self, seconds: float) -> None: ...
-    def pose(self) -> tuple[float, float, float]: ...
-    def contacts(self) -> list[Any]: ...
-    def close(self) -> None: ...
+
+def plant_step_s(plant: SimPlant) -> float:
+    """The smallest advance of a sim-node plant (s): the kinematic plant's tick, or the physics
+    step of a physics plant's engine (after ``reset``)."""
+    tick = getattr(plant, "tick_s", None)
+    if tick is None:
+        tick = plant.sims[0].timestep_s  # type: ignore[attr-defined]  # PhysicsPlant
+    return float(tick)
 
 
 def diff_drive_params(limits: DiffDriveLimits) -> DiffDriveParams:
@@ -96,129 +103,111 @@ def diff_drive_params(limits: DiffDriveLimits) -> DiffDriveParams:
         CMD_VEL_TOPIC, 1.0)
 
 
-class KinematicRover:
-    """F1's unicycle (:class:`marsnav.loop.plants.UnicyclePlant`) stepped ``tick_s`` at a time.
+class DiffDriveUnicyclePlant:
+    """F1's unicycle (:class:`marsnav.loop.plants.UnicyclePlant`) behind DiffDrive's speed
+    limiters, stepped ``tick_s`` at a time: the kinematic backend, a
+    :class:`marsnav.interfaces.Plant` of ``n`` rovers.
 
     With ``limits`` (what the sim node always gives it: ``config.derived.diff_drive``) a command
     goes through DiffDrive's speed limiters first (:class:`marsnav.sim.diff_drive.DiffDrive`,
     Gazebo's ``SpeedLimiter``, updated every tick as the physics backends update it every step),
     and the unicycle moves by the limited twist; without them it executes a command exactly as
     F1's plant does (the in-process F1 the tests compare the sim's bookkeeping with). A non-finite
-    command is zero."""
+    command is zero. :meth:`trace` is the path of the last advance: every tick while a limiter
+    ramps (the path may bend), else its two ends."""
 
-    contact_time_s = 0.0
-
-    def __init__(self, tick_s: float = KINEMATIC_TICK_S, limits: DiffDriveLimits | None = None) -> None:
+    def __init__(self, n: int, tick_s: float = KINEMATIC_TICK_S, limits: DiffDriveLimits | None = None) -> None:
         self.tick_s = tick_s
-        self._plant = UnicyclePlant(1, tick_s)
-        self.drive = DiffDrive(diff_drive_params(limits)) if limits is not None else None
-        self.trail: list[tuple[float, float]] = []
-        self.states: list[Any] = []
+        self.dt_s = tick_s
+        self.unicycle = UnicyclePlant(n, tick_s)
+        self.limits = limits
+        self.drives: list[DiffDrive] | None = None if limits is None else [
+            DiffDrive(diff_drive_params(limits)) for _ in range(n)]
+        self._traces: list[list[tuple[float, float]]] = [[] for _ in range(n)]
 
-    def start(self, scenario: Scenario, yaw_rad: float) -> None:
-        self._plant.reset(ONE, ScenarioBatch.stack([scenario]), np.array([yaw_rad]))
-        self.trail = [self._xy()]
+    def reset(self, rows: Rows, scenarios: ScenarioBatch, yaw_rad: FloatArray) -> None:
+        self.unicycle.reset(rows, scenarios, yaw_rad)
+        for r in np.asarray(rows).tolist():
+            if self.drives is not None:
+                self.drives[r] = DiffDrive(diff_drive_params(self.limits))  # type: ignore[arg-type]
+            self._traces[r] = [self._xy(r)]
 
-    def _xy(self) -> tuple[float, float]:
-        return float(self._plant.position[0, 0]), float(self._plant.position[0, 1])
+    def _xy(self, row: int) -> tuple[float, float]:
+        return float(self.unicycle.position[row, 0]), float(self.unicycle.position[row, 1])
 
-    def _twist(self, linear_m_s: float, angular_rad_s: float) -> None:
-        self._plant.apply(ONE, Command(None, np.array([linear_m_s]), np.array([angular_rad_s])))
+    def _twist(self, row: int, linear_m_s: float, angular_rad_s: float) -> None:
+        self.unicycle.apply(np.array([row]), Command(None, np.array([linear_m_s]), np.array([angular_rad_s])))
 
-    def apply(self, linear_m_s: float, angular_rad_s: float) -> None:
-        if not (math.isfinite(linear_m_s) and math.isfinite(angular_rad_s)):
-            linear_m_s = angular_rad_s = 0.0
-        if self.drive is None:
-            self._twist(linear_m_s, angular_rad_s)
-        else:
-            self.drive.command(linear_m_s, angular_rad_s)
+    def pose(self, rows: Rows) -> tuple[FloatArray, FloatArray]:
+        return self.unicycle.pose(rows)
 
-    def advance(self, seconds: float) -> None:
-        drive, kept = self.drive, False
-        for _ in range(whole_steps("advance", seconds, self.tick_s)):
-            kept = drive is not None and not drive.steady
-            if kept:
-                drive.update(self.tick_s)  # the limited twist of this tick
-                self._twist(*drive.limited)
-            self._plant.advance(ONE)
-            if kept:
-                self.trail.append(self._xy())  # ramping: the path may bend, every tick is kept
-        if not kept:
-            # Under one steady twist the path is straight (or a turn in place): its end is enough.
-            self.trail.append(self._xy())
+    def apply(self, rows: Rows, command: Command) -> None:
+        if command.linear_m_s is None or command.angular_rad_s is None:
+            raise ValueError("the kinematic backend takes a twist (linear, angular); the command has none")
+        for r, linear, angular in zip(np.asarray(rows).tolist(), np.asarray(command.linear_m_s).tolist(),
+                                      np.asarray(command.angular_rad_s).tolist()):
+            if not (math.isfinite(linear) and math.isfinite(angular)):
+                linear = angular = 0.0
+            if self.drives is None:
+                self._twist(r, linear, angular)
+            else:
+                self.drives[r].command(linear, angular)
 
-    def pose(self) -> tuple[float, float, float]:
-        return (*self._xy(), float(self._plant.yaw[0]))
+    def advance(self, rows: Rows) -> None:
+        steps = whole_steps("advance", self.dt_s, self.tick_s)
+        for r in np.asarray(rows).tolist():
+            drive, kept = None if self.drives is None else self.drives[r], False
+            trace = self._traces[r] = [self._xy(r)]
+            one = np.array([r])
+            for _ in range(steps):
+                kept = drive is not None and not drive.steady
+                if kept:
+                    drive.update(self.tick_s)  # the limited twist of this tick
+                    self._twist(r, *drive.limited)
+                self.unicycle.advance(one)
+                if kept:
+                    trace.append(self._xy(r))  # ramping: the path may bend, every tick is kept
+            if not kept:
+                # Under one steady twist the path is straight (or a turn in place): its end is enough.
+                trace.append(self._xy(r))
 
-    def contacts(self) -> list[Any]:
-        return []
+    def trace(self, rows: Rows) -> list[FloatArray]:
+        return [np.asarray(self._traces[r], dtype=np.float64) for r in np.asarray(rows).tolist()]
+
+    def extras(self, rows: Rows) -> dict[str, list[object]]:
+        return {}
 
     def close(self) -> None:
         pass
 
 
-class PhysicsRover:
-    """A physics simulation of the world file (MuJoCo or DART), advanced in whole steps."""
-
-    def __init__(self, sim: Any, tick_s: float) -> None:
-        self.sim = sim
-        self.tick_s = tick_s
-
-    @property
-    def trail(self) -> list[tuple[float, float]]:
-        return self.sim.trail
-
-    @property
-    def contact_time_s(self) -> float:
-        return float(self.sim.contact_time_s)
-
-    @property
-    def states(self) -> list[Any]:
-        """Recorded joint states for the video (MuJoCo only; empty otherwise)."""
-        return getattr(self.sim, "states", [])
-
-    def start(self, scenario: Scenario, yaw_rad: float) -> None:
-        if yaw_rad != 0.0:
-            raise ValueError("the physics backends start the rover as the SDF world spawns it, facing +x "
-                             f"(initial_yaw_rad 0); got {yaw_rad}")
-
-    def apply(self, linear_m_s: float, angular_rad_s: float) -> None:
-        self.sim.apply(linear_m_s, angular_rad_s)
-
-    def advance(self, seconds: float) -> None:
-        self.sim.advance(seconds)
-
-    def pose(self) -> tuple[float, float, float]:
-        x, y, yaw = self.sim.pose()
-        return float(x), float(y), float(yaw)
-
-    def contacts(self) -> list[Any]:
-        return list(self.sim.contacts())
-
-    def close(self) -> None:
-        self.sim.close()
-
-
 def make_backend(backend: str, world_file: str | None, state_period_s: float | None = None, *,
-                 limits: DiffDriveLimits | None = None) -> Rover:
-    """The rover of a sim-node backend. Physics back ends load ``world_file`` itself (a
-    hand-edited or Gazebo world runs as written; check it with :func:`marsnav.sdf.check.check_world`
-    first: it holds DiffDrive's limits); with ``state_period_s`` they record a state that often
-    (sim s) for a video. The kinematic backend limits its commands by ``limits`` (the sim node
-    gives it ``config.derived.diff_drive``; ``None``: F1's exact, unlimited execution)."""
+                 limits: DiffDriveLimits | None = None) -> SimPlant:
+    """The plant of a sim-node backend, for one rover. ``kinematic``:
+    :class:`DiffDriveUnicyclePlant`, its commands limited by ``limits`` (the sim node gives it
+    ``config.derived.diff_drive``; ``None``: F1's exact, unlimited execution). ``physics``
+    (MuJoCo) and ``dart``: F2's :class:`marsnav.sim.plant.PhysicsPlant` on ``world_file`` itself
+    (a hand-edited or Gazebo world runs as written; check it with
+    :func:`marsnav.sdf.check.check_world` first: it holds DiffDrive's limits), loaded here (a
+    missing engine or a bad world fails now, by name); with ``state_period_s`` it records a state
+    that often (sim s) for a video."""
     if backend == "kinematic":
-        return KinematicRover(limits=limits)
+        return DiffDriveUnicyclePlant(1, limits=limits)
     if backend not in BACKENDS:
         raise ValueError(f"unknown sim backend {backend!r}; choose from {', '.join(BACKENDS)}")
     if not world_file:
         raise ValueError(f"the {backend} backend needs a world file")
-    from marsnav.sim.plant import engine_loader
-
     text = Path(world_file).read_text(encoding="utf-8")
-    sim = engine_loader("mujoco" if backend == "physics" else "dart")(text, str(world_file))
-    if state_period_s is not None:
-        sim.record_states(state_period_s)
-    return PhysicsRover(sim, float(sim.timestep_s))
+    load = engine_loader("mujoco" if backend == "physics" else "dart")
+    loaded = [load(text, str(world_file))]  # the plant's first reset takes it
+
+    def simulation(sdf_text: str, source: str) -> Any:
+        return loaded.pop() if loaded else load(sdf_text, str(world_file))
+
+    step_s = float(loaded[0].timestep_s)
+    if state_period_s is not None:  # a whole number of this engine's steps (record_states takes no other)
+        state_period_s = whole_period(step_s, state_period_s)
+    return PhysicsPlant(1, step_s, lambda _scenarios, _i: text, simulation, state_period_s)
 
 
 @dataclass
@@ -258,10 +247,12 @@ class SimCore:
         latency_s: every command takes effect this long after it was received (sim time).
     """
 
-    def __init__(self, rover: Rover, scenario: Scenario, config: SystemConfig, initial_yaw_rad: float = 0.0, *,
+    def __init__(self, plant: SimPlant, scenario: Scenario, config: SystemConfig, initial_yaw_rad: float = 0.0, *,
                  command_timeout_s: float | None = None, latency_s: float = 0.0) -> None:
-        self.rover, self.scenario, self.config = rover, scenario, config
-        self.tick_s = rover.tick_s
+        self.plant, self.scenario, self.config = plant, scenario, config
+        batch = ScenarioBatch.stack([scenario])
+        plant.reset(ONE, batch, np.array([float(initial_yaw_rad)]))
+        self.tick_s = plant_step_s(plant)
         self.ticks_per_period = whole_steps("env.dt_s", config.env.dt_s, self.tick_s)
         if latency_s < 0 or not math.isfinite(latency_s):
             raise ValueError(f"command latency must be finite and >= 0 s, got {latency_s}")
@@ -269,10 +260,7 @@ class SimCore:
         if command_timeout_s is not None and not (command_timeout_s > 0 and math.isfinite(command_timeout_s)):
             raise ValueError(f"command timeout must be > 0 s, got {command_timeout_s}")
         self.timeout_ticks = None if command_timeout_s is None else _ticks_ceil(command_timeout_s, self.tick_s)
-        rover.start(scenario, initial_yaw_rad)
-        batch = ScenarioBatch.stack([scenario])
-        rules = config.env.replace(max_steps=config.derived.f1_max_cycles)
-        self.tracker = EpisodeTracker(1, rules, record_trajectories=True)
+        self.tracker = EpisodeTracker(1, episode_limit(config, "F3"), record_trajectories=True)
         position, yaw = self._pose_arrays()
         self.tracker.start(ONE, batch, position, yaw)
         self.tick = 0
@@ -280,7 +268,8 @@ class SimCore:
         self.held = (0.0, 0.0)
         self._held_since = 0
         self._arrivals: deque[_Arrival] = deque()
-        self._trail_start = len(rover.trail) - 1
+        self._path: list[tuple[float, float]] = []
+        """The reference point's path since the last sample (the plant's traces joined)."""
         self.stops: list[Stop] = []
         self._resting: tuple[Stop, tuple[float, float, float]] | None = None
         self.halted: str | None = None
@@ -294,11 +283,19 @@ class SimCore:
         return round(self.tick * self.tick_s, 9)
 
     def pose(self) -> tuple[float, float, float]:
-        return self.rover.pose()
+        position, yaw = self.plant.pose(ONE)
+        return float(position[0, 0]), float(position[0, 1]), float(yaw[0])
 
     def _pose_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        x, y, yaw = self.rover.pose()
+        x, y, yaw = self.pose()
         return np.array([[x, y]]), np.array([yaw])
+
+    @property
+    def simulation(self) -> Any | None:
+        """The physics engine's simulation of the world (its recorded ``states`` and ``trail``
+        for the video); None for the kinematic plant."""
+        sims = getattr(self.plant, "sims", None)
+        return sims[0] if sims else None
 
     # --- commands -------------------------------------------------------------------------------
     def receive(self, command: tuple[float, float], source: str = "controller") -> bool:
@@ -338,13 +335,13 @@ class SimCore:
         age_s = (self.tick - self._held_since) * self.tick_s
         moving = self.held != (0.0, 0.0)
         self.held, self._held_since = command, self.tick
-        self.rover.apply(*command)
+        self.plant.apply(ONE, Command(None, np.array([command[0]]), np.array([command[1]])))
         if command != (0.0, 0.0):
             self._resting = None
         elif moving:
             stop = Stop(self.time_s, reason, round(age_s, 9))
             self.stops.append(stop)
-            self._resting = (stop, self.rover.pose())
+            self._resting = (stop, self.pose())
 
     def _expire(self) -> None:
         if (self.timeout_ticks is not None and self.held != (0.0, 0.0)
@@ -366,7 +363,7 @@ class SimCore:
     def _watch_rest(self, before: tuple[float, float, float]) -> None:
         if self._resting is None:
             return
-        x, y, yaw = self.rover.pose()
+        x, y, yaw = self.pose()
         speed = math.hypot(x - before[0], y - before[1]) / self.tick_s
         turn = abs(math.remainder(yaw - before[2], 2 * math.pi)) / self.tick_s
         if speed < REST_SPEED_M_S and turn < REST_SPEED_M_S:
@@ -383,12 +380,22 @@ class SimCore:
             self._take_effect()
             self._expire()
             nxt = min(self._next_break(target), target)
-            before = self.rover.pose() if self._resting is not None else None
-            self.rover.advance((nxt - self.tick) * self.tick_s)
+            before = self.pose() if self._resting is not None else None
+            self._advance(nxt - self.tick)
             self.tick = nxt
             if before is not None:
                 self._watch_rest(before)
         return self._sample() if self.tick == boundary else None
+
+    def _advance(self, ticks: int) -> None:
+        """The plant, ``ticks`` physics steps on, in one advance; its trace joins the path."""
+        start = None if self._path else self.pose()[:2]
+        self.plant.dt_s = ticks * self.tick_s
+        self.plant.advance(ONE)
+        traces = self.plant.trace(ONE)
+        points = [start or self._path[-1], self.pose()[:2]] if traces is None else \
+            [(float(x), float(y)) for x, y in traces[0]]
+        self._path.extend(points if not self._path else points[1:])
 
     def advance_tick(self) -> Event | None:
         """One physics step (free-running: the clock is published after each)."""
@@ -408,26 +415,27 @@ class SimCore:
 
     def _sample(self) -> Event:
         position, yaw = self._pose_arrays()
-        trace = np.asarray(self.rover.trail[self._trail_start:], dtype=np.float64)
+        trace = np.asarray(self._path or [self.pose()[:2]], dtype=np.float64)
         twist = Command(None, np.array([self.held[0]]), np.array([self.held[1]]))
         outcome = self.tracker.step(ONE, position, yaw, twist, None, [trace])
-        self._trail_start = len(self.rover.trail) - 1
+        self._path = self._path[-1:]
         self.cycles += 1
         return Event(int(outcome[0]))
 
     def result(self) -> EpisodeBatch:
         """The episode so far, as every fidelity reports it (interventions are motion_command's
         to count: the sim sees only twists)."""
-        contacts = self.rover.contacts()
-        extra = {"contacts": np.array([len(contacts)]), "contact_time_s": np.array([self.rover.contact_time_s]),
-                 "contact_events": [contacts]}
+        found = self.plant.extras(ONE)
+        extra = {"contacts": found.get("contacts", np.array([0])),
+                 "contact_time_s": found.get("contact_time_s", np.array([0.0])),
+                 "contact_events": found.get("contact_events", [[]])}
         return self.tracker.result(ONE, extra=extra)
 
     def stop_records(self) -> list[dict[str, Any]]:
         return [asdict(s) for s in self.stops]
 
     def close(self) -> None:
-        self.rover.close()
+        self.plant.close()
 
 
 def _ticks_ceil(seconds: float, tick_s: float) -> int:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -18,6 +20,24 @@ ROVER = "#1f5fbf"
 TRAIL = "#123a75"
 
 
+def _matplotlib(pyplot: bool) -> SimpleNamespace:
+    """The pieces of matplotlib the renderer draws with (``pyplot`` only for a window): the one
+    import of matplotlib, an optional dependency (extras ``train``, ``verify``)."""
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import to_rgba
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle, Patch, Rectangle
+
+    plt = None
+    if pyplot:
+        import matplotlib.pyplot as plt
+    return SimpleNamespace(matplotlib=matplotlib, FigureCanvasAgg=FigureCanvasAgg, to_rgba=to_rgba,
+                           Figure=Figure, Line2D=Line2D, Circle=Circle, Patch=Patch, Rectangle=Rectangle,
+                           plt=plt)
+
+
 class MapRenderer:
     """Draws a scenario and a trajectory with matplotlib's Agg canvas (no display needed).
 
@@ -29,19 +49,13 @@ class MapRenderer:
 
     def __init__(self, config: EnvConfig, size_px: int = 600, human: bool = False,
                  guarded_radius_m: float | None = None) -> None:
-        import matplotlib
-
+        self._mpl = mpl = _matplotlib(pyplot=human)
         if human:
-            import matplotlib.pyplot as plt
-
-            self._fig = plt.figure(figsize=(6, 6), dpi=size_px / 6)
+            self._fig = mpl.plt.figure(figsize=(6, 6), dpi=size_px / 6)
         else:
-            from matplotlib.backends.backend_agg import FigureCanvasAgg
-            from matplotlib.figure import Figure
-
-            self._fig = Figure(figsize=(6, 6), dpi=size_px / 6)
-            FigureCanvasAgg(self._fig)
-        self._matplotlib = matplotlib
+            self._fig = mpl.Figure(figsize=(6, 6), dpi=size_px / 6)
+            mpl.FigureCanvasAgg(self._fig)
+        self._matplotlib = mpl.matplotlib
         self._human = human
         self.config = config
         self.guarded_radius_m = config.guarded_radius_m if guarded_radius_m is None else guarded_radius_m
@@ -49,10 +63,8 @@ class MapRenderer:
     def draw(self, scenario: Scenario | None, trail: NDArray[np.float64], steps: int = 0,
              title: str | None = None) -> NDArray[np.uint8]:
         """Render and return an ``(H, W, 3)`` uint8 picture; ``trail`` is ``(T, 2)`` positions."""
-        from matplotlib.colors import to_rgba
-        from matplotlib.lines import Line2D
-        from matplotlib.patches import Circle, Patch, Rectangle
-
+        mpl = self._mpl
+        to_rgba, Line2D, Circle, Patch, Rectangle = mpl.to_rgba, mpl.Line2D, mpl.Circle, mpl.Patch, mpl.Rectangle
         cfg = self.config
         fig = self._fig
         fig.clear()
@@ -100,14 +112,10 @@ class MapRenderer:
         fig.canvas.draw()
         frame = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
         if self._human:
-            import matplotlib.pyplot as plt
-
-            plt.pause(0.001)
+            mpl.plt.pause(0.001)
         return frame
 
     def close(self) -> None:
         if self._human:
-            import matplotlib.pyplot as plt
-
-            plt.close(self._fig)
+            self._mpl.plt.close(self._fig)
         self._fig = None

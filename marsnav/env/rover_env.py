@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 from marsnav.env import rules
 from marsnav.env.config import EnvConfig, RewardConfig
 from marsnav.env.observation import ASSIGNMENT_OBSERVATION, layout_name
+from marsnav.env.render import MapRenderer
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario, sample_scenario
 
@@ -54,7 +55,7 @@ class MarsRoverEnv(gym.Env):
     zero vector means "stay"; a non-finite one raises ``ValueError``.
 
     **Dynamics** ``x' = x + v·u·Δt`` with ``v = 0.5 m/s`` and ``Δt = 1 s``. With a safety filter
-    in the loop (:class:`marsnav.safety.SafetyFilterWrapper`) the env moves by the filtered
+    in the loop (:class:`marsnav.compose.filtered_env.SafetyFilterWrapper`) the env moves by the filtered
     velocity ``w*`` instead (``‖w*‖ ≤ v``) through :meth:`step_velocity`.
 
     **Reward** (:func:`marsnav.env.rules.reward`): progress towards the target square per full
@@ -157,8 +158,6 @@ class MarsRoverEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
-        from marsnav.env.render import MapRenderer
-
         if self._renderer is None:
             self._renderer = MapRenderer(self.config, human=self.render_mode == "human")
         frame = self._renderer.draw(self._scenario, np.asarray(self._trail), steps=self._steps)

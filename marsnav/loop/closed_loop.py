@@ -100,7 +100,7 @@ def run_closed_loop(plant: Plant, policy: Policy, stack: ControlStack, scenarios
     if period != rules.dt_s:
         raise ValueError(f"the controller's dt_s={period} differs from the rules' dt_s={rules.dt_s}; the "
                          "controller's period is the control period: build both from one configuration "
-                         "(marsnav.system.build_stack)")
+                         "(marsnav.compose.build_stack)")
     n = len(scenarios)
     rows = np.arange(n, dtype=np.intp)
     plant.reset(rows, scenarios, initial_yaw(initial_yaw_rad, n))

@@ -11,7 +11,7 @@
     zero command inside the target square                  (the assignment's §6 step 5)
 
 Without a controller (F0) the plant moves by ``w*`` itself. Build stacks with
-:func:`marsnav.system.build_stack` so that every number comes from the system configuration.
+:func:`marsnav.compose.build_stack` so that every number comes from the system configuration.
 """
 
 from __future__ import annotations
@@ -37,6 +37,10 @@ class Decision:
     """``(n, 2)`` ``w_nom = v·u``."""
     command: Command
     """What the plant executes: ``w*`` and, with a controller, the twist."""
+    arrived: NDArray[np.bool_] | None = None
+    """``(n,)`` where the reference point is in the target, so the stop-in-target rule zeroed the
+    twist (:func:`marsnav.controllers.heading.stop_in_target`); None without a controller (F0's
+    plant moves by ``w*``, and the episode's judge ends it)."""
 
     @property
     def velocity(self) -> FloatArray:
@@ -92,5 +96,5 @@ class ControlStack:
             certified = (np.full(len(yaw), self.speed_m_s) if self.safety_filter is None
                          else self.safety_filter.certified_speed(position, boulders, heading))
         linear, angular = self.controller.command_batch(yaw, velocity, certified)
-        linear, angular = stop_in_target(linear, angular, position, target, self.target_half_size_m)
-        return Decision(direction, nominal, Command(velocity, linear, angular))
+        linear, angular, arrived = stop_in_target(linear, angular, position, target, self.target_half_size_m)
+        return Decision(direction, nominal, Command(velocity, linear, angular), arrived)

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from marsnav.env.config import EnvConfig, RewardConfig
+from marsnav.env.render import MapRenderer
 from marsnav.env.rules import Event, reward
 from marsnav.env.scenario import Scenario, ScenarioBatch, sample_scenarios
 from marsnav.interfaces import Plant
@@ -196,8 +197,6 @@ class ClosedLoopVecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        from marsnav.env.render import MapRenderer
-
         renderer = MapRenderer(self.config)
         try:
             position = self.tracker.position

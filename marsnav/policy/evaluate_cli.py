@@ -25,19 +25,25 @@ import json
 import sys
 from pathlib import Path
 
-from marsnav.cli import UsageError, output_file
+from marsnav.cli import UsageError, bounded_int, output_file
+from marsnav.compose.factory import FIDELITIES
 from marsnav.policy.evaluation import held_out
 from marsnav.policy.loading import load_policy
 from marsnav.policy.signing import add_trust_arguments, trusted_keys_of
-from marsnav.system.factory import FIDELITIES
 from marsnav.system.io import resolve_config
 from marsnav.system.safety_settings import filter_record, unfiltered_warning
+
+MAX_EPISODES = 1_000_000
+"""The most episodes one ``evaluate`` runs: they run as one batch, whose per-episode arrays and
+per-step state (a few kB an episode) must fit in memory; campaigns beyond this are ``verify``'s."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy", type=Path, required=True,
                         help="exported .npz (or its .json), or an SB3 .zip")
-    parser.add_argument("--episodes", type=int, default=10_000, help="number of scenarios")
+    parser.add_argument("--episodes", type=bounded_int(1, MAX_EPISODES, "evaluate runs every episode in one "
+                                                       "batch in memory; marsnav verify runs more, in shards"),
+                        default=10_000, help=f"number of scenarios (at most {MAX_EPISODES:,})")
     parser.add_argument("--seed", type=int, default=12_345,
                         help="scenario seed: default_rng(seed); must differ from the training seed")
     parser.add_argument("--filter", choices=("on", "none", "off"), default="on",

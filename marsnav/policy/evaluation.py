@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from marsnav.compose.fidelities import rollout
 from marsnav.env import rules
 from marsnav.env.config import EnvConfig
 from marsnav.env.rules import Event
@@ -19,7 +20,6 @@ from marsnav.env.scenario import ScenarioBatch, sample_scenarios
 from marsnav.interfaces import Policy
 from marsnav.loop.tracker import EpisodeBatch
 from marsnav.system.config import SystemConfig
-from marsnav.system.fidelities import rollout
 
 EVAL_SEED = 20_250_777
 """Seed of the held-out scenarios the training callback evaluates on. Training draws its
@@ -86,7 +86,7 @@ def summarize(batch: EpisodeBatch, scenarios: ScenarioBatch, config: EnvConfig) 
 
 
 def evaluate(policy: Policy, scenarios: ScenarioBatch, config: SystemConfig, fidelity: str) -> dict[str, Any]:
-    """:func:`marsnav.system.rollout` of ``policy`` on ``scenarios`` and its :func:`summarize`."""
+    """:func:`marsnav.compose.rollout` of ``policy`` on ``scenarios`` and its :func:`summarize`."""
     return summarize(rollout(fidelity, policy, scenarios, config), scenarios, config.env)
 
 

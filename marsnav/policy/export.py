@@ -14,8 +14,11 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from stable_baselines3.common.policies import ActorCriticPolicy
 
 from marsnav.env.observation import reads_heading
+from marsnav.env.rover_env import action_space, observation_space
+from marsnav.policy.features import SkipActorCriticPolicy
 from marsnav.policy.loading import (
     INTEGRITY,
     PolicyFileError,
@@ -27,6 +30,7 @@ from marsnav.policy.loading import (
     read_zip_state,
     seal,
 )
+from marsnav.policy.signing import check_signature, public_key_of, read_private_key, sign_metadata
 from marsnav.policy.train import TrainSettings, policy_kwargs
 from marsnav.system.config import SystemConfig
 
@@ -62,11 +66,6 @@ def sb3_predictor(metadata: dict[str, Any], state: dict[str, Any],  # noqa: ANN2
     """SB3's own policy object, built afresh from the training settings in ``metadata`` and
     loaded with ``state``: ``predict(obs, deterministic=True)`` without unpickling any class.
     Metadata that cannot rebuild the network of ``state`` is a :class:`PolicyFileError`."""
-    from stable_baselines3.common.policies import ActorCriticPolicy
-
-    from marsnav.env.rover_env import action_space, observation_space
-    from marsnav.policy.features import SkipActorCriticPolicy
-
     settings = training_settings(metadata, where)
     config = SystemConfig.from_dict(metadata["config"])
     names = observation_names(metadata)
@@ -104,8 +103,6 @@ def export_policy(model_path: str | Path, out: str | Path | None = None, check_s
         raise ValueError(f"export target {out} must end in .npz (the metadata goes beside it as .json)")
     private_key = None
     if sign_key is not None:
-        from marsnav.policy.signing import read_private_key
-
         private_key = read_private_key(sign_key)
     trained = load_zip(model_path)  # refuses a zip without marsnav metadata, checks its integrity
     training_settings(trained.metadata, str(model_path))  # what the check rebuilds SB3's policy from
@@ -128,8 +125,6 @@ def export_policy(model_path: str | Path, out: str | Path | None = None, check_s
                     export_check={"samples": check_samples, "max_abs_error": error, "seed": seed})
     metadata = seal(metadata, arrays)
     if private_key is not None:
-        from marsnav.policy.signing import check_signature, public_key_of, sign_metadata
-
         metadata = sign_metadata(metadata, private_key)
     out.parent.mkdir(parents=True, exist_ok=True)
     np.savez(out, **arrays)

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from marsnav.interfaces import Policy
-from marsnav.policy.train import PredictPolicy
+from marsnav.policy.predict import PredictPolicy
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ import json
 from pathlib import Path
 
 from marsnav.cli import UsageError, output_file
+from marsnav.policy.signing import generate_key, public_key_path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,8 +24,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from marsnav.policy.signing import generate_key, public_key_path
-
     output_file(args.out)
     try:
         key = generate_key(args.out)

@@ -30,7 +30,10 @@ carry a valid signature by one of them.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
+import os
+import warnings
 import zipfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -40,16 +43,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from marsnav.env.observation import ASSIGNMENT_OBSERVATION, layout_name
+from marsnav.policy.file_format import INTEGRITY, SIGNATURE, PolicyFileError
 from marsnav.policy.preprocessing import features
+from marsnav.policy.signing import require_trusted
 from marsnav.system.config import SystemConfig
 
 METADATA_FORMAT = "marsnav-policy/2"
 ZIP_METADATA_MEMBER = "marsnav_policy.json"
 """Name of the metadata file ``marsnav train`` writes inside the SB3 ``.zip``."""
-INTEGRITY = "integrity"
-SIGNATURE = "signature"
-"""The optional Ed25519 signature (:mod:`marsnav.policy.signing`): added after sealing, over the
-sealed metadata, so it is not one of the sealed sections."""
 REQUIRED_KEYS = frozenset({"format", "name", "observation", "observation_scaling", "architecture",
                            "action_postprocessing", "config", "training", INTEGRITY})
 OPTIONAL_KEYS = frozenset({"algorithm", "source_model", "weights_file", "export_check", SIGNATURE})
@@ -57,10 +58,6 @@ UNSEALED = frozenset({INTEGRITY, SIGNATURE})
 """The keys the integrity record does not cover: itself, and the signature made over it."""
 SIGNATURE_FIELDS = frozenset({"scheme", "key_id", "value"})
 """The fields of a ``signature`` (:mod:`marsnav.policy.signing`)."""
-
-
-class PolicyFileError(ValueError):
-    """A policy file is missing a part, corrupt, or does not match its metadata."""
 
 
 MAX_MEMBER_BYTES = 64 * 2**20
@@ -357,9 +354,6 @@ def read_zip_metadata(path: str | Path) -> dict[str, Any] | None:
 def read_zip_state(path: str | Path) -> dict[str, Any]:
     """The policy's tensors (``policy.pth``) of an SB3 ``.zip``, read with
     ``torch.load(weights_only=True)``: plain tensors only, no object from the file is built."""
-    import io
-    import warnings
-
     import torch
 
     try:
@@ -475,7 +469,22 @@ def load_policy(path: str | Path, trusted_keys: Sequence[str | Path] = ()) -> Nu
         raise PolicyFileError(f"cannot load a policy from {path}: expected an exported .npz (or its .json) "
                               "or an SB3 .zip written by `marsnav train`")
     if trusted_keys:
-        from marsnav.policy.signing import require_trusted
-
         policy.signed_by = require_trusted(policy.metadata, trusted_keys, str(path))
     return policy
+
+
+def require_trusted_file(spec: str | os.PathLike[str], key_files: Sequence[str | os.PathLike[str]]) -> str | None:
+    """:func:`~marsnav.policy.signing.require_trusted` for the policy file ``spec`` of a
+    deployment (``straight_line``, a baseline without a file, needs no signature); the id of the
+    key that signed it."""
+    if not key_files or str(spec) == "straight_line":
+        return None
+    return load_policy(spec, key_files).signed_by
+
+
+def require_trusted_policy(policy: Any, key_files: Sequence[str | os.PathLike[str]], where: str) -> str | None:
+    """:func:`~marsnav.policy.signing.require_trusted` for a loaded policy: one read from a file (a
+    :class:`NumpyMLPPolicy`); a built-in baseline needs no signature."""
+    if not key_files or not isinstance(policy, NumpyMLPPolicy):
+        return None
+    return require_trusted(policy.metadata, key_files, where)

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from marsnav.policy.loading import INTEGRITY, SIGNATURE, NumpyMLPPolicy, PolicyFileError
+from marsnav.policy.file_format import INTEGRITY, SIGNATURE, PolicyFileError
 
 TRUSTED_KEYS_ENV = "MARSNAV_TRUSTED_KEYS"
 """Public key files (``os.pathsep``-separated) whose signatures a policy must carry."""
@@ -59,17 +59,19 @@ class KeyFileError(ValueError):
     """A key file that cannot be used (missing permissions, wrong kind, not PEM)."""
 
 
-def _crypto() -> tuple[Any, Any]:
-    """``cryptography``'s serialization and ed25519 modules, or a ``ModuleNotFoundError`` naming
-    the extra that brings them (:func:`marsnav.cli.failure_exit` says so in one line)."""
+def _crypto() -> tuple[Any, Any, type[Exception]]:
+    """``cryptography``'s serialization and ed25519 modules and its ``InvalidSignature``, or a
+    ``ModuleNotFoundError`` naming the extra that brings them (:func:`marsnav.cli.failure_exit`
+    says so in one line): the one import of cryptography, an optional dependency."""
     try:
+        from cryptography.exceptions import InvalidSignature
         from cryptography.hazmat.primitives import serialization
         from cryptography.hazmat.primitives.asymmetric import ed25519
     except ImportError:
         raise ModuleNotFoundError("policy signatures (trusted keys, --sign, keygen) need the cryptography "
                                   f"package, which the slim install leaves out; {SIGN_ADVICE}",
                                   name="cryptography") from None
-    return serialization, ed25519
+    return serialization, ed25519, InvalidSignature
 
 
 @dataclass(frozen=True)
@@ -96,7 +98,7 @@ def public_key_path(private_key: str | os.PathLike[str]) -> Path:
 
 
 def _raw_public(key: Any) -> bytes:
-    serialization, _ = _crypto()
+    serialization, _, _ = _crypto()
     return key.public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw)
 
 
@@ -106,7 +108,7 @@ def read_public_key(path: str | os.PathLike[str]) -> PublicKey:
     if not path.is_file():
         raise FileNotFoundError(f"trusted key {path} does not exist (from --trusted-key, {TRUSTED_KEYS_ENV} "
                                 "or the node's trusted_keys); give the KEY.pub `marsnav keygen` wrote")
-    serialization, ed25519 = _crypto()
+    serialization, ed25519, _ = _crypto()
     try:
         key = serialization.load_pem_public_key(path.read_bytes())
     except Exception as error:  # noqa: BLE001 - ValueError, UnsupportedAlgorithm, ...: one line
@@ -127,7 +129,7 @@ def read_private_key(path: str | os.PathLike[str]) -> Any:
     if mode & 0o077:
         raise KeyFileError(f"private key {path} can be read by others (mode {mode:04o}); restrict it with "
                            f"chmod 600 {path}")
-    serialization, ed25519 = _crypto()
+    serialization, ed25519, _ = _crypto()
     try:
         key = serialization.load_pem_private_key(path.read_bytes(), password=None)
     except TypeError:
@@ -159,7 +161,7 @@ def _write_new(path: Path, data: bytes, mode: int) -> None:
 def generate_key(private_key: str | os.PathLike[str]) -> PublicKey:
     """Write a new Ed25519 key pair: ``private_key`` (PEM PKCS#8, mode 0600) and its
     :func:`public_key_path` (PEM, mode 0644). Neither may exist (``FileExistsError``)."""
-    serialization, ed25519 = _crypto()
+    serialization, ed25519, _ = _crypto()
     path, public = Path(private_key), public_key_path(private_key)
     for existing in (path, public):
         if existing.exists() or existing.is_symlink():
@@ -216,9 +218,7 @@ def check_signature(metadata: Mapping[str, Any], keys: Sequence[PublicKey], wher
         value = base64.b64decode(signature.get("value", ""), validate=True)
     except (binascii.Error, ValueError):
         raise UntrustedPolicyError(f"policy file refused: {where}: its signature is not base64") from None
-    _, ed25519 = _crypto()
-    from cryptography.exceptions import InvalidSignature
-
+    _, ed25519, InvalidSignature = _crypto()  # noqa: N806 - cryptography's class
     try:
         ed25519.Ed25519PublicKey.from_public_bytes(key.raw).verify(value, signed_message(metadata))
     except InvalidSignature:
@@ -276,21 +276,3 @@ def node_environment(keys: Sequence[str | os.PathLike[str]]) -> dict[str, str] |
     if not keys:
         return None
     return {**os.environ, TRUSTED_KEYS_ENV: os.pathsep.join(str(Path(k).resolve()) for k in keys)}
-
-
-def require_trusted_file(spec: str | os.PathLike[str], key_files: Sequence[str | os.PathLike[str]]) -> str | None:
-    """:func:`require_trusted` for the policy file ``spec`` of a deployment (``straight_line``,
-    a baseline without a file, needs no signature); the id of the key that signed it."""
-    if not key_files or str(spec) == "straight_line":
-        return None
-    from marsnav.policy.loading import load_policy
-
-    return load_policy(spec, key_files).signed_by
-
-
-def require_trusted_policy(policy: Any, key_files: Sequence[str | os.PathLike[str]], where: str) -> str | None:
-    """:func:`require_trusted` for a loaded policy: one read from a file (a
-    :class:`~marsnav.policy.loading.NumpyMLPPolicy`); a built-in baseline needs no signature."""
-    if not key_files or not isinstance(policy, NumpyMLPPolicy):
-        return None
-    return require_trusted(policy.metadata, key_files, where)

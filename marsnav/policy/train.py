@@ -27,12 +27,24 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+import stable_baselines3
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger, make_output_format
+from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.vec_env import VecMonitor
 
+from marsnav.compose.factory import build_stack, tangent_policy
+from marsnav.compose.fidelities import episode_limit, make_plant
 from marsnav.env.config import EnvConfig, RewardConfig
 from marsnav.env.observation import LAYOUTS
+from marsnav.env.rover_env import action_space, observation_space
 from marsnav.env.scenario import ScenarioBatch
+from marsnav.loop.vec_env import ClosedLoopVecEnv
 from marsnav.policy.evaluation import EVAL_SEED, eval_scenarios, evaluate
+from marsnav.policy.features import FixedAffineScaling, SkipActorCriticPolicy
+from marsnav.policy.imitation import clone
 from marsnav.policy.loading import (
     METADATA_FORMAT,
     actor_arrays,
@@ -42,6 +54,7 @@ from marsnav.policy.loading import (
     seal,
 )
 from marsnav.policy.loading import ZIP_METADATA_MEMBER as METADATA_MEMBER
+from marsnav.policy.predict import PredictPolicy
 from marsnav.policy.preprocessing import affine_scaling, feature_names, scaling_metadata
 from marsnav.system.config import SystemConfig
 
@@ -86,7 +99,7 @@ class TrainSettings:
     imitate: str = "tangent"
     """A teacher whose directions the actor is cloned from before PPO starts
     (:mod:`marsnav.policy.imitation`): ``tangent``, the tangent planner round the configuration's
-    guarded disks (:func:`marsnav.system.tangent_policy`). Empty: PPO alone."""
+    guarded disks (:func:`marsnav.compose.tangent_policy`). Empty: PPO alone."""
     imitation_rounds: int = 3
     """DAgger rounds: the first drives the teacher, the others the student being cloned."""
     imitation_steps: int = 1000
@@ -223,13 +236,8 @@ class TrainSettings:
 def make_env(settings: TrainSettings, config: SystemConfig):
     """The batched training env: ``n_envs`` rovers of ``settings.fidelity``'s plant stepped by
     the closed loop (:class:`marsnav.loop.vec_env.ClosedLoopVecEnv`), seeded by ``settings.seed``."""
-    from marsnav.env.rover_env import action_space, observation_space
-    from marsnav.loop.vec_env import ClosedLoopVecEnv
-    from marsnav.system.factory import build_stack
-    from marsnav.system.fidelities import make_plant
-
     names = settings.observation_names
-    rules = config.env.replace(max_steps=config.derived.max_cycles(settings.fidelity, config.env.max_steps))
+    rules = episode_limit(config, settings.fidelity)
     return ClosedLoopVecEnv(settings.n_envs, make_plant(settings.fidelity, settings.n_envs, config),
                             build_stack(config, settings.fidelity), rules, names,
                             observation_space(config.env, names), action_space(settings.action_bound),
@@ -244,8 +252,6 @@ def policy_metadata(settings: TrainSettings, config: SystemConfig) -> dict[str, 
     """Everything needed to run the policy the way it was trained, as JSON."""
     names = settings.observation_names
     matrix, offset = affine_scaling(config.env.map_size_m, names)
-    import stable_baselines3
-
     return {
         "format": METADATA_FORMAT,
         "name": settings.exp_name,
@@ -272,22 +278,8 @@ def policy_metadata(settings: TrainSettings, config: SystemConfig) -> dict[str, 
 # ---------------------------------------------------------------------------------------------
 # 4. Periodic held-out evaluation (an SB3 callback).
 # ---------------------------------------------------------------------------------------------
-class PredictPolicy:
-    """An SB3 model as a :class:`~marsnav.interfaces.Policy`: ``.act(obs)`` = its
-    ``predict(obs, deterministic=True)`` (what deployment runs)."""
-
-    def __init__(self, model, observation_names: tuple[str, ...]) -> None:  # noqa: ANN001
-        self.model = model
-        self.observation_names = observation_names
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        return self.model.predict(obs, deterministic=True)[0]
-
-
 def _make_eval_callback(scenarios: ScenarioBatch, settings: TrainSettings, config: SystemConfig,
                         csv_path: Path):
-    from stable_baselines3.common.callbacks import BaseCallback
-
     class HeldOutEvalCallback(BaseCallback):
         """Every ``eval_freq`` env steps (and at the end): run the deterministic policy at the
         training fidelity with the training configuration on the same held-out scenarios; log
@@ -340,10 +332,6 @@ def _make_eval_callback(scenarios: ScenarioBatch, settings: TrainSettings, confi
 def policy_kwargs(settings: TrainSettings, map_size_m: float) -> dict[str, Any]:
     """SB3's policy keyword arguments: fixed observation features, separate actor and critic MLPs
     (also what export rebuilds the policy with to check it)."""
-    import torch
-
-    from marsnav.policy.features import FixedAffineScaling
-
     matrix, offset = affine_scaling(map_size_m, settings.observation_names)
     skip = {"actor_skip": settings.actor_skip_indices} if settings.actor_skip else {}
     return dict(
@@ -358,13 +346,8 @@ def policy_kwargs(settings: TrainSettings, map_size_m: float) -> dict[str, Any]:
 
 def build_model(settings: TrainSettings, env, env_config: EnvConfig, verbose: int = 0):
     """The SB3 PPO model: fixed observation features, then separate actor and critic MLPs."""
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.utils import LinearSchedule
-
     lr = (LinearSchedule(settings.learning_rate, 0.0, 1.0) if settings.anneal_lr
           else settings.learning_rate)
-    from marsnav.policy.features import SkipActorCriticPolicy
-
     return PPO(
         SkipActorCriticPolicy if settings.actor_skip else "MlpPolicy", env, learning_rate=lr, n_steps=settings.n_steps, batch_size=settings.batch_size,
         n_epochs=settings.n_epochs, gamma=settings.gamma, gae_lambda=settings.gae_lambda,
@@ -378,8 +361,6 @@ def build_model(settings: TrainSettings, env, env_config: EnvConfig, verbose: in
 def initialise_from(model, path: str | Path, names: tuple[str, ...]) -> None:  # noqa: ANN001 - an SB3 PPO
     """Load the actor and critic of the SB3 ``.zip`` at ``path`` into ``model`` (see
     :attr:`TrainSettings.init_from`); the log-std stays this run's ``log_std_init``."""
-    import torch
-
     source = read_zip_state(path)
     source_names = observation_names(read_zip_metadata(path) or {})
     old_features, new_features = feature_names(source_names), feature_names(names)
@@ -429,10 +410,6 @@ def new_run_dir(settings: TrainSettings) -> Path:
 def train(settings: TrainSettings, config: SystemConfig | None = None) -> Path:
     """Run one training under ``config`` (its rules, filter and, at F1, controller); returns the
     run directory (see the module docstring for its files)."""
-    import torch
-    from stable_baselines3.common.logger import Logger, make_output_format
-    from stable_baselines3.common.vec_env import VecMonitor
-
     config = config if config is not None else SystemConfig()
     torch.set_num_threads(settings.torch_threads)
     run_dir = new_run_dir(settings)
@@ -447,9 +424,6 @@ def train(settings: TrainSettings, config: SystemConfig | None = None) -> Path:
     start = time.time()
     cloning = None
     if settings.imitate:
-        from marsnav.policy.imitation import clone
-        from marsnav.system.factory import tangent_policy
-
         cloning = clone(model, env, tangent_policy(config), settings.observation_names,
                         settings.imitation_rounds, settings.imitation_steps,
                         settings.imitation_action_norm, settings.imitation_epochs, settings.seed)

@@ -12,6 +12,7 @@ from typing import Any
 
 from marsnav.deploy.params import TOPICS
 from marsnav.system.config import SystemConfig
+from marsnav.verification.report import markdown_table
 
 DEPLOY_FILES = ("trajectory.png", "orientation.png", "obstacle_distance.png", "rover.mp4",
                 "rover_log.txt", "summary.json")
@@ -131,8 +132,6 @@ def campaign_section(results: Path, doc_dir: Path, parity: Path | None = None) -
         data = json.loads(path.read_text())
         if "rows" not in data or "campaign" not in data:
             continue
-        from marsnav.verification.report import markdown_table
-
         name = path.parent.relative_to(results.parent).as_posix()
         parts.append(f"### Campaign `{name}` (source: `{_rel(path, doc_dir)}`)\n\n{markdown_table(data)}\n")
         for png in sorted(path.parent.glob("*.png")):

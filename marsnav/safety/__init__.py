@@ -1,5 +1,6 @@
-"""The CBF-QP safety filter: barrier functions, the filter and its three solvers, the deployment
-margin, and the filter in the loop of the single env (docs/ARCHITECTURE.md, "Safety")."""
+"""The CBF-QP safety filter: barrier functions, the filter and its three solvers, and the deployment
+margin (docs/ARCHITECTURE.md, "Safety"). The filter in the loop of the single env is
+:class:`marsnav.compose.filtered_env.SafetyFilterWrapper`."""
 
 from marsnav.safety.barriers import (
     WALL_NAMES,
@@ -20,17 +21,9 @@ from marsnav.safety.deployment import DeploymentMargin
 from marsnav.safety.result import FilterResult, SolverError
 
 __all__ = [
-    "CBFFilter", "DeploymentMargin", "FilterResult", "SOLVERS", "SafetyFilterWrapper",
+    "CBFFilter", "DeploymentMargin", "FilterResult", "SOLVERS",
     "SolverError", "WALL_NAMES", "barrier_values", "boulder_barrier", "boulder_constraints",
     "constraint_labels", "constraint_rows", "largest_speed_along",
     "normalized_rows", "residuals", "satisfies", "wall_barrier", "wall_constraints",
 ]
 
-
-def __getattr__(name: str):
-    # The single env's wrapper needs Gymnasium, which the deployed install does not have.
-    if name == "SafetyFilterWrapper":
-        from marsnav.safety.wrapper import SafetyFilterWrapper
-
-        return SafetyFilterWrapper
-    raise AttributeError(f"module 'marsnav.safety' has no attribute {name!r}")

@@ -23,9 +23,12 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
+from marsnav import resources
 from marsnav import rover_spec as spec
 from marsnav.env.config import EnvConfig
 from marsnav.env.scenario import Scenario
+from marsnav.sdf.geometry import obstacle_models
+from marsnav.sdf.reader import SdfError, read_world
 from marsnav.system.config import SystemConfig
 from marsnav.system.derived import Derived
 
@@ -38,8 +41,9 @@ MARS_GRAVITY_M_S2 = 3.73
 TARGET_HEIGHT_M = 0.02
 BOULDER_HEIGHT_M = 2.0
 GAZEBO_FLAVOURS = ("harmonic", "fortress")
-SHIPPED_WORLD = Path(__file__).resolve().parents[2] / "sdf" / "mars_world.sdf"
-"""The default world checked in under ``sdf/`` (Gazebo Harmonic)."""
+SHIPPED_WORLD = resources.shipped_world("harmonic")
+"""The default world, shipped as package data (``sdf/mars_world.sdf`` in the checkout; Gazebo
+Harmonic); :func:`marsnav.resources.shipped_world` gives either flavour."""
 SHIPPED_WORLD_SEED = 10
 """Seed of the shipped world: ``sample_scenario(default_rng(10))``. Chosen (among seeds 0–19)
 because the straight line from the start to the target passes a boulder, so the default demo
@@ -369,9 +373,6 @@ def scenario_from_world(world) -> Scenario:  # noqa: ANN001 - a marsnav.sdf.read
 
     This reads positions only; :func:`marsnav.sdf.check.check_world` checks that each obstacle
     is the disk the filter guards at that position (and, where one is not, leaves it out)."""
-    from marsnav.sdf.geometry import obstacle_models
-    from marsnav.sdf.reader import SdfError
-
     models = world.models
     missing = [name for name in (spec.MODEL_NAME, TARGET_MODEL) if name not in models]
     if missing:
@@ -384,6 +385,4 @@ def scenario_from_world(world) -> Scenario:  # noqa: ANN001 - a marsnav.sdf.read
 
 def read_scenario(path: str | os.PathLike[str]) -> Scenario:
     """The scenario of a world file: rover start, target centre and boulder centres (m)."""
-    from marsnav.sdf.reader import read_world
-
     return scenario_from_world(read_world(path))

@@ -2,7 +2,8 @@
 
 Public entry points: :func:`load_world` (→ :class:`Simulation` with ``apply``, ``advance``,
 ``pose``, ``contacts``, ``render``, ``close``), :class:`PhysicsPlant` (F2's plant of the closed
-loop) and :func:`run_episode` (one episode with log, plots and MP4).
+loop) and :func:`~marsnav.sim.episode.render_video` (an episode's MP4). One episode with its log,
+plots and MP4 is :func:`marsnav.compose.episode.run_episode`.
 
 The names are imported on first use, so that the DART engine (:mod:`marsnav.sim.dart`, a native
 library) runs without MuJoCo installed: only the MuJoCo engine and the videos need it.
@@ -14,7 +15,6 @@ from typing import Any
 from marsnav.sim import _gl  # noqa: F401  (first: MuJoCo reads MUJOCO_GL when it is imported)
 
 _HOMES = {
-    "run_episode": "episode",
     "DEFAULT_PHYSICS": "mjcf", "PhysicsOptions": "mjcf", "build_mjcf": "mjcf",
     "PHYSICS_ENGINES": "plant", "PhysicsPlant": "plant", "physics_plant": "plant",
     "Contact": "contact", "PhysicsFault": "faults", "PhysicsDivergence": "faults",

@@ -1,6 +1,8 @@
 """``marsnav sim --world PATH --policy PATH --out DIR``: one closed-loop episode in physics (F2),
 without ROS: policy → safety filter → heading controller → DiffDrive at 1 Hz. Writes the
-per-step TXT log, the three plots, an MP4 video and a JSON summary.
+per-step TXT log, the three plots, the film ``episode.mp4`` (1280x720 at 30 fps, 4x real time,
+chase camera with the map inset: ``--size``, ``--fps``, ``--video-speed``, ``--camera``) and a
+JSON summary.
 
 The system configuration is the user's (``--config``, else the defaults: the deployment filter),
 which the policy's training configuration may only make more conservative
@@ -23,16 +25,29 @@ summary are written all the same (up to the fault).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
 
-from marsnav.cli import UsageError, one_line, output_dir, positive_float, positive_int
+from marsnav import resources
+from marsnav.cli import UsageError, one_line, output_dir
+from marsnav.compose.episode import LOG_NAME, SUMMARY_NAME, WorldMismatchError, run_episode
 from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.interfaces import Policy
 from marsnav.policy.loading import load_policy
 from marsnav.policy.signing import add_trust_arguments, trusted_keys_of
 from marsnav.sdf.world import SHIPPED_WORLD
+from marsnav.sim.faults import PhysicsFault
+from marsnav.sim.film import (
+    FILM_FPS,
+    FILM_SIZE,
+    MAX_FILM_FPS,
+    MAX_FILM_SIZE,
+    MIN_FILM_SIZE,
+    add_film_arguments,
+    video_fps,
+)
 from marsnav.sim.plant import PHYSICS_ENGINES
 from marsnav.system.config import FILTER_MODES, SystemConfig
 from marsnav.system.io import resolve_config
@@ -44,9 +59,10 @@ FILTER_CHOICES = ("auto",) + FILTER_MODES
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", type=Path, default=SHIPPED_WORLD,
                         help=f"SDF world file (default: the shipped {SHIPPED_WORLD.name})")
-    parser.add_argument("--policy", required=True,
+    parser.add_argument("--policy", default=None,
                         help="exported .npz (or its .json), an SB3 .zip, or 'straight' for the "
-                             "straight-line baseline")
+                             "straight-line baseline (default: the shipped policy trained for "
+                             "deployment, ppo_cbf_f1)")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
     parser.add_argument("--physics", choices=PHYSICS_ENGINES, default="mujoco",
                         help="physics engine: MuJoCo, or Gazebo's own DART through ign-physics")
@@ -55,12 +71,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "by the policy's); none: no filter (said in the summary and on stderr); "
                              "assignment: guard the env's clearance rule exactly; deployment: guard the "
                              "physical footprint")
-    parser.add_argument("--no-video", action="store_true", help="skip the MP4")
-    parser.add_argument("--frames-per-cycle", type=positive_int, default=2,
-                        help="video frames per simulated second")
-    parser.add_argument("--fps", type=positive_float, default=10.0, help="video playback rate")
-    parser.add_argument("--size", type=video_size, default=(640, 480),
-                        help="video size WIDTHxHEIGHT (16x16 to 1280x960)")
+    parser.add_argument("--no-video", action="store_true", help="skip the film (episode.mp4)")
+    parser.add_argument("--fps", type=video_fps, default=FILM_FPS,
+                        help=f"film frames per second (default {FILM_FPS:g}, at most {MAX_FILM_FPS:g})")
+    parser.add_argument("--size", type=video_size, default=FILM_SIZE,
+                        help=f"film size WIDTHxHEIGHT (default {FILM_SIZE[0]}x{FILM_SIZE[1]}; "
+                             f"{MIN_FILM_SIZE[0]}x{MIN_FILM_SIZE[1]} to {MAX_FILM_SIZE[0]}x{MAX_FILM_SIZE[1]})")
+    add_film_arguments(parser)
     parser.add_argument("--allow-unguarded-world", action="store_true",
                         help="run a world holding obstacles (or a rover) the safety filter does not "
                              "guard, e.g. a box or an offset cylinder, to study it: the run reports "
@@ -81,13 +98,14 @@ def policy_and_config(spec: str, config_path: Path | None, filter_mode: str,
 
 
 def video_size(text: str) -> tuple[int, int]:
-    """argparse ``type=``: ``WIDTHxHEIGHT`` within 16x16 .. 1280x960."""
+    """argparse ``type=``: ``WIDTHxHEIGHT`` within :data:`MIN_FILM_SIZE` .. :data:`MAX_FILM_SIZE`."""
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must look like 640x480, got {text!r}") from None
-    if not (16 <= width <= 1280 and 16 <= height <= 960):
-        raise argparse.ArgumentTypeError(f"{text} is outside 16x16 .. 1280x960")
+        raise argparse.ArgumentTypeError(f"must look like 1280x720, got {text!r}") from None
+    (w0, h0), (w1, h1) = MIN_FILM_SIZE, MAX_FILM_SIZE
+    if not (w0 <= width <= w1 and h0 <= height <= h1):
+        raise argparse.ArgumentTypeError(f"{text} is outside {w0}x{h0} .. {w1}x{h1}")
     return width, height
 
 
@@ -111,32 +129,33 @@ def verdict(summary: dict) -> str | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from marsnav.sim.episode import LOG_NAME, SUMMARY_NAME, WorldMismatchError, run_episode
-    from marsnav.sim.faults import PhysicsFault
-
     output_dir(args.out)
     if not args.world.is_file():
         raise FileNotFoundError(f"world file {args.world} does not exist; write one with `marsnav world`")
+    if args.policy is None:
+        args.policy = str(resources.shipped_policy(resources.DEPLOYED_POLICY))
     policy, config = policy_and_config(args.policy, args.config, args.filter, trusted_keys_of(args))
     warning = unfiltered_warning("marsnav sim", config)
     if warning:
         print(warning, file=sys.stderr)
     try:
         summary = run_episode(args.world, policy, args.out, config, physics=args.physics,
-                              video=not args.no_video, frames_per_cycle=args.frames_per_cycle,
-                              fps=args.fps, size=args.size, allow_unguarded=args.allow_unguarded_world)
+                              video=not args.no_video, fps=args.fps, size=args.size,
+                              video_speed=args.video_speed, camera=args.camera,
+                              allow_unguarded=args.allow_unguarded_world)
     except WorldMismatchError as error:
         hint = " (--allow-unguarded-world runs it anyway, as an unsafe world)" if error.unguarded else ""
         raise UsageError(f"{error}{hint}") from None
     except PhysicsFault as error:
         _say(f"physics fault: {error} (the log up to it is {args.out / LOG_NAME})")
         return 1
-    for problem in summary["unguarded"]:
+    for problem in summary.unguarded:
         _say(f"warning: unguarded world (--allow-unguarded-world): {problem}")
-    summary["filter"] = filter_record(config, None if args.filter == "auto" else args.filter)
-    (args.out / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    print(json.dumps({k: v for k, v in summary.items() if k not in ("contact_events", "config")}))
-    problem = verdict(summary)
+    summary = dataclasses.replace(summary, filter=filter_record(config, None if args.filter == "auto" else args.filter))
+    summary.write(args.out / SUMMARY_NAME)
+    document = summary.to_dict()
+    print(json.dumps({k: v for k, v in document.items() if k not in ("contact_events", "config")}))
+    problem = verdict(document)
     if problem is not None:  # the last line: what failed
         _say(f"{problem} (wrote {args.out / SUMMARY_NAME})")
         return 1

@@ -35,7 +35,8 @@ handle is not thread-safe; separate handles run in parallel (the library release
 it steps).
 
 The library is ``$MARSNAV_DART_LIBRARY``, else ``native/dart_plant/build/libmarsnav_dart.so`` in
-this repository; the dartsim plugin is ``$MARSNAV_DART_PLUGIN``, else the file Gazebo Fortress
+the checkout marsnav is an editable install of (:func:`marsnav.resources.dart_library`; it is not
+part of the package); the dartsim plugin is ``$MARSNAV_DART_PLUGIN``, else the file Gazebo Fortress
 loads (``<ign-physics engine dir>/libignition-physics-dartsim-plugin.so``). Without them,
 :class:`DartUnavailable` says what to install and build; there is no fallback to MuJoCo.
 """
@@ -50,17 +51,21 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from marsnav import resources
 from marsnav.sdf.frames import Transform, rotation_quat
 from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits, driven_model
 from marsnav.sdf.reader import SdfError, World, parse_world, read_world
+from marsnav.sdf.world import scenario_from_world
 from marsnav.sim.contact import Contact
 from marsnav.sim.faults import PhysicsDivergence, PhysicsFault
 from marsnav.sim.timestep import whole_steps
 
 LIBRARY_ENV = "MARSNAV_DART_LIBRARY"
 PLUGIN_ENV = "MARSNAV_DART_PLUGIN"
-REPO_ROOT = Path(__file__).resolve().parents[2]
-BUILT_LIBRARY = REPO_ROOT / "native" / "dart_plant" / "build" / "libmarsnav_dart.so"
+REPO_ROOT = resources.source_checkout()
+"""The checkout marsnav is an editable install of (``None`` for an installed wheel)."""
+BUILT_LIBRARY = resources.checkout_dart_library()
+"""Where ``make dart`` builds the library in that checkout (``None`` for an installed wheel)."""
 DEBIAN_PACKAGES = ("libignition-physics-dev", "libignition-physics5-dartsim-plugin5", "libsdformat-dev")
 BUILD_COMMAND = ("cmake -S native/dart_plant -B native/dart_plant/build -DCMAKE_BUILD_TYPE=Release"
                  " && cmake --build native/dart_plant/build -j")
@@ -114,9 +119,14 @@ def _unavailable(reason: str) -> DartUnavailable:
 
 
 def library_path() -> Path:
-    """Where the library is looked for: ``$MARSNAV_DART_LIBRARY``, else the repository's build."""
+    """Where the library is looked for: ``$MARSNAV_DART_LIBRARY``, else the checkout's build
+    (what :func:`library` loads, through :func:`marsnav.resources.dart_library`); outside a
+    checkout without the variable, the bare library name (not a file: :func:`library` then says
+    what to install)."""
     override = os.environ.get(LIBRARY_ENV)
-    return Path(override) if override else BUILT_LIBRARY
+    if override:
+        return Path(override)
+    return BUILT_LIBRARY if BUILT_LIBRARY is not None else Path(resources.DART_LIBRARY_NAME)
 
 
 _library: ctypes.CDLL | None = None
@@ -127,10 +137,11 @@ def library() -> ctypes.CDLL:
     global _library
     if _library is not None:
         return _library
-    path = library_path()
+    try:
+        path = resources.dart_library()  # $MARSNAV_DART_LIBRARY, else the checkout's build
+    except resources.MissingData as error:
+        raise _unavailable(str(error)) from None
     where = f"{LIBRARY_ENV}={path}" if os.environ.get(LIBRARY_ENV) else str(path)
-    if not path.is_file():
-        raise _unavailable(f"{where} does not exist")
     try:
         lib = ctypes.CDLL(str(path))
     except OSError as error:  # e.g. a runtime library of ign-physics or sdformat is missing
@@ -473,8 +484,6 @@ class DartSimulation:
 
     def scenario(self):  # noqa: ANN201 - marsnav.env.Scenario
         """The scenario this world describes (rover start, target, boulders)."""
-        from marsnav.sdf.world import scenario_from_world
-
         return scenario_from_world(self.world)
 
     def close(self) -> None:

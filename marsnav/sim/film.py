@@ -94,6 +94,17 @@ def video_speed(text: str) -> float:
         raise argparse.ArgumentTypeError(str(error)) from None
 
 
+def video_fps(text: str) -> float:
+    """argparse ``type=`` of ``--fps``: finite, > 0, at most :data:`MAX_FILM_FPS`."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not (math.isfinite(value) and 0 < value <= MAX_FILM_FPS):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0 and at most {MAX_FILM_FPS:g}, got {text!r}")
+    return value
+
+
 def add_film_arguments(parser: argparse.ArgumentParser) -> None:
     """``--video-speed`` and ``--camera`` (``marsnav sim``, ``marsnav deploy``)."""
     parser.add_argument("--video-speed", type=video_speed, default=FILM_SPEED, metavar="X",
@@ -133,6 +144,10 @@ class FilmSettings:
     def frame_period_s(self) -> float:
         """Sim seconds between two frames."""
         return self.speed / self.fps
+
+
+DEFAULT_FILM = FilmSettings()
+"""The film every command makes unless told otherwise."""
 
 
 # --- recorded states ------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ import numpy as np
 from marsnav.env.scenario import ScenarioBatch
 from marsnav.interfaces import Command, FloatArray, Rows
 from marsnav.sdf.world import world_sdf
+from marsnav.sim.dart import load_dart_world_text
 from marsnav.system.config import SystemConfig
 
 PHYSICS_ENGINES = ("mujoco", "dart")
@@ -51,8 +52,6 @@ def engine_loader(physics: str) -> Loader:
 
         return load_world_text
     if physics == "dart":
-        from marsnav.sim.dart import load_dart_world_text
-
         return load_dart_world_text
     raise ValueError(f"unknown physics engine {physics!r}; choose from {', '.join(PHYSICS_ENGINES)}")
 

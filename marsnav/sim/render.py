@@ -1,4 +1,5 @@
-"""Offscreen frames of the whole map and the MP4 writer.
+"""Single offscreen frames of the whole map (:meth:`Simulation.render`, ``render_state``) and a
+plain MP4 writer. The episodes' films are :mod:`marsnav.sim.filmmaker`'s.
 
 MuJoCo renders through OSMesa (``MUJOCO_GL=osmesa``, software, works on any machine) or EGL.
 The camera looks down on the map centre from high up and slightly south, so that the whole
@@ -15,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from marsnav.env.rules import segment_distance
+from marsnav.sim.overlay import simplify_indices
 
 TRAIL_RGBA = np.array([1.0, 0.95, 0.1, 1.0], dtype=np.float32)
 TRAIL_WIDTH_M = 0.08
@@ -101,25 +102,9 @@ class MapCamera:
 
 def simplify(points: NDArray[np.float64], tolerance_m: float) -> NDArray[np.float64]:
     """The polyline ``points (n, 2)`` with the points that lie within ``tolerance_m`` of the
-    segment between their kept neighbours removed (Ramer-Douglas-Peucker; the ends are kept).
-    The distance is to the segment, not to its line, so a trail that turns back on itself keeps
-    its turning point."""
-    if len(points) < 3:
-        return points
-    keep = np.zeros(len(points), dtype=bool)
-    keep[[0, -1]] = True
-    stack = [(0, len(points) - 1)]
-    while stack:
-        first, last = stack.pop()
-        if last - first < 2:
-            continue
-        distance = segment_distance(points[first], points[last], points[first + 1:last])
-        worst = int(np.argmax(distance))
-        if distance[worst] > tolerance_m:
-            split = first + 1 + worst
-            keep[split] = True
-            stack += [(first, split), (split, last)]
-    return points[keep]
+    segment between their kept neighbours removed (Ramer-Douglas-Peucker; the ends are kept;
+    :func:`marsnav.sim.overlay.simplify_indices`)."""
+    return points[simplify_indices(points, tolerance_m)]
 
 
 class VideoWriter:

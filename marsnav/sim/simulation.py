@@ -52,6 +52,7 @@ from marsnav.sim.diff_drive import DiffDrive
 from marsnav.sim.faults import PhysicsDivergence, PhysicsFault
 from marsnav.sim.mjcf import DEFAULT_PHYSICS, BuiltModel, PhysicsOptions, build_mjcf
 from marsnav.sim.pose_publisher import PosePublisher, PoseSample
+from marsnav.sim.render import MapCamera
 from marsnav.sim.timestep import whole_steps
 
 TRAIL_PERIOD_S = 0.1
@@ -361,8 +362,6 @@ class Simulation:
 
     def render(self, width: int = 640, height: int = 480, trail: bool = True) -> NDArray[np.uint8]:
         """An RGB frame ``(height, width, 3)`` of the whole map from above, with the rover's trail."""
-        from marsnav.sim.render import MapCamera
-
         if self._renderer is None or self._renderer.size != (width, height):
             if self._renderer is not None:
                 self._renderer.close()
@@ -410,8 +409,6 @@ class Simulation:
     def render_state(self, qpos: NDArray[np.float64], trail: list[tuple[float, float]],
                      width: int = 640, height: int = 480) -> NDArray[np.uint8]:
         """A frame of the map with the rover at joint positions ``qpos`` (from :attr:`states`)."""
-        from marsnav.sim.render import MapCamera
-
         if self._renderer is None or self._renderer.size != (width, height):
             if self._renderer is not None:
                 self._renderer.close()

@@ -12,7 +12,7 @@ assignment's values (or the shipped design's where the assignment is silent):
 
 Every derived number (guarded radius, heading and wall margins, the F1 cycle limit, DiffDrive's
 limits in the SDF, the ROS parameters) is computed from these by :mod:`marsnav.system.derived`,
-and every component is built from them by :mod:`marsnav.system.factory`. A configuration that
+and every component is built from them by :mod:`marsnav.compose.factory`. A configuration that
 cannot be run safely is refused when it is constructed, naming the key to change.
 
 ``SystemConfig.from_dict`` is strict: an unknown key, a wrong type, a number outside its sane

@@ -12,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import stat
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -21,6 +20,7 @@ from typing import IO
 import numpy as np
 
 from marsnav.env.config import clip, quote
+from marsnav.system.reading import file_kind
 
 
 @dataclass(frozen=True)
@@ -178,9 +178,8 @@ def read_log(path: str | os.PathLike[str]) -> list[StepRecord]:
         raise FileNotFoundError(f"rover log not found: {shown}") from None
     except OSError as error:
         raise OSError(f"rover log {shown} cannot be read ({error.strerror or error})") from None
-    if not stat.S_ISREG(info.st_mode):
-        kind = "a directory" if stat.S_ISDIR(info.st_mode) else (
-            "a FIFO (named pipe)" if stat.S_ISFIFO(info.st_mode) else "not a regular file")
+    kind = file_kind(info.st_mode)
+    if kind is not None:
         raise ValueError(f"rover log {shown} is {kind}; give the TXT log motion_command wrote")
     records: list[StepRecord] = []
     with open(path, "rb") as handle:

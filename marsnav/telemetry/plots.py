@@ -69,8 +69,7 @@ def _save(plt, fig, path: Path) -> Path:
 
 def _trajectory(plt, data, scenario, path: Path, boulder_r: float, clearance: float,
                 guarded: float | None, target_half: float, map_size: float) -> Path:
-    from matplotlib.patches import Circle, Rectangle
-
+    Circle, Rectangle = plt.Circle, plt.Rectangle  # matplotlib.patches' (through pyplot: one guard)
     fig, ax = plt.subplots(figsize=(6.4, 6.4))
     ax.add_patch(Rectangle((0, 0), map_size, map_size, fill=False, color="0.3", lw=1))
     if scenario is not None:

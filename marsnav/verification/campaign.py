@@ -16,11 +16,12 @@ from typing import Any
 import numpy as np
 
 import marsnav
+from marsnav.compose.factory import build_filter
 from marsnav.env.config import quote
 from marsnav.env.rules import Event
-from marsnav.system.factory import build_filter
 from marsnav.verification import store
 from marsnav.verification.backends import MAX_WORKERS, Job, run_local, run_ray
+from marsnav.verification.report import markdown_table
 from marsnav.verification.shard import WORST_PREFIX, campaign_scenarios
 from marsnav.verification.spec import Arrays, CampaignSpec, Row, Shard, ShardPlan, row_config
 from marsnav.verification.summary import oracle_row, row_summary, worst_episodes
@@ -135,15 +136,15 @@ def summarise(spec: CampaignSpec, out_dir: Path) -> dict[str, Any]:
     for summary in (*rows, oracle_summary):
         # Every episode ends in exactly one outcome (the shards' codes are checked on reading):
         # a summary whose counts do not add up is a bug, never a result.
-        if summary["episodes"] != spec.episodes or sum(summary["counts"].values()) != spec.episodes:
-            raise RuntimeError(f"row {summary['key']}: counts {summary['counts']} over "
-                               f"{summary['episodes']} episodes do not add up to the campaign's "
+        if summary.episodes != spec.episodes or sum(summary.counts.values()) != spec.episodes:
+            raise RuntimeError(f"row {summary.key}: counts {summary.counts} over "
+                               f"{summary.episodes} episodes do not add up to the campaign's "
                                f"{spec.episodes}")
     return {
         "marsnav_version": marsnav.__version__,
         "campaign": spec.to_dict(),
-        "rows": rows,
-        "oracle": oracle_summary,
+        "rows": [row.to_dict() for row in rows],
+        "oracle": oracle_summary.to_dict(),
     }
 
 
@@ -285,8 +286,6 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, resume: bool = Fals
                       "total_wall_time_s": sum(h["wall_time_s"] for h in history),
                       "total_cpu_time_s": sum(h["cpu_time_s"] for h in history)}
     _write_atomic(out / SUMMARY, json.dumps(summary, indent=2) + "\n")
-    from marsnav.verification.report import markdown_table
-
     _write_atomic(out / TABLE, markdown_table(summary) + "\n")
     if plots:
         from marsnav.verification.plots import write_plots

@@ -22,6 +22,7 @@ import signal
 import sys
 from pathlib import Path
 
+from marsnav import resources
 from marsnav.cli import (
     Interrupted,
     UsageError,
@@ -32,9 +33,12 @@ from marsnav.cli import (
     positive_int,
 )
 from marsnav.env.config import clip, quote
-from marsnav.policy.signing import add_trust_arguments, require_trusted_policy, trusted_keys_of
+from marsnav.policy.loading import load_policy, require_trusted_policy
+from marsnav.policy.signing import add_trust_arguments, trusted_keys_of
 from marsnav.system.io import load_config
 from marsnav.verification.backends import MAX_WORKERS
+from marsnav.verification.films import MAX_FILMS
+from marsnav.verification.report import markdown_table
 from marsnav.verification.spec import (
     BUILTIN_POLICIES,
     DEFAULT_SHARD_SIZES,
@@ -58,7 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policies", nargs="+", default=None, metavar="POLICY",
                         help=f"built-in ({', '.join(BUILTIN_POLICIES)}), shipped "
                              f"({', '.join(LEARNED_POLICIES)}) or NAME=PATH.npz; default: "
-                             f"{' '.join(DEFAULT_POLICIES)} (shipped ones only if their model exists)")
+                             f"{' '.join(DEFAULT_POLICIES)} (a shipped one missing from --models-dir is an error)")
     parser.add_argument("--fidelity", nargs="+", default=["F0", "F1"], choices=FIDELITIES)
     parser.add_argument("--filter", nargs="+", default=["off", "on"], choices=["off", "on"],
                         dest="filters", help="rows without and/or with the safety filter")
@@ -74,7 +78,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=bounded_int(1, MAX_WORKERS, "one process or Ray CPU each"),
                         default=min(2, os.cpu_count() or 1),
                         help=f"local worker processes (default: min(2, cores); at most {MAX_WORKERS})")
-    parser.add_argument("--models-dir", type=Path, default=Path("models"))
+    parser.add_argument("--models-dir", type=Path, default=None,
+                        help="folder of the shipped policies' .npz files (default: the ones "
+                             "installed with marsnav, marsnav.resources.models_dir())")
     parser.add_argument("--shard-size", type=positive_int, default=None,
                         help=f"episodes per shard for every fidelity (default {DEFAULT_SHARD_SIZES})")
     parser.add_argument("--oracle-radius", type=positive_float, default=None,
@@ -82,6 +88,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "clearance rule, boulder radius plus clearance)")
     parser.add_argument("--worst", type=non_negative_int, default=12, help="worst-episode trajectories to plot")
     parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("--video-worst", type=bounded_int(0, MAX_FILMS, "each film takes a second or two"),
+                        default=0, metavar="K",
+                        help="also write top-down films of the K worst episodes the shards kept "
+                             "(collisions, leaving the map, timeouts, then the smallest clearance) "
+                             f"into OUT/films/ (at most {MAX_FILMS}; needs marsnav[sim])")
     parser.add_argument("--no-progress", action="store_true")
     add_trust_arguments(parser)
 
@@ -105,8 +116,6 @@ def resolve_policy(text: str, models_dir: Path, trusted_keys: tuple[Path, ...] =
             raise UsageError(f"--policies: unknown policy {quote(name)}; use one of "
                              f"{', '.join((*BUILTIN_POLICIES, *LEARNED_POLICIES))} or NAME=PATH.npz")
         path = str(models_dir / Path(LEARNED_POLICIES[name]).name)
-    from marsnav.policy import load_policy
-
     resolved = Path(path).resolve()
     policy = load_policy(resolved)
     require_trusted_policy(policy, trusted_keys, str(resolved))
@@ -116,14 +125,18 @@ def resolve_policy(text: str, models_dir: Path, trusted_keys: tuple[Path, ...] =
 
 
 def build_spec(args: argparse.Namespace) -> CampaignSpec:
+    if args.models_dir is None:
+        args.models_dir = resources.models_dir()  # MissingData (exit 1) when the install lacks its data
     names = args.policies
-    if names is None:
-        names = [n for n in DEFAULT_POLICIES
-                 if n in BUILTIN_POLICIES or (args.models_dir / Path(LEARNED_POLICIES[n]).name).is_file()]
-        missing = sorted(set(DEFAULT_POLICIES) - set(names))
+    if names is None:  # the defaults include every shipped policy: one missing is an error
+        names = list(DEFAULT_POLICIES)
+        missing = [Path(LEARNED_POLICIES[n]).name for n in names
+                   if n in LEARNED_POLICIES and not (args.models_dir / Path(LEARNED_POLICIES[n]).name).is_file()]
         if missing:
-            print(f"marsnav verify: no model for {missing} in {args.models_dir}; running without them",
-                  file=sys.stderr)
+            raise FileNotFoundError(f"--models-dir {args.models_dir} lacks the shipped "
+                                    f"polic{'y' if len(missing) == 1 else 'ies'} {', '.join(missing)}; "
+                                    "name the policies to run with --policies (e.g. --policies "
+                                    "straight_line tangent for the baselines only)")
     keys = trusted_keys_of(args)
     policies = [resolve_policy(n, args.models_dir, keys) for n in names]
     rows = []
@@ -163,8 +176,11 @@ def run(args: argparse.Namespace) -> int:
         stopped = "every worker has stopped; " if args.ray in (None, "local") else ""
         raise Interrupted(signum, f"{stopped}the finished shards are kept in {args.out}: run the "
                                   "same command with --resume to continue") from None
-    from marsnav.verification.report import markdown_table
-
     print(markdown_table(summary))
     print(f"\nwrote {args.out}/summary.json, table.md and plots in {summary['run']['wall_time_s']:.1f} s")
+    if args.video_worst:
+        from marsnav.verification.films import worst_films
+
+        for path in worst_films(spec, args.out, args.video_worst):
+            print(f"film {path}")
     return 0

@@ -97,8 +97,7 @@ def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path,
     """Grid of the worst episodes: boulders, the rule's guarded disks (boulder radius plus
     clearance, dashed), the filter's guarded disks where they differ (dotted), target, trajectory."""
     plt = _pyplot()
-    from matplotlib.patches import Circle, Rectangle
-
+    Circle, Rectangle = plt.Circle, plt.Rectangle  # matplotlib.patches' (through pyplot: one guard)
     cols = min(4, len(found))
     rows = (len(found) + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.8 * rows), squeeze=False)

@@ -11,14 +11,14 @@ import functools
 
 import numpy as np
 
+from marsnav.compose.factory import tangent_policy
+from marsnav.compose.fidelities import rollout
 from marsnav.controllers.nominal import RandomDirectionPolicy, StraightLinePolicy
 from marsnav.env.config import EnvConfig
 from marsnav.env.scenario import ScenarioBatch, sample_scenarios
 from marsnav.loop.tracker import EpisodeBatch
 from marsnav.policy.loading import load_policy
 from marsnav.system.config import SystemConfig
-from marsnav.system.factory import tangent_policy
-from marsnav.system.fidelities import rollout
 from marsnav.verification.oracle import oracle_routes
 from marsnav.verification.spec import Arrays, PolicySpec, Row, Shard, row_config
 from marsnav.verification.summary import worst_episodes

@@ -18,10 +18,10 @@ from typing import Any, overload
 
 from numpy.typing import NDArray
 
+from marsnav.compose.factory import FIDELITIES
 from marsnav.env.config import quote
 from marsnav.env.observation import ASSIGNMENT_OBSERVATION, reads_heading
 from marsnav.system.config import SystemConfig
-from marsnav.system.factory import FIDELITIES
 from marsnav.system.safety_settings import conservative_config
 
 Arrays = dict[str, NDArray[Any]]

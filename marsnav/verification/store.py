@@ -27,6 +27,7 @@ from __future__ import annotations
 import ast
 import functools
 import hashlib
+import importlib.resources
 import json
 import os
 import tempfile
@@ -52,7 +53,7 @@ OUTCOME_CODES = frozenset(int(e) for e in Event if e != Event.NONE)
 """Event codes an episode can end with (every stored episode has ended)."""
 
 
-PACKAGE_DIR = Path(marsnav.__file__).resolve().parent
+PACKAGE_DIR = Path(str(importlib.resources.files("marsnav"))).resolve()
 """The installed package whose sources :func:`source_sha256` reads (the code that runs)."""
 ROLLOUT_ROOTS = ("marsnav.verification.shard",)
 """Where a row shard's code starts: :func:`rollout_sources` follows its imports from there."""

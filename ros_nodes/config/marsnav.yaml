@@ -63,5 +63,5 @@ sim:
     delay_cycles: 0
     fault_seed: 0
     expected_nodes_timeout_s: 30.0
-    video_fps: 10
-    video_speedup: 10
+    video_fps: 30
+    video_speedup: 4

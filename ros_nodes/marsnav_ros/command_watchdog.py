@@ -19,11 +19,13 @@ zero Twist (waiting for its subscribers to acknowledge it), names the publisher 
 namespace) and exits with status 1. (In a Gazebo setup the bridge only subscribes both topics,
 ``ROS_TO_GZ``, so it is no publisher there.)
 
-Every 10 ms of wall time (a plain loop: the node has no callbacks, so no executor) it takes the
-commands that arrived, then reads ``/clock``
-(:class:`marsnav_ros.common.PolledClock`), then decides (:class:`marsnav.deploy.core.CommandWatchdog`):
-in that order, so that a command the middleware already delivered is never judged stale because
-the watchdog was scheduled late (under lockstep the clock jumps a period at a time).
+Every 10 ms of wall time (a plain loop: the node has no callbacks, so no executor) it reads
+``/clock`` (:class:`marsnav_ros.common.PolledClock`), then takes the commands that arrived, then
+decides (:class:`marsnav.deploy.core.CommandWatchdog`): in that order, so that a command the
+middleware delivered before the clock it judges by is never judged stale, whether the watchdog
+was scheduled late or the clock moved on between the two (under lockstep the clock jumps a period
+at a time, as soon as the sim has the command: read after taking, the clock could be a period
+ahead of the commands taken).
 
 Parameters: the system configuration (for ``env.dt_s``), ``use_sim_time``,
 ``command_grace_s`` (s, default :data:`marsnav.deploy.params.COMMAND_GRACE_S`; >= 0 and below one
@@ -80,11 +82,11 @@ class CommandWatchdogNode(Node):
 
     def check(self) -> None:
         self.guard_commands()
-        self.clock.poll()
+        now = self.clock.now_s()
         if not self.clock.started:
             return  # no /clock yet: nothing can be judged (commands wait in the reader)
+        # Taken after the clock was read: every command delivered by then is fresh at ``now``.
         fresh = bool(take_all(self.cmd_sub, Twist))  # only the controller publishes there
-        now = self.clock.now_s()
         if fresh:
             if self.core.last_zero_s is not None:
                 self.get_logger().info(f"t={now:.2f} s: fresh command again")

@@ -56,7 +56,8 @@ from marsnav.deploy.params import (
     config_of,
     validate_motion_command,
 )
-from marsnav.policy.signing import configured_keys, require_trusted_policy, split_key_list
+from marsnav.policy.loading import require_trusted_policy
+from marsnav.policy.signing import configured_keys, split_key_list
 from marsnav.system.safety_settings import parameter_config, unfiltered_warning
 from marsnav.telemetry.log import RoverLogWriter, StepRecord
 from marsnav_ros.common import PolledClock, declare_parameters, run
@@ -211,9 +212,12 @@ class MotionCommandNode(Node):
             self.retry = True  # no /clock yet, so no time to act at: the next poll tries again
             return
         if self.last_cycle is not None and now <= self.last_cycle[0]:
-            if self.pose == self.last_cycle[1:]:
-                self.pending.clear()  # the same pose re-sent at the same instant: one cycle
-            return  # a new pose before its clock tick: the jump callback retries
+            # A pose before its clock tick: the jump callback retries. The same pose as the last
+            # cycle's is no exception: a rover standing still sends it again a period later, a
+            # cycle of its own (taking it for a re-send at the same instant dropped that cycle
+            # whenever the pose came before the tick). Nobody re-sends a pose: the sim sends
+            # each once, as Gazebo's PosePublisher does.
+            return
         self.write_stale_rows(now)
         self.pending.clear()
         self.last_cycle = (now, *self.pose)

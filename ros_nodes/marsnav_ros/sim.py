@@ -21,9 +21,10 @@ has been in force ``env.dt_s + command_grace_s`` without a fresh one is treated 
 sim's own stale-command rule: DiffDrive would hold it forever), and the zero Twists of the
 ``command_watchdog`` node (on ``/rover_blue_cmd_vel_stop``, which Gazebo's bridge maps onto
 DiffDrive's topic too) are applied like any command, in the order of arrival, but never count as
-the controller's. Every backend limits the commands as DiffDrive does (the kinematic one with the
-configuration's limits, :class:`marsnav.deploy.simcore.KinematicRover`); a non-finite command
-counts as zero. ``drop_fraction`` and ``delay_cycles`` inject pose-message faults.
+the controller's (in lockstep, the controller's answer to a cycle's pose supersedes a watchdog
+stop received while the sim waited for it: :meth:`SimNode.drain`). Every backend limits the
+commands as DiffDrive does (the kinematic one with the configuration's limits,
+:class:`marsnav.deploy.simcore.DiffDriveUnicyclePlant`); a non-finite command counts as zero. ``drop_fraction`` and ``delay_cycles`` inject pose-message faults.
 
 **One controller per rover.** While it takes the commands (at least every
 :data:`GUARD_EVERY_S` of wall time, and at every control cycle) the sim looks at who publishes on
@@ -93,6 +94,9 @@ GUARD_EVERY_S = 0.005
 """While taking commands the sim looks at the command topics' publishers at least this often
 (wall s; about 40 us a look): a foreign publisher is found within 50 ms of sim time of its
 discovery at 10x real time, and in lockstep at the sim time it was discovered."""
+POSE_READERS = 2
+"""Subscriptions the pose publisher matches before the first pose goes out: the obstacle
+detector's and motion_command's."""
 HALT_PERIODS = 3
 """After a foreign publisher the sim runs at most this many periods (the rover held at zero)
 for the rover to come to rest before it ends the episode."""
@@ -109,9 +113,9 @@ class SimNode(Node):
         self.period_s = config.env.dt_s
         self.timeout_s = command_timeout_s(p)
         recording = bool(p["video_path"] or p["states_path"])
-        rover = make_backend(p["backend"], p["world_file"], video_state_period_s(p) if recording else None,
+        plant = make_backend(p["backend"], p["world_file"], video_state_period_s(p) if recording else None,
                              limits=config.derived.diff_drive)
-        self.core = SimCore(rover, self.scenario, config, p["initial_yaw_rad"], command_timeout_s=self.timeout_s,
+        self.core = SimCore(plant, self.scenario, config, p["initial_yaw_rad"], command_timeout_s=self.timeout_s,
                             latency_s=p["command_latency_ms"] / 1000.0)
         self.faults = PoseFaults(p["drop_fraction"], p["delay_cycles"], p["fault_seed"])
         self.clock_pub = self.create_publisher(Clock, TOPICS["clock"], 10)
@@ -197,13 +201,25 @@ class SimNode(Node):
         self.pose_pub.publish(msg)
 
     # --- the episode (main thread) --------------------------------------------------------------
-    def drain(self) -> tuple[float, float] | None:
-        """Hand the received commands to the core in order; the newest controller command, if any."""
+    def drain(self, lockstep: bool = False) -> tuple[float, float] | None:
+        """Hand the received commands to the core in order; the newest controller command, if any.
+
+        ``lockstep``: every command received while the sim waited for this cycle's answer takes
+        effect at the same instant (sim time stood still), so their order of arrival, which is
+        the machine's scheduling, must not decide: the controller's answer to this cycle's
+        pose is the cycle's command, and a watchdog stop received in the same wait is superseded
+        by it (it says no fresh command came, and one did; the watchdog judges on its own
+        reading of ``/clock``, which can show the next period before the command that let the
+        sim get there is delivered to it). Without an answer, the watchdog's stop takes effect.
+        Every command is still recorded as received."""
         self.collect()
         self.controller_arrived = False  # from here on, only a command still to come counts
+        answered = lockstep and any(source == "controller" for source, *_ in self.inbox)
         newest = None
         while self.inbox:
             source, linear, angular = self.inbox.popleft()
+            if answered and source == "watchdog":
+                continue
             self.core.receive((linear, angular), source)
             if source == "controller":
                 newest = (linear, angular)
@@ -245,20 +261,27 @@ class SimNode(Node):
                                f"missing {'; '.join(missing())} (are {nodes} running on this ROS_DOMAIN_ID?)")
 
     def handshake(self, stop: StopRequest) -> None:
-        """Discovery can complete on our side before the others see us: re-send the first pose
-        (same instant, so motion_command acts on it once) until the first command comes back."""
+        """The first pose, published once, when the pose publisher itself has matched both its
+        readers (the detector's and motion_command's: :data:`POSE_READERS`), so that reliable
+        delivery hands each of them exactly this one message, however late its side of the
+        discovery completes. (Re-sending it until a command came, as before, made the detector
+        answer every copy: an answer that arrived after motion_command's first decision was
+        taken as the next pose's obstacle data, and every cycle of the episode ran on the
+        previous pose's data, or not, depending on the timing.) ``/clock``, which
+        motion_command needs before it acts, is re-sent until the first command comes back."""
         pose = self.core.pose()
         self.trajectory.append([self.core.time_s, *pose])
-        deadline = time.monotonic() + self.p["expected_nodes_timeout_s"]
-        while not stop and time.monotonic() < deadline:
-            self.publish_clock()
-            self.publish_pose(pose)
-            if self.wait_controller(stop, 0.25):
-                break
-        else:
-            if not stop:
-                raise TimeoutError(f"no command from motion_command within {self.p['expected_nodes_timeout_s']} s "
-                                   "of the first pose; see its log")
+        timeout_s = self.p["expected_nodes_timeout_s"]
+        deadline = time.monotonic() + timeout_s
+        while not stop and self.pose_pub.get_subscription_count() < POSE_READERS:
+            if time.monotonic() >= deadline:
+                raise TimeoutError(f"the pose publisher matched {self.pose_pub.get_subscription_count()} of its "
+                                   f"{POSE_READERS} readers within {timeout_s} s (obstacle_detector, motion_command)")
+            time.sleep(POLL_S)
+        self.publish_clock()
+        self.publish_pose(pose)
+        if not self.wait_controller(stop, max(0.0, deadline - time.monotonic()), repeat_clock=True) and not stop:
+            raise TimeoutError(f"no command from motion_command within {timeout_s} s of the first pose; see its log")
         self.faults.filter(pose, first=True)
 
     def sampled(self, event: Event) -> None:
@@ -332,7 +355,7 @@ class SimNode(Node):
         self.pose_out = True
         while not stop:
             self.cycle_walls.append(time.monotonic())
-            gone = self.record_cycle(self.drain(), self.core.time_s)
+            gone = self.record_cycle(self.drain(lockstep=True), self.core.time_s)
             if event != Event.NONE:
                 return event
             if gone:
@@ -416,14 +439,15 @@ class SimNode(Node):
             "commands": self.commands,
             "received": self.received,
         }
-        states = getattr(self.core.rover, "states", [])
+        simulation = self.core.simulation
+        states = getattr(simulation, "states", [])
         if self.p["states_path"] or self.p["video_path"]:
             from marsnav.deploy.video import save_states
 
             if not states:
                 self.get_logger().warning("no video: the kinematic backend records no states")
             elif self.p["states_path"]:
-                result["states"] = str(save_states(self.p["states_path"], states, self.core.rover.trail))
+                result["states"] = str(save_states(self.p["states_path"], states, simulation.trail))
         if self.p["result_path"]:
             path = Path(self.p["result_path"])
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -444,7 +468,8 @@ class SimNode(Node):
         """The MP4 of the recorded physics states, rendered after the episode (not in the loop)."""
         from marsnav.deploy.video import render_sim_states
 
-        render_sim_states(self.core.rover.sim, Path(self.p["video_path"]), float(self.p["video_fps"]))
+        render_sim_states(self.core.simulation, Path(self.p["video_path"]), float(self.p["video_fps"]),
+                          speed=float(self.p["video_speedup"]), config=config_of(self.p))
 
 
 def main(args: list[str] | None = None) -> None:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from marsnav.controllers.heading import HeadingController
 from marsnav.controllers.nominal import TangentPolicy
+from marsnav.env.config import EnvConfig
+from marsnav.interfaces import Controller, VelocityFilter
 from marsnav.loop.stack import ControlStack
 from marsnav.safety.cbf_filter import CBFFilter
 from marsnav.safety.pockets import PocketRule
@@ -50,10 +52,18 @@ def build_stack(config: SystemConfig, fidelity: str) -> ControlStack:
     if fidelity not in FIDELITIES + ("F3",):
         raise ValueError(f"unknown fidelity {fidelity!r}; choose from {', '.join(FIDELITIES)} or F3")
     controller = None if fidelity == "F0" else build_controller(config)
-    safety_filter = build_filter(config)
-    near_m = config.derived.pocket_near_m
-    pockets = None if safety_filter is None or near_m is None else PocketRule.for_filter(safety_filter, near_m)
-    return ControlStack(speed_m_s=config.env.speed_m_s, target_half_size_m=config.env.target_half_size_m,
+    return assemble_stack(config.env, build_filter(config), controller, config.derived.pocket_near_m)
+
+
+def assemble_stack(env: EnvConfig, safety_filter: VelocityFilter | None, controller: Controller | None = None,
+                   pocket_near_m: float | None = None) -> ControlStack:
+    """The stack of a given filter and controller on ``env``'s rules: the pocket rule acts within
+    ``pocket_near_m`` of a guarded circle (None: no pocket rule; without a filter there is none).
+    :func:`build_stack` builds every stack of a configuration through it; the single env's
+    wrapper and the batched env, which are handed a filter, do too."""
+    pockets = (None if safety_filter is None or pocket_near_m is None
+               else PocketRule.for_filter(safety_filter, pocket_near_m))
+    return ControlStack(speed_m_s=env.speed_m_s, target_half_size_m=env.target_half_size_m,
                         safety_filter=safety_filter, controller=controller, pocket_rule=pockets)
 
 

@@ -7,13 +7,13 @@ from typing import Any
 
 import numpy as np
 
+from marsnav.compose.fidelities import rollout
 from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.env.rules import Event
 from marsnav.env.scenario import ScenarioBatch, sample_scenarios
 from marsnav.interfaces import Policy
 from marsnav.loop.tracker import EpisodeBatch
 from marsnav.system.config import SystemConfig
-from marsnav.system.fidelities import rollout
 
 
 def summarize(batch: EpisodeBatch) -> dict[str, Any]:

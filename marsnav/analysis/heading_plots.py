@@ -1,4 +1,4 @@
-"""Figures of the heading-loop analysis (:mod:`marsnav.controllers.heading_analysis`)."""
+"""Figures of the heading-loop analysis (:mod:`marsnav.analysis.heading_analysis`)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ matplotlib.use("Agg")  # files only: the analysis runs on headless machines
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from marsnav.controllers.heading_analysis import StepResponse  # noqa: E402
+from marsnav.analysis.heading_analysis import StepResponse  # noqa: E402
 
 
 def plot_step_responses(responses: list[StepResponse], max_rate_deg_s: float, tolerance_deg: float,

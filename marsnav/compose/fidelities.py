@@ -14,14 +14,23 @@ from __future__ import annotations
 
 from numpy.typing import ArrayLike
 
+from marsnav.compose.factory import FIDELITIES, PHYSICS_OF, build_stack
+from marsnav.env.config import EnvConfig
 from marsnav.env.scenario import ScenarioBatch
 from marsnav.interfaces import Plant, Policy
 from marsnav.loop.closed_loop import CycleObserver, run_closed_loop
 from marsnav.loop.plants import HolonomicPlant, UnicyclePlant
 from marsnav.loop.stack import ControlStack
 from marsnav.loop.tracker import EpisodeBatch
+from marsnav.sim.plant import physics_plant
 from marsnav.system.config import SystemConfig
-from marsnav.system.factory import FIDELITIES, PHYSICS_OF, build_stack
+
+
+def episode_limit(config: SystemConfig, fidelity: str) -> EnvConfig:
+    """The rules of an episode at ``fidelity``: ``config.env`` with the fidelity's time limit
+    (the env's ``max_steps`` at F0, F1's cycle limit ``derived.f1_max_cycles`` at F1–F3). The
+    one place the time limit of a fidelity is applied."""
+    return config.env.replace(max_steps=config.derived.max_cycles(fidelity, config.env.max_steps))
 
 
 def make_plant(fidelity: str, n: int, config: SystemConfig) -> Plant:
@@ -31,8 +40,6 @@ def make_plant(fidelity: str, n: int, config: SystemConfig) -> Plant:
     if fidelity == "F1":
         return UnicyclePlant(n, config.env.dt_s)
     if fidelity in PHYSICS_OF:
-        from marsnav.sim.plant import physics_plant
-
         return physics_plant(n, config, PHYSICS_OF[fidelity])
     raise ValueError(f"unknown fidelity {fidelity!r}; choose from {', '.join(FIDELITIES)}")
 
@@ -41,9 +48,9 @@ def rollout(fidelity: str, policy: Policy, scenarios: ScenarioBatch, config: Sys
             stack: ControlStack | None = None, initial_yaw_rad: ArrayLike = 0.0,
             record_trajectories: bool = False, on_cycle: CycleObserver | None = None) -> EpisodeBatch:
     """One episode per scenario at ``fidelity``, with ``config``'s filter and controller (or
-    ``stack``), its rules, and the fidelity's time limit (``config.derived.max_cycles``)."""
+    ``stack``), its rules, and the fidelity's time limit (:func:`episode_limit`)."""
     stack = stack if stack is not None else build_stack(config, fidelity)
-    rules = config.env.replace(max_steps=config.derived.max_cycles(fidelity, config.env.max_steps))
+    rules = episode_limit(config, fidelity)
     plant = make_plant(fidelity, len(scenarios), config)
     try:
         return run_closed_loop(plant, policy, stack, scenarios, rules, initial_yaw_rad=initial_yaw_rad,

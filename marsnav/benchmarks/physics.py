@@ -17,12 +17,12 @@ For each engine, on the same world (the shipped one unless ``--world``):
 :data:`TRACKING_TOLERANCE`.
 
     marsnav bench sim [--repeats 3] [--world FILE] [--engines mujoco dart]
+
+(the command: :mod:`marsnav.benchmarks.physics_cli`)
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import statistics
 import time
@@ -30,10 +30,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from marsnav.cli import UsageError
-from marsnav.sim.plant import PHYSICS_ENGINES
+from marsnav.compose.fidelities import rollout
+from marsnav.controllers import StraightLinePolicy
+from marsnav.env.rules import Event
+from marsnav.env.scenario import ScenarioBatch
+from marsnav.sdf.world import read_scenario
+from marsnav.sim.dart import load_dart_world
 from marsnav.system.config import SystemConfig
 
 DRIVE_M_S = SystemConfig().env.speed_m_s
@@ -92,12 +94,6 @@ def tracking(load: Callable[[], Any], repeats: int) -> tuple[dict[str, dict[str,
 
 def episode(fidelity: str, world: Path, config: Any) -> dict[str, Any]:  # noqa: ANN401 - SystemConfig
     """One closed-loop episode at ``fidelity`` on the world's scenario (straight-line policy)."""
-    from marsnav.controllers import StraightLinePolicy
-    from marsnav.env.rules import Event
-    from marsnav.env.scenario import ScenarioBatch
-    from marsnav.sdf.world import read_scenario
-    from marsnav.system.fidelities import rollout
-
     start, start_cpu = time.perf_counter(), time.thread_time()
     batch = rollout(fidelity, StraightLinePolicy(), ScenarioBatch.stack([read_scenario(world)]), config)
     wall, cpu = time.perf_counter() - start, time.thread_time() - start_cpu
@@ -129,8 +125,6 @@ def mujoco_figures(world: Path, config: Any, repeats: int) -> dict[str, Any]:  #
 
 
 def dart_figures(world: Path, config: Any, repeats: int) -> dict[str, Any]:  # noqa: ANN401
-    from marsnav.sim.dart import load_dart_world
-
     with load_dart_world(world) as sim:
         sim.advance(0.1)  # settled on its wheels
         engine = {"timestep_s": sim.timestep_s, "collision_detector": sim.collision_detector,
@@ -152,34 +146,3 @@ def agreement(mujoco: dict[str, Any], dart: dict[str, Any]) -> dict[str, Any]:
             "tolerance": TRACKING_TOLERANCE, "within_tolerance": within,
             "episode_time_rel": round(mujoco["episode"]["time_s"] / dart["episode"]["time_s"] - 1.0, 5)}
 
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--repeats", type=int, default=3, help="speed runs per engine (median)")
-    parser.add_argument("--world", type=Path, default=None, help="SDF world (default: the shipped world)")
-    parser.add_argument("--engines", nargs="+", choices=PHYSICS_ENGINES, default=list(PHYSICS_ENGINES))
-
-
-def run(args: argparse.Namespace) -> int:
-    from marsnav.sdf.world import SHIPPED_WORLD
-    from marsnav.system.io import load_config
-
-    config = load_config(args.config)
-    world = Path(args.world) if args.world is not None else SHIPPED_WORLD
-    if not world.is_file():
-        raise UsageError(f"world file {world} does not exist")
-    if "dart" in args.engines:
-        from marsnav.sim.dart import DartUnavailable, library
-
-        try:
-            library()
-        except DartUnavailable as error:
-            raise UsageError(f"{error} (or pass --engines mujoco)") from None
-    result: dict[str, Any] = {"benchmark": "sim", "world": str(world), "repeats": args.repeats}
-    figures = {"mujoco": mujoco_figures, "dart": dart_figures}
-    for engine in args.engines:
-        result[engine] = figures[engine](world, config, args.repeats)
-    if "mujoco" in result and "dart" in result:
-        result["agreement"] = agreement(result["mujoco"], result["dart"])
-    print(json.dumps(result))
-    finite = all(np.isfinite(result[e]["x_real_time"]) for e in args.engines)
-    return 0 if finite else 1

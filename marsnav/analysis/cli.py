@@ -13,8 +13,10 @@ import math
 from pathlib import Path
 from typing import Any
 
+from marsnav.analysis.fidelity_cost import f1_cost_campaign
+from marsnav.cli import output_dir
+from marsnav.compose.factory import build_controller
 from marsnav.system.config import FILTER_MODES
-from marsnav.system.factory import build_controller
 from marsnav.system.io import load_config
 
 
@@ -36,8 +38,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from marsnav.cli import output_dir
-
     output_dir(args.out)  # a file, a name too long, read-only: one line naming --out (exit 2)
     config = load_config(args.config)
     if args.analysis == "heading":
@@ -51,8 +51,9 @@ def _write(path: Path, data: dict[str, Any]) -> Path:
 
 
 def _heading(out: Path, config) -> int:  # noqa: ANN001 - a SystemConfig
-    from marsnav.controllers.heading_analysis import analyze_heading
-    from marsnav.controllers.heading_plots import (
+    # python-control and matplotlib (extra "verify"), only for this analysis
+    from marsnav.analysis.heading_analysis import analyze_heading
+    from marsnav.analysis.heading_plots import (
         plot_cycles_to_align,
         plot_pole_locus,
         plot_step_responses,
@@ -78,8 +79,6 @@ def _heading(out: Path, config) -> int:  # noqa: ANN001 - a SystemConfig
 
 
 def _f1_cost(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a SystemConfig
-    from marsnav.controllers.fidelity_cost import f1_cost_campaign
-
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     if args.filter is not None:
