@@ -328,13 +328,13 @@ def test_every_obstacle_counts_for_contacts_whatever_its_name():
 def test_a_short_video_renders(tmp_path):
     import imageio.v2 as imageio
 
-    from marsnav.sim.render import VideoWriter
+    from marsnav.sim.filmmaker import Mp4Writer
 
     sim = make_sim()
     path = tmp_path / "v.mp4"
     try:
         sim.apply(0.5, 0.1)
-        with VideoWriter(path, fps=5) as video:
+        with Mp4Writer(path, fps=5) as video:
             for _ in range(4):
                 sim.advance(0.5)
                 frame = sim.render(96, 64)

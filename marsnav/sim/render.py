@@ -1,5 +1,5 @@
-"""Single offscreen frames of the whole map (:meth:`Simulation.render`, ``render_state``) and a
-plain MP4 writer. The episodes' films are :mod:`marsnav.sim.filmmaker`'s.
+"""Single offscreen frames of the whole map (:meth:`Simulation.render`, ``render_state``). The
+episodes' films, and the one MP4 writer, are :mod:`marsnav.sim.filmmaker`'s.
 
 MuJoCo renders through OSMesa (``MUJOCO_GL=osmesa``, software, works on any machine) or EGL.
 The camera looks down on the map centre from high up and slightly south, so that the whole
@@ -9,9 +9,7 @@ trail is drawn as a chain of thin capsules added to the scene.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -105,29 +103,3 @@ def simplify(points: NDArray[np.float64], tolerance_m: float) -> NDArray[np.floa
     segment between their kept neighbours removed (Ramer-Douglas-Peucker; the ends are kept;
     :func:`marsnav.sim.overlay.simplify_indices`)."""
     return points[simplify_indices(points, tolerance_m)]
-
-
-class VideoWriter:
-    """Frames to an H.264 MP4 through imageio-ffmpeg (``yuv420p``, plays everywhere)."""
-
-    def __init__(self, path: str | os.PathLike[str], fps: float = 10.0) -> None:
-        import imageio.v2 as imageio
-
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._writer = imageio.get_writer(self.path, fps=fps, codec="libx264", quality=7,
-                                          pixelformat="yuv420p", macro_block_size=16)
-        self.frames = 0
-
-    def write(self, frame: NDArray[np.uint8]) -> None:
-        self._writer.append_data(frame)
-        self.frames += 1
-
-    def close(self) -> None:
-        self._writer.close()
-
-    def __enter__(self) -> VideoWriter:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
