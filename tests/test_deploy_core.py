@@ -652,18 +652,40 @@ def test_pacer_runs_sim_time_at_the_real_time_factor() -> None:
 # --- the command watchdog and the stale rows --------------------------------------------------
 
 def test_command_watchdog_stops_after_one_period_plus_the_grace_and_repeats() -> None:
-    w = CommandWatchdog(1.0, 0.2)
-    assert not w.zero_due(50.0)  # nothing commanded yet: nothing to stop
+    w = CommandWatchdog(1.0, 0.2, 0.0)
+    assert not w.zero_due(50.0, 0.0)  # nothing commanded yet: nothing to stop
     w.fresh(10.0)
-    assert not w.zero_due(11.0) and not w.zero_due(11.19)
-    assert w.zero_due(11.2) and w.stops == 1
-    assert not w.zero_due(11.25)  # repeated, not flooded
-    assert w.zero_due(11.2 + ZERO_REPEAT_S) and w.stops == 1
+    assert not w.zero_due(11.0, 0.0) and not w.zero_due(11.19, 0.0)
+    assert w.zero_due(11.2, 0.0) and w.stops == 1
+    assert not w.zero_due(11.25, 0.0)  # repeated, not flooded
+    assert w.zero_due(11.2 + ZERO_REPEAT_S, 0.0) and w.stops == 1
     w.fresh(11.4)
-    assert not w.zero_due(12.0) and w.zero_due(12.6) and w.stops == 2
-    assert not w.zero_due(3.0) and w.last_fresh_s is None  # the clock went back: a reset
+    assert not w.zero_due(12.0, 0.0) and w.zero_due(12.6, 0.0) and w.stops == 2
+    assert not w.zero_due(3.0, 0.0) and w.last_fresh_s is None  # the clock went back: a reset
     with pytest.raises(ValueError, match="grace"):
-        CommandWatchdog(1.0, 1.0)
+        CommandWatchdog(1.0, 1.0, 0.0)
+    with pytest.raises(ValueError, match="delivery"):
+        CommandWatchdog(1.0, 0.2, 1.0)
+
+
+def test_command_watchdog_waits_for_a_command_that_is_still_being_delivered() -> None:
+    """Lockstep: the clock shows the next period (2.0 s after the last command taken) before the
+    command that let the sim get there is delivered. A stale verdict stands only once it has
+    held for the delivery bound of wall time; the late command, taken within it, cancels it."""
+    w = CommandWatchdog(1.0, 0.2, 0.2)
+    w.fresh(10.0)
+    assert not w.zero_due(12.0, 100.0) and not w.zero_due(12.0, 100.19)
+    w.fresh(12.0)  # delivered within the bound: no stop at all
+    assert not w.zero_due(12.0, 100.3) and w.stops == 0
+    # A controller that is silent: the stop comes once the verdict held for the bound.
+    assert not w.zero_due(13.2, 200.0) and not w.zero_due(13.2, 200.1)
+    assert w.zero_due(13.2, 200.2) and w.stops == 1
+    assert w.zero_due(13.2 + ZERO_REPEAT_S, 200.3)  # the repeats are not delayed again
+    # The verdict must hold without a break: a fresh command restarts the confirmation.
+    w.fresh(14.0)
+    assert not w.zero_due(15.2, 300.0)
+    w.fresh(15.2)
+    assert not w.zero_due(16.4, 300.25) and w.stops == 1
 
 
 def test_missed_cycles_are_the_same_rows_from_the_timer_or_the_next_cycle() -> None:

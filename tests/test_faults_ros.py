@@ -62,7 +62,7 @@ from marsnav.deploy.orchestrator import (  # noqa: E402
     plots_available,
     run_episode,
 )
-from marsnav.deploy.params import COMMAND_GRACE_S, graph_parameters  # noqa: E402
+from marsnav.deploy.params import COMMAND_DELIVERY_WALL_S, COMMAND_GRACE_S, graph_parameters  # noqa: E402
 from marsnav.deploy.parity import free_running_vs_lockstep  # noqa: E402
 from marsnav.env.scenario import Scenario  # noqa: E402
 from marsnav.sdf import read_scenario  # noqa: E402
@@ -391,7 +391,8 @@ def test_the_command_watchdog_stops_a_silent_controller_and_keeps_stopping_it(wo
         assert zeros == [], zeros
         tick(sent + 3.0)  # silence
         assert zeros, watchdog.output()
-        assert STOP_WITHIN_S - 0.01 <= zeros[0] - sent <= STOP_WITHIN_S + 0.1, (zeros[0], sent)
+        # Sim time runs no faster than wall time here: the confirmation adds at most its wall time.
+        assert STOP_WITHIN_S - 0.01 <= zeros[0] - sent <= STOP_WITHIN_S + COMMAND_DELIVERY_WALL_S + 0.1, (zeros[0], sent)
         # It keeps publishing while stale (its own zeros are not fresh commands), zeros only.
         assert len([t for t in zeros if t > zeros[0]]) >= 5
         assert set(stops) == {(0.0, 0.0)}

@@ -259,36 +259,54 @@ lost stop (best-effort transport, a bridge restart) is made good within 0.1 s.""
 
 class CommandWatchdog:
     """The safety stage independent of the controller: stale when no fresh velocity command
-    arrived within ``period_s + grace_s`` (sim time); a zero Twist is due then, and again every
-    :data:`ZERO_REPEAT_S` while it stays stale. Before the first command nothing is due (the
-    rover has never moved). A clock that goes backwards (a simulation reset) starts afresh.
+    arrived within ``period_s + grace_s`` (sim time); a zero Twist is due once that verdict has
+    held for ``delivery_s`` of wall time, and again every :data:`ZERO_REPEAT_S` while it stays
+    stale. Before the first command nothing is due (the rover has never moved). A clock that goes
+    backwards (a simulation reset) starts afresh.
+
+    Why a wall-time confirmation: the clock and the commands reach the watchdog on different
+    topics from different publishers, so a clock can arrive before a command published earlier.
+    Under lockstep the clock jumps a period as soon as the sim has the cycle's command; read
+    before the watchdog has that same command, it would make a fresh controller look stale.
+    Anything published before the clock reading has arrived within ``delivery_s`` (the machine's
+    delivery bound), so a verdict that survives it is about a silent controller.
     """
 
-    def __init__(self, period_s: float, grace_s: float) -> None:
+    def __init__(self, period_s: float, grace_s: float, delivery_s: float) -> None:
         if not (period_s > 0 and 0 <= grace_s < period_s):
             raise ValueError(f"command watchdog: need period > 0 and 0 <= grace < period, got {period_s}, {grace_s}")
+        if not 0 <= delivery_s < period_s:
+            raise ValueError(f"command watchdog: need 0 <= delivery < period, got {delivery_s}")
         self.limit_s = period_s + grace_s
+        self.delivery_s = delivery_s
         self.last_fresh_s: float | None = None
         self.last_zero_s: float | None = None
+        self.stale_since_wall_s: float | None = None
         self.stops = 0
 
     def fresh(self, now_s: float) -> None:
         """A command from the controller arrived at ``now_s``."""
-        self.last_fresh_s, self.last_zero_s = now_s, None
+        self.last_fresh_s, self.last_zero_s, self.stale_since_wall_s = now_s, None, None
 
     def stale_for(self, now_s: float) -> float | None:
         """Seconds since the last fresh command when that is at least the limit, else None."""
         if self.last_fresh_s is None:
             return None
         if now_s < self.last_fresh_s:  # the clock went back: a reset, nothing is stale
-            self.last_fresh_s = self.last_zero_s = None
+            self.last_fresh_s = self.last_zero_s = self.stale_since_wall_s = None
             return None
         age = now_s - self.last_fresh_s
         return age if age >= self.limit_s - 1e-9 else None
 
-    def zero_due(self, now_s: float) -> bool:
-        """Whether to publish a zero Twist at ``now_s`` (recorded as published)."""
+    def zero_due(self, now_s: float, wall_s: float) -> bool:
+        """Whether to publish a zero Twist at sim time ``now_s``, wall time ``wall_s`` (both s;
+        recorded as published)."""
         if self.stale_for(now_s) is None:
+            self.stale_since_wall_s = None
+            return False
+        if self.stale_since_wall_s is None:
+            self.stale_since_wall_s = wall_s
+        if self.last_zero_s is None and wall_s - self.stale_since_wall_s < self.delivery_s - 1e-9:
             return False
         if self.last_zero_s is not None and now_s - self.last_zero_s < ZERO_REPEAT_S - 1e-9:
             return False

@@ -61,6 +61,14 @@ the rover is stopped within 1.2 s of a silent controller). The grace absorbs the
 compute and transport jitter; a command every period is never stale. Both nodes take it as the
 run parameter ``command_grace_s`` (``graph_parameters`` gives them the same value)."""
 
+COMMAND_DELIVERY_WALL_S = 0.2
+"""How long (s, wall time) the command watchdog lets a stale verdict stand before it stops the
+rover: a bound on how much later than a clock message a command published before it can arrive,
+on a loaded machine (:class:`marsnav.deploy.core.CommandWatchdog`). The sim node's own rule (the
+held command counts as zero after ``env.dt_s + command_grace_s`` of sim time) needs no such
+bound; in a Gazebo deployment, where the watchdog is the only stage, the rover is stopped within
+``env.dt_s + command_grace_s`` of sim time plus this much wall time."""
+
 # Run parameters. Types matter: ROS parameters are typed by their default.
 OBSTACLE_DETECTOR_DEFAULTS: dict[str, Any] = {
     "world_file": "",            # read boulders from this SDF world when set

@@ -3,7 +3,9 @@
 Subscribes ``/rover_blue_cmd_vel`` (geometry_msgs/Twist, the controller's commands) and publishes
 a zero Twist on ``/rover_blue_cmd_vel_stop`` when no fresh command arrived within one control
 period plus a grace (``env.dt_s + command_grace_s``, 1.2 s with the defaults, on the node's
-clock: sim time under ``use_sim_time``), and again every 0.1 s while no fresh command comes: the
+clock: sim time under ``use_sim_time``), confirmed over
+:data:`marsnav.deploy.params.COMMAND_DELIVERY_WALL_S` of wall time (a command published before a
+clock message can arrive after it), and again every 0.1 s while no fresh command comes: the
 analogue of Nav2 collision_monitor's ``source_timeout`` and ``stop_pub_timeout``. DiffDrive holds
 the last command forever, so a controller that hangs (SIGSTOP), dies (SIGKILL) or stops
 commanding would otherwise leave the rover driving. The stop topic reaches the wheels beside the
@@ -44,6 +46,7 @@ from rclpy.node import Node
 from marsnav.deploy.core import CommandWatchdog
 from marsnav.deploy.graph_guard import ForeignPublisher
 from marsnav.deploy.params import (
+    COMMAND_DELIVERY_WALL_S,
     COMMAND_WATCHDOG_DEFAULTS,
     TOPICS,
     command_timeout_s,
@@ -70,7 +73,7 @@ class CommandWatchdogNode(Node):
         params = declare_parameters(self, COMMAND_WATCHDOG_DEFAULTS)
         validate_command_watchdog(params)
         period_s = config_of(params).env.dt_s
-        self.core = CommandWatchdog(period_s, command_timeout_s(params) - period_s)
+        self.core = CommandWatchdog(period_s, command_timeout_s(params) - period_s, COMMAND_DELIVERY_WALL_S)
         self.stop_pub = self.create_publisher(Twist, TOPICS["stop_cmd_vel"], 10)
         self.inbox = reader_node(self, "inbox")
         self.cmd_sub = self.inbox.create_subscription(Twist, TOPICS["cmd_vel"], unread, 10)
@@ -92,7 +95,7 @@ class CommandWatchdogNode(Node):
                 self.get_logger().info(f"t={now:.2f} s: fresh command again")
             self.core.fresh(now)
         first = self.core.last_zero_s is None
-        if not self.core.zero_due(now):
+        if not self.core.zero_due(now, time.monotonic()):
             return
         self.stop_pub.publish(Twist())
         if first:
