@@ -30,9 +30,11 @@ venv: $(STAMP) $(DEBIAN_STAMP) $(DART_LIB)
 dart: $(DART_LIB)
 
 # The DART back end (marsnav.sim.dart): Gazebo Fortress's physics, ign-physics5 + dartsim, from
-# the Debian packages; a small C++ library loaded through ctypes.
+# the Debian packages; a small C++ library loaded through ctypes. The checkout's build, which the
+# editable install uses (a wheel compiles the same CMake project into marsnav/_native/ itself,
+# pyproject.toml's [tool.scikit-build]); MARSNAV_DART=ON: here the packages are required.
 $(DART_LIB): $(DART_DIR)/CMakeLists.txt $(DART_DIR)/src/marsnav_dart.cpp $(DART_DIR)/include/marsnav_dart.h | $(DEBIAN_STAMP)
-	cmake -S $(DART_DIR) -B $(DART_DIR)/build -DCMAKE_BUILD_TYPE=Release
+	cmake -S $(DART_DIR) -B $(DART_DIR)/build -DCMAKE_BUILD_TYPE=Release -DMARSNAV_DART=ON
 	cmake --build $(DART_DIR)/build -j
 
 # Debian packages: the SDF validator (ign sdf -k), OSMesa for offscreen MuJoCo rendering, and
@@ -78,7 +80,8 @@ bench: venv
 	$(BIN)/marsnav bench env
 	$(BIN)/marsnav bench filter
 
-# The sdist and the wheel (package data: the policies, both worlds, configs/, the ROS package), checked.
+# The sdist and the wheel (package data: the policies, both worlds, configs/, the ROS package; the
+# DART plant marsnav/_native/libmarsnav_dart.so where the Debian packages are), checked.
 dist: venv
 	rm -rf dist
 	$(BIN)/python -m build --outdir dist .

@@ -4,6 +4,7 @@ Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
 ``run(args) -> int``; modules are imported only when their subcommand runs, so ``marsnav --help``
 is instant and a subcommand's heavy dependencies (torch, MuJoCo, rclpy, Ray) load only when used.
 Every subcommand takes ``--config FILE``: the system configuration (YAML or JSON) it runs with.
+``run`` finds the command line it was started with in ``args.command_line`` (``("marsnav", CMD, ...)``).
 
 **Errors.** Every error a user sees is one line on stderr, ``marsnav CMD: ...``, naming what to
 fix; never a traceback (``MARSNAV_DEBUG=1`` re-raises unexpected exceptions for one). Exit codes:
@@ -55,6 +56,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "keygen": ("marsnav.policy.keygen_cli", "make an Ed25519 key pair to sign exported policies"),
     "evaluate": ("marsnav.policy.evaluate_cli", "evaluate a policy on seeded scenarios (JSON summary)"),
     "verify": ("marsnav.verification.cli", "Monte Carlo verification campaign with confidence bounds"),
+    "stress": ("marsnav.verification.stress_cli", "sweep one disturbance: a verify campaign per magnitude, "
+               "and the envelope"),
     "world": ("marsnav.sdf.cli", "write the Gazebo SDF world for a scenario"),
     "sim": ("marsnav.sim.cli", "run one closed-loop episode in physics (F2)"),
     "deploy": ("marsnav.deploy.cli", "run one episode through the real ROS 2 graph"),
@@ -276,7 +279,7 @@ def command_parser(name: str) -> tuple[argparse.ArgumentParser, Any]:
     module_name, help_text = COMMANDS[name]
     module = importlib.import_module(module_name)
     command = CommandParser(prog=f"marsnav {name}", description=help_text)
-    config_help = ("system configuration (YAML or JSON: sections env, rover, filter); default: the "
+    config_help = ("system configuration (YAML or JSON: sections env, rover, filter, disturbance); default: the "
                    "defaults (`marsnav config show` prints them). A policy's training configuration "
                    "may only make its safety settings more conservative, and fills in the settings "
                    "the file leaves out")
@@ -311,6 +314,7 @@ def main(argv: list[str] | None = None) -> int:
             # Importing the subcommand's module can already need an optional dependency.
             command, module = command_parser(name)
             args = command.parse_args(argv[1:])
+            args.command_line = ("marsnav", *argv)  # what a result that records its command quotes
         except (Exception, KeyboardInterrupt) as error:
             return failure_exit(f"marsnav {name}", error)
     except SystemExit as done:  # argparse: --help (0) or a usage error (2, already printed)

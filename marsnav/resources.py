@@ -7,10 +7,12 @@ Nothing in marsnav reads data through a path relative to its source files (``tes
 keeps it so). Each accessor returns a path on disk or raises :class:`MissingData`, a
 :class:`FileNotFoundError` whose one line names what is missing and how to get it.
 
-Two things exist only in a checkout, not in the package: the native DART plant library
-(``make dart`` builds ``native/dart_plant/build/libmarsnav_dart.so``; elsewhere
-``$MARSNAV_DART_LIBRARY`` names it) and the checked-in results and report (``marsnav report``'s
-defaults). :func:`source_checkout` is that checkout when marsnav is an editable install of one
+The native DART plant library (``libmarsnav_dart.so``, :func:`dart_library`) is part of a wheel
+built where Debian's ign-physics5 and sdformat12 are installed (``marsnav/_native/``, compiled by
+the build backend from ``native/dart_plant``); an editable install of a checkout uses the
+checkout's ``make dart`` build (``native/dart_plant/build/``), and ``$MARSNAV_DART_LIBRARY``
+overrides both. The checked-in results and report (``marsnav report``'s defaults) exist only in a
+checkout. :func:`source_checkout` is that checkout when marsnav is an editable install of one
 (read from the install's ``direct_url.json``, PEP 610), else ``None``.
 """
 
@@ -34,7 +36,11 @@ ASSIGNMENT_POLICY = "ppo_cbf"
 """The assignment-exact policy (F0)."""
 DART_LIBRARY_ENV = "MARSNAV_DART_LIBRARY"
 DART_LIBRARY_NAME = "libmarsnav_dart.so"
+DART_PACKAGE_DIR = "_native"
+"""The folder of the package (``marsnav/_native``) the wheel's build installs the library into."""
 DART_BUILD_DIR = "native/dart_plant/build"
+DART_DEBIAN_PACKAGES = ("libignition-physics-dev", "libignition-physics5-dartsim-plugin5", "libsdformat-dev")
+"""What the library is built against and loads (Debian 12), named wherever it is missing."""
 REINSTALL = "the marsnav installation is incomplete: reinstall it (pip install marsnav, or pip install -e . in a checkout)"
 
 
@@ -138,6 +144,12 @@ def source_checkout() -> Path | None:
     return None
 
 
+def packaged_dart_library() -> Path:
+    """Where a wheel holds the DART plant (``marsnav/_native/libmarsnav_dart.so``; a wheel built
+    without ign-physics5/sdformat12 has none, and neither has a checkout)."""
+    return Path(str(importlib.resources.files("marsnav"))) / DART_PACKAGE_DIR / DART_LIBRARY_NAME
+
+
 def checkout_dart_library() -> Path | None:
     """Where ``make dart`` builds the DART plant in the checkout, or ``None`` outside one."""
     root = source_checkout()
@@ -145,19 +157,26 @@ def checkout_dart_library() -> Path | None:
 
 
 def dart_library() -> Path:
-    """The native DART plant library: ``$MARSNAV_DART_LIBRARY``, else the checkout's build
-    (``make dart``). It is not part of the package: :class:`MissingData` says what to install."""
+    """The native DART plant library, the first of: ``$MARSNAV_DART_LIBRARY``; the installed
+    package's (:func:`packaged_dart_library`, what ``pip install`` compiled where the Debian
+    packages are); the checkout's build (:func:`checkout_dart_library`, ``make dart``, for an
+    editable install). Else :class:`MissingData` says what to install or build."""
     override = os.environ.get(DART_LIBRARY_ENV)
     if override:
         path = Path(override)
         if not path.is_file():
             raise MissingData(f"{DART_LIBRARY_ENV}={override} does not exist")
         return path
+    packaged = packaged_dart_library()
+    if packaged.is_file():
+        return packaged
     built = checkout_dart_library()
     if built is not None and built.is_file():
         return built
     where = (f"{built} is not built (run `make dart` in {source_checkout()})" if built is not None else
-             f"it is not part of the installed package and {DART_LIBRARY_ENV} is not set (build it in a "
-             f"marsnav checkout with `make dart`, then set {DART_LIBRARY_ENV} to its "
-             f"{DART_BUILD_DIR}/{DART_LIBRARY_NAME})")
+             f"the installed package has none ({packaged}: it was built where ign-physics5 and "
+             f"sdformat12 were missing) and {DART_LIBRARY_ENV} is not set (install the Debian packages "
+             f"{' '.join(DART_DEBIAN_PACKAGES)}, then reinstall marsnav from its sdist or a checkout, "
+             f"whose build compiles it; or build it in a marsnav checkout with `make dart` and set "
+             f"{DART_LIBRARY_ENV} to its {DART_BUILD_DIR}/{DART_LIBRARY_NAME})")
     raise MissingData(f"the DART plant library {DART_LIBRARY_NAME} was not found: {where}")

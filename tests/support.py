@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+import shlex
+from pathlib import Path
 from typing import Any
 
 from marsnav.compose import build_controller, build_filter
@@ -53,3 +56,21 @@ def prove(hypotheses: list[Any], claim: Any, timeout_ms: int = 30_000) -> Any:
     solver.add(*hypotheses)
     solver.add(z3.Not(claim))
     return solver.check()
+
+
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+"""The shipped policies of the checkout (the package data links to it)."""
+
+
+def documented_training() -> dict[str, list[str]]:
+    """``{NAME: marsnav train arguments}`` from the ``marsnav train …  # = NAME`` lines of
+    ``models/README.md``: the one place the shipped policies' commands are written."""
+    lines = re.findall(r"^marsnav train(.*?)#\s*=\s*(\w+)", (MODELS_DIR / "README.md").read_text(), re.MULTILINE)
+    return {name: shlex.split(arguments) for arguments, name in lines}
+
+
+PREFER_PYTHONPATH = ("import sys\nsys.meta_path[:] = [finder for finder in sys.meta_path\n"
+                     "                  if type(finder).__name__ != 'ScikitBuildInplaceFinder']\n")
+"""The head of a ``python -c`` program that runs a copy of marsnav from ``PYTHONPATH``: the
+checkout's editable install (scikit-build-core, inplace) puts a finder for ``marsnav`` in front of
+``sys.path``, which would import the checkout instead of the copy."""

@@ -443,6 +443,32 @@ def test_missing_plugin_and_library_say_what_to_install(monkeypatch, tmp_path):
     assert isinstance(error.value, RuntimeError) and isinstance(error.value, OSError)
 
 
+def test_the_library_is_the_package_s_before_the_checkout_s(monkeypatch, tmp_path):
+    """``$MARSNAV_DART_LIBRARY``, else the installed package's copy (a wheel's), else the
+    checkout's ``make dart`` build (this editable install's)."""
+    from marsnav import resources
+
+    monkeypatch.delenv(dart.LIBRARY_ENV, raising=False)
+    assert dart.library_path() == resources.dart_library() == dart.BUILT_LIBRARY
+    packaged = tmp_path / "_native" / resources.DART_LIBRARY_NAME
+    packaged.parent.mkdir()
+    packaged.write_bytes(b"")
+    monkeypatch.setattr(dart, "PACKAGED_LIBRARY", packaged)
+    monkeypatch.setattr(resources, "packaged_dart_library", lambda: packaged)
+    assert dart.library_path() == resources.dart_library() == packaged
+    # a wheel built without the Debian packages: no copy, no checkout
+    packaged.unlink()
+    monkeypatch.setattr(dart, "BUILT_LIBRARY", None)
+    monkeypatch.setattr(resources, "checkout_dart_library", lambda: None)
+    monkeypatch.setattr(dart, "_library", None)
+    assert dart.library_path() == packaged
+    with pytest.raises(DartUnavailable) as error:
+        load_dart_world(SHIPPED_WORLD)
+    message = str(error.value)
+    assert "\n" not in message and "the installed package has none" in message and "reinstall marsnav" in message
+    assert all(p in message for p in dart.DEBIAN_PACKAGES) and "`make dart`" in message
+
+
 # --- speed, and the MuJoCo stand-in calibrated against DART ------------------------------------------
 
 def test_runs_faster_than_real_time(dart_runs, capsys):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
@@ -34,6 +35,10 @@ DEPLOY_RUNS: dict[str, tuple[str, ...]] = {
     "parity": ("--parity", "100", "--policy", "POLICY"),
     "parity_free_running": ("--parity", "2", "--free-running", "--rtf", "10", "--command-latency-ms", "300",
                             "--policy", "POLICY"),
+    "parity_disturbed": ("--parity", "3", "--config", "DISTURBED", "--policy", "POLICY"),
+    "both_latencies": ("--config", "DISTURBED", "--command-latency-ms", "100"),
+    "kinematic_friction": ("--config", "SLIPPERY", "--backend", "kinematic", "--no-video"),
+    "world_without_friction": ("--config", "SLIPPERY", "--world", "WORLD", "--no-video"),
 }
 """The ``marsnav deploy`` flags of every run here, besides ``--out`` and ``--workspace``;
 docs/ROS.md lists them (tests/test_ros_package.py checks)."""
@@ -164,3 +169,52 @@ def test_parity_command_gives_the_events_of_f2_on_100_scenarios(workspace, tmp_p
     assert summary["same_events"], summary["event_mismatches"]
     assert summary["f3_contacts"] == 0 and summary["f3_faults"] == 0
     assert code == 0
+
+
+DISTURBED_YAML = "disturbance: {pose_noise_m: 0.05, command_latency_s: 0.2, pose_dropout: 0.05}\n"
+"""Issue 19's acceptance: pose noise, command latency and dropped poses, injected by the sim node."""
+
+
+def config_file(tmp_path: Path, text: str) -> str:
+    path = tmp_path / "config.yaml"
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize(("run", "text", "words"), [
+    ("both_latencies", DISTURBED_YAML,
+     "--command-latency-ms (100 ms) and disturbance.command_latency_s (0.2 s) are both set: they are the one "
+     "command latency at the sim; set only one"),
+    ("kinematic_friction", "disturbance: {wheel_friction_scale: 0.5}\n",
+     "disturbance.wheel_friction_scale is 0.5, but the kinematic backend (F1 kinematics) has no wheel friction; "
+     "use the physics or dart backend, or leave it at 1"),
+    ("world_without_friction", "disturbance: {wheel_friction_scale: 0.5}\n",
+     f"refused world: {DEFAULT_WORLD}: disturbance.wheel_friction_scale is 0.5, but the world's wheel"),
+])
+def test_a_disturbance_the_sim_cannot_run_is_refused(tmp_path, capsys, run, text, words) -> None:
+    """Refused in one line, exit 2, before anything is built: never run silently undisturbed."""
+    assert deploy(run, tmp_path / "o", DISTURBED=config_file(tmp_path, text), SLIPPERY=config_file(tmp_path, text),
+                  WORLD=str(DEFAULT_WORLD)) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"marsnav deploy: {words}"), err
+    assert not (tmp_path / "o" / "ros_ws").exists()
+
+
+@pytest.mark.slow
+def test_parity_with_disturbances_gives_the_events_of_f2(workspace, tmp_path) -> None:
+    """``marsnav deploy --parity 3 --config FILE`` with pose noise, command latency and dropped
+    poses: the sim node injects them with F2's draws, so F3 gives F2's events (and, lockstep, its
+    cycles), with 0 contacts."""
+    pytest.importorskip("mujoco", reason="the parity runs the physics backend (pip install '.[sim]')")
+    code = deploy("parity_disturbed", tmp_path, workspace, DISTURBED=config_file(tmp_path, DISTURBED_YAML),
+                  POLICY=deployment_policy())
+    summary = json.loads((tmp_path / "parity.json").read_text())
+    assert summary["config"]["disturbance"]["pose_noise_m"] == 0.05
+    assert code == 0 and summary["episodes"] == 3 and summary["same_events"], summary["event_mismatches"]
+    assert summary["f3_contacts"] == 0 and summary["f3_faults"] == 0
+    assert summary["max_cycle_difference"] == 0
+    for row in summary["rows"]:
+        sim = json.loads((tmp_path / "episodes" / f"{row['scenario']:03d}" / "sim_result.json").read_text())
+        measured, true = np.array(sim["measured"]), np.array(sim["trajectory"])
+        assert 0.0 < np.hypot(*(measured[:, 1:3] - true[:, 1:3]).T).max()  # the controller was misled
+        assert row["f3_final_pose"][:2] == pytest.approx(row["f2_final_position_m"], abs=1e-6)

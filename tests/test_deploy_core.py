@@ -781,3 +781,175 @@ def test_a_straight_leg_of_the_trail_is_two_points() -> None:
 
     leg = np.column_stack([np.linspace(0.0, 10.0, 101), np.full(101, 3.0)])
     assert np.array_equal(simplify(leg, 0.02), leg[[0, -1]])
+
+
+# --- disturbances at F3: injected by the sim, never by the controller ---------------------------
+
+DISTURBED = config(**{"disturbance.pose_noise_m": 0.05, "disturbance.command_latency_s": 0.2,
+                      "disturbance.pose_dropout": 0.05})
+"""The acceptance's disturbances: pose noise, command latency and dropped poses."""
+EVERY_DISTURBANCE = config(**{"disturbance.pose_noise_m": 0.1, "disturbance.pose_bias_m": 0.05,
+                              "disturbance.heading_noise_deg": 2.0, "disturbance.speed_scale_error": 0.1,
+                              "disturbance.turn_rate_scale_error": 0.1, "disturbance.command_latency_s": 0.3,
+                              "disturbance.pose_dropout": 0.2, "disturbance.seed": 3})
+
+
+def node_cycle(sim: SimCore, scenario: Scenario, system) -> Event:  # noqa: ANN001 - a SystemConfig
+    """Run the sim's episode to its end as the graph does: the measured pose to the detector and
+    motion_command (Float32 distance on the wire), their command back to the sim."""
+    detector = ObstacleDetector(scenario.boulders, system.env.boulder_radius_m)
+    core = MotionCore(StraightLinePolicy(), scenario.target, scenario.boulders, system)
+    event = Event.NONE
+    while event == Event.NONE:
+        x, y, yaw = sim.measured_pose()
+        reading = detector.detect(x, y)
+        command = core.step(x, y, yaw, float(np.float32(reading.distance_m)), reading.direction)
+        event = sim.step((command.linear_m_s, command.angular_rad_s))
+    return event
+
+
+@pytest.mark.parametrize("system", [DISTURBED, EVERY_DISTURBANCE], ids=["acceptance", "every"])
+def test_the_sims_measured_pose_is_f2s_pose_sensor(system) -> None:
+    """One ``measured_pose`` per cycle is ``PoseSensor.measure`` of the true pose, the sensor
+    reset with the same scenario (its key from the seed and the scenario, as at F2), boulders
+    from the scenario; a dropped pose is the previous measurement again."""
+    from marsnav.loop.disturbance import pose_sensor, scenario_keys
+
+    scenario = sample_scenario(np.random.default_rng(4))
+    batch = ScenarioBatch.stack([scenario])
+    sim = SimCore(make_backend("kinematic", None, limits=system.derived.diff_drive), scenario, system)
+    reference = pose_sensor(1, system)
+    reference.reset(ONE, batch)
+    assert sim.sensor.keys[0] == scenario_keys(system.disturbance.seed, batch)[0]
+    bound = system.disturbance.pose_noise_m + system.disturbance.pose_bias_m
+    reused = 0
+    for cycle in range(40):
+        x, y, yaw = sim.pose()
+        want_position, want_yaw = reference.measure(ONE, np.array([[x, y]]), np.array([yaw]), scenario.boulders[None])
+        got = sim.measured_pose()
+        assert got == (want_position[0, 0], want_position[0, 1], want_yaw[0]), cycle
+        if reference.dropped[0]:
+            reused += 1
+        else:
+            assert math.hypot(got[0] - x, got[1] - y) <= bound + 1e-12
+        sim.step((0.3, 0.05))
+    assert sim.poses_reused == reused > 0
+    assert sim.pose() != sim.measured_pose()  # the judge's pose is the true one
+
+
+def test_without_a_pose_disturbance_the_sim_sends_the_true_pose() -> None:
+    system = config(**{"disturbance.command_latency_s": 0.2})
+    sim = SimCore(make_backend("kinematic", None), sample_scenario(np.random.default_rng(0)), system)
+    assert sim.sensor is None
+    sim.step((0.5, 0.1))
+    assert sim.measured_pose() == sim.pose() and sim.poses_reused == 0
+
+
+@pytest.mark.parametrize("system", [DISTURBED, EVERY_DISTURBANCE], ids=["acceptance", "every"])
+def test_the_sim_under_disturbances_gives_f1s_disturbed_episode(system) -> None:
+    """The node cycle on the kinematic backend (F1's unicycle, unlimited) with the sim injecting
+    the disturbances is F1's disturbed rollout (sensor, latency, scale errors), sample for sample."""
+    for seed in range(4):
+        scenario = sample_scenario(np.random.default_rng(seed))
+        expected = rollout("F1", StraightLinePolicy(), ScenarioBatch.stack([scenario]), system,
+                           record_trajectories=True)
+        sim = SimCore(make_backend("kinematic", None), scenario, system)
+        event = node_cycle(sim, scenario, system)
+        got = sim.result()
+        assert event == Event(int(expected.event[0])) and sim.cycles == int(expected.steps[0])
+        np.testing.assert_allclose(got.trajectories[0], expected.trajectories[0], atol=1e-9)
+
+
+def test_the_configurations_command_latency_is_the_sims_latency() -> None:
+    """``disturbance.command_latency_s`` is the sim's latency, switched at the physics step
+    nearest it (F2's rule); the previous command acts for it into each period, and the first
+    period starts standing (``DelayedActuation``)."""
+    scenario = Scenario(np.array([5.0, 5.0]), np.array([22.0, 22.0]), np.array(FAR_BOULDERS))
+    system = config(**{"disturbance.command_latency_s": 0.25})
+    sim = SimCore(make_backend("kinematic", None), scenario, system)
+    assert sim.latency_ticks == round(0.25 / KINEMATIC_TICK_S) == 25
+    sim.step((0.4, 0.0))
+    assert sim.pose()[0] == pytest.approx(5.0 + 0.4 * 0.75)  # standing still for the latency
+    sim.step((0.2, 0.0))
+    assert sim.pose()[0] == pytest.approx(5.3 + 0.4 * 0.25 + 0.2 * 0.75)  # the previous one first
+    # Nearest step, not the next one: 0.204 s is 20 ticks of 10 ms (command_latency_ms rounds up).
+    nearest = SimCore(make_backend("kinematic", None), scenario, config(**{"disturbance.command_latency_s": 0.204}))
+    assert nearest.latency_ticks == 20
+    assert SimCore(make_backend("kinematic", None), scenario, DEFAULT, latency_s=0.204).latency_ticks == 21
+    with pytest.raises(ValueError, match=r"command_latency_ms \(100 ms\) and disturbance.command_latency_s "
+                                         r"\(0.25 s\) are both set"):
+        SimCore(make_backend("kinematic", None), scenario, system, latency_s=0.1)
+
+
+def test_the_sim_executes_commands_scaled_by_the_episodes_factors() -> None:
+    from marsnav.loop.disturbance import actuation_factors
+
+    scenario = Scenario(np.array([5.0, 5.0]), np.array([22.0, 22.0]), np.array(FAR_BOULDERS))
+    system = config(**{"disturbance.speed_scale_error": 0.2, "disturbance.turn_rate_scale_error": 0.3})
+    speed, turn = actuation_factors(system.disturbance, ScenarioBatch.stack([scenario]))
+    sim = SimCore(make_backend("kinematic", None), scenario, system)
+    assert (sim.speed_factor, sim.turn_factor) == (speed[0], turn[0]) != (1.0, 1.0)
+    sim.step((0.4, 0.0))
+    assert sim.pose()[0] == pytest.approx(5.0 + 0.4 * speed[0])
+    assert sim.held == (0.4, 0.0)  # the judge books the command sent, as at F2
+    sim.step((0.0, 0.1))
+    assert sim.pose()[2] == pytest.approx(0.1 * turn[0])
+
+
+def test_the_sim_refuses_a_wheel_friction_it_cannot_run(tmp_path) -> None:
+    from marsnav.deploy.simcore import friction_problem
+    from marsnav.sdf.world import SHIPPED_WORLD, write_world
+
+    slippery = config(**{"disturbance.wheel_friction_scale": 0.5})
+    assert friction_problem("kinematic", None, DEFAULT) is None
+    assert friction_problem("physics", str(SHIPPED_WORLD), DEFAULT) is None
+    assert "the kinematic backend (F1 kinematics) has no wheel friction" in friction_problem("kinematic", None, slippery)
+    problem = friction_problem("physics", str(SHIPPED_WORLD), slippery)
+    assert problem.startswith(f"{SHIPPED_WORLD}: disturbance.wheel_friction_scale is 0.5, but the world's wheel")
+    world = write_world(tmp_path / "w.sdf", sample_scenario(np.random.default_rng(0)), config=slippery)
+    assert friction_problem("physics", str(world), slippery) is None
+    assert friction_problem("dart", str(world), slippery) is None
+
+
+@pytest.mark.parametrize("key, value", [("disturbance.pose_noise_m", 0.1), ("disturbance.command_latency_s", 0.2),
+                                        ("disturbance.wheel_friction_scale", 0.5)])
+def test_the_deployed_nodes_refuse_a_disturbance(key, value) -> None:
+    """motion_command, obstacle_detector and command_watchdog never inject: a disturbance given
+    to them is refused, naming the key (the seed alone disturbs nothing)."""
+    from marsnav.deploy.params import (
+        COMMAND_WATCHDOG_DEFAULTS,
+        OBSTACLE_DETECTOR_DEFAULTS,
+        validate_command_watchdog,
+        validate_obstacle_detector,
+    )
+
+    motion = {**CONFIG_DEFAULTS, **MOTION_COMMAND_DEFAULTS, "policy": "straight_line", "world_file": "w.sdf"}
+    detector = {**CONFIG_DEFAULTS, **OBSTACLE_DETECTOR_DEFAULTS, "world_file": "w.sdf"}
+    watchdog = {**CONFIG_DEFAULTS, **COMMAND_WATCHDOG_DEFAULTS}
+    for node, params, validate in (("motion_command", motion, validate_motion_command),
+                                   ("obstacle_detector", detector, validate_obstacle_detector),
+                                   ("command_watchdog", watchdog, validate_command_watchdog)):
+        validate(dict(params, **{"disturbance.seed": 7}))
+        with pytest.raises(ValueError, match=rf"^parameter {key} is {value!r}, but {node} never injects a "
+                                             r"disturbance: disturbances are the sim node's parameters"):
+            validate(dict(params, **{key: value}))
+    validate_sim({**CONFIG_DEFAULTS, **SIM_DEFAULTS, "world_file": "w.sdf", key: value})
+
+
+def test_only_the_sim_gets_the_disturbances() -> None:
+    params = graph_parameters("/w.sdf", "straight_line", "/log.txt", EVERY_DISTURBANCE)
+    assert config_of(params["sim"]) == EVERY_DISTURBANCE
+    for node in ("motion_command", "obstacle_detector", "command_watchdog"):
+        assert config_of(params[node]) == EVERY_DISTURBANCE.replace(disturbance=DEFAULT.disturbance), node
+        assert {k for k in params[node] if k.startswith("disturbance.")} == \
+            {k for k in CONFIG_DEFAULTS if k.startswith("disturbance.")}
+
+
+def test_the_sim_refuses_both_command_latencies() -> None:
+    params = {**CONFIG_DEFAULTS, **SIM_DEFAULTS, "world_file": "w.sdf", "command_latency_ms": 100.0}
+    validate_sim(params)
+    validate_sim(dict(params, command_latency_ms=0.0, **{"disturbance.command_latency_s": 0.2}))
+    with pytest.raises(ValueError, match=r"^parameters command_latency_ms \(100 ms\) and "
+                                         r"disturbance.command_latency_s \(0.2 s\) are both set: they are the "
+                                         r"one command latency at the sim; set only one$"):
+        validate_sim(dict(params, **{"disturbance.command_latency_s": 0.2}))

@@ -279,3 +279,16 @@ def test_import_marsnav_loads_no_torch():
             "print(sorted(m for m in ('torch', 'stable_baselines3') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_a_margin_of_half_the_map_leaves_no_room_for_placement_or_the_filter() -> None:
+    """One rule for both margins kept from every side of the map (env.config.no_room)."""
+    from marsnav.env.config import ConfigError, EnvConfig
+    from marsnav.safety import CBFFilter
+
+    with pytest.raises(ConfigError, match=r"env.placement_margin_m.*leaves no room on a 25.0 m map; use a margin below 12.5"):
+        EnvConfig(placement_margin_m=12.5)
+    rows = {"boulder_radius_m": 1.0, "clearance_m": 1.0, "gamma": 0.5, "dt_s": 1.0, "speed_m_s": 0.5, "map_size_m": 25.0}
+    with pytest.raises(ValueError, match=r"wall_margin_m=12.5 leaves no room on a 25.0 m map"):
+        CBFFilter(wall_margin_m=12.5, **rows)
+    assert CBFFilter(wall_margin_m=12.4, **rows).wall_margin_m == 12.4

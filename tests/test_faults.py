@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from support import PREFER_PYTHONPATH
 
 import marsnav
 from marsnav import cli
@@ -498,7 +499,7 @@ def test_a_code_change_redoes_exactly_the_shards_it_shapes(reference, tmp_path: 
     argv = [*VERIFY, "--seed", "0", "--out", str(out)]
 
     def marsnav_of_the_copy(*extra: str) -> subprocess.CompletedProcess:
-        program = ("import sys\nimport marsnav\nprint(marsnav.__file__)\nfrom marsnav.cli import main\n"
+        program = (PREFER_PYTHONPATH + "import marsnav\nprint(marsnav.__file__)\nfrom marsnav.cli import main\n"
                    f"sys.exit(main({[*argv, *extra]!r}))\n")
         return subprocess.run([sys.executable, "-c", program], cwd=tmp_path, capture_output=True, text=True,
                               env={**os.environ, "PYTHONPATH": str(installed)}, timeout=600)

@@ -108,7 +108,7 @@ def test_any_value_of_any_numeric_setting_is_accepted_or_refused_naming_a_key(ke
     try:
         config = SystemConfig.from_dict({section: {name: value}})
     except ConfigError as error:
-        assert error.key.partition(".")[0] in ("env", "rover", "filter"), error
+        assert error.key.partition(".")[0] in ("env", "rover", "filter", "disturbance"), error
         bound = RANGES[key]
         number = isinstance(value, (int, float)) and not isinstance(value, bool)
         in_range = number and (bound.low < value if bound.open_low else bound.low <= value) and value <= bound.high

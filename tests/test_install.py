@@ -44,12 +44,15 @@ def documented_block() -> str:
 
 def project_copy(destination: Path) -> Path:
     """What ``pip install .`` builds from (pyproject.toml, README.md, LICENSE, marsnav/ with its
-    data: the links in marsnav/_data are copied as the files they point at), in a directory of
-    its own: pip builds in the source tree, and a stale ``build/`` would leak into the wheel."""
+    data: the links in marsnav/_data are copied as the files they point at; native/dart_plant, the
+    CMake project the build compiles into the package), in a directory of its own: pip builds in
+    the source tree, and a stale ``build/`` would leak into the wheel."""
     destination.mkdir()
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy2(ROOT / name, destination / name)
     shutil.copytree(ROOT / "marsnav", destination / "marsnav", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(ROOT / "native" / "dart_plant", destination / "native" / "dart_plant",
+                    ignore=shutil.ignore_patterns("build"))
     return destination
 
 

@@ -189,7 +189,7 @@ def test_turning_costs_time_but_the_route_is_f0s():
 def test_bad_arguments_are_reported():
     scenarios = sample_scenarios(np.random.default_rng(0), 3)
     env = NO_FILTER.env
-    half_period = ControlStack(speed_m_s=env.speed_m_s, target_half_size_m=env.target_half_size_m,
+    half_period = ControlStack(speed_m_s=env.speed_m_s, arrival_half_size_m=DEFAULT.derived.arrival_half_size_m,
                                safety_filter=None, controller=controller(**ASSIGNMENT_RULE, **{"env.dt_s": 0.5}))
     with pytest.raises(ValueError, match="dt_s"):
         rollout("F1", StraightLinePolicy(), scenarios, NO_FILTER, stack=half_period)

@@ -6,16 +6,24 @@
   metadata, the configurations, the ROS package and its parameters file) and, when it is not
   there, raises ``MissingData`` naming it;
 * the package data declared in ``pyproject.toml`` covers every file the accessors hand out, and
-  the one version is the one ``marsnav --version`` prints.
+  the one version is the one ``marsnav --version`` prints;
+* the DART plant library is found in order (``$MARSNAV_DART_LIBRARY``, the installed package's
+  ``marsnav/_native/``, the checkout's ``make dart`` build), and the build that compiles it into
+  the wheel (``native/dart_plant`` through scikit-build-core) builds nothing, and says why,
+  where ign-physics5/sdformat12 are missing; the editable install compiles nothing and imports
+  the checkout's own folders.
 
-The wheel itself, installed elsewhere and run from another directory, is tests/test_distribution.py
-(slow).
+The wheel itself, installed elsewhere and run from another directory, with and without the DART
+plant, is tests/test_distribution.py (slow).
 """
 
 from __future__ import annotations
 
 import fnmatch
+import importlib.resources
+import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -72,6 +80,8 @@ def test_every_accessor_finds_what_ships():
 
 def test_an_editable_install_reads_the_checkouts_files():
     """``make`` installs with ``pip install -e .``: the data are the checkout's own folders."""
+    # a real folder (scikit-build-core's inplace mode), not a redirecting finder's MultiplexedPath
+    assert importlib.resources.files("marsnav") == PACKAGE and isinstance(importlib.resources.files("marsnav"), Path)
     assert resources.source_checkout() == REPO
     assert resources.models_dir() == REPO / "models"
     assert resources.shipped_world() == REPO / "sdf" / "mars_world.sdf"
@@ -113,14 +123,94 @@ def test_the_dart_library_is_looked_up_through_the_environment_and_says_what_to_
     assert resources.dart_library() == built
     monkeypatch.delenv(resources.DART_LIBRARY_ENV)
     monkeypatch.setattr(resources, "checkout_dart_library", lambda: None)  # an installed wheel
-    with pytest.raises(resources.MissingData, match=r"not part of the installed package and "
-                                                    r"MARSNAV_DART_LIBRARY is not set .*make dart"):
+    monkeypatch.setattr(resources, "packaged_dart_library", lambda: tmp_path / "_native" / "libmarsnav_dart.so")
+    with pytest.raises(resources.MissingData) as error:  # ... built without the Debian packages
         resources.dart_library()
+    message = str(error.value)
+    assert re.search(r"the installed package has none \(.*_native/libmarsnav_dart\.so: it was built where "
+                     r"ign-physics5 and sdformat12 were missing\) and MARSNAV_DART_LIBRARY is not set", message)
+    assert all(p in message for p in resources.DART_DEBIAN_PACKAGES) and "`make dart`" in message
+
+
+def test_the_dart_library_is_the_environment_s_then_the_package_s_then_the_checkout_s(tmp_path, monkeypatch):
+    env, packaged, checkout = (tmp_path / name / resources.DART_LIBRARY_NAME for name in ("env", "pkg", "build"))
+    monkeypatch.setattr(resources, "packaged_dart_library", lambda: packaged)
+    monkeypatch.setattr(resources, "checkout_dart_library", lambda: checkout)
+    monkeypatch.delenv(resources.DART_LIBRARY_ENV, raising=False)
+    with pytest.raises(resources.MissingData, match=r"build/libmarsnav_dart\.so is not built \(run `make dart`"):
+        resources.dart_library()
+    for path in (checkout, packaged, env):  # each one found takes over from the one before
+        path.parent.mkdir()
+        path.write_bytes(b"")
+        if path == env:
+            monkeypatch.setenv(resources.DART_LIBRARY_ENV, str(env))
+        assert resources.dart_library() == path
+
+
+def test_the_package_s_library_is_in_the_package_and_a_checkout_has_none():
+    """The wheel's copy is marsnav/_native/ (where the CMake project installs it); in this
+    editable install there is none, and the library is the checkout's build (or missing)."""
+    assert resources.packaged_dart_library() == PACKAGE / "_native" / resources.DART_LIBRARY_NAME
+    assert not resources.packaged_dart_library().exists()
+    cmake = (REPO / "native" / "dart_plant" / "CMakeLists.txt").read_text(encoding="utf-8")
+    assert re.search(r"^install\(TARGETS marsnav_dart LIBRARY DESTINATION marsnav/_native COMPONENT marsnav_dart\)$",
+                     cmake, re.M)
+    assert resources.checkout_dart_library() == REPO / "native" / "dart_plant" / "build" / resources.DART_LIBRARY_NAME
+
+
+def _build_settings() -> dict:
+    return tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
+
+
+def test_the_build_compiles_the_dart_plant_into_the_wheel_and_not_into_the_editable_install():
+    pyproject = _build_settings()
+    assert pyproject["build-system"]["build-backend"] == "scikit_build_core.build"
+    skbuild = pyproject["tool"]["scikit-build"]
+    assert skbuild["cmake"]["source-dir"] == "native/dart_plant"
+    assert skbuild["install"]["components"] == ["marsnav_dart"] and skbuild["wheel"]["packages"] == ["marsnav"]
+    assert skbuild["wheel"]["py-api"] == "py3"  # a C ABI loaded with ctypes: any Python 3 on the platform
+    # the editable install: a .pth to the checkout (importlib.resources gives its folders), no CMake
+    assert skbuild["editable"]["mode"] == "inplace"
+    assert {"if": {"state": "editable"}, "wheel": {"cmake": False}} in skbuild["overrides"]
+    # the sdist holds the CMake project the wheel is built from
+    for source in ("CMakeLists.txt", "src/marsnav_dart.cpp", "include/marsnav_dart.h"):
+        assert any(fnmatch.fnmatch(f"/native/dart_plant/{source}", p) for p in skbuild["sdist"]["include"]), source
+
+
+def _configure(tmp_path: Path, *defines: str, pkg_config_libdir: Path | None = None) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    if pkg_config_libdir is not None:  # pkg-config then finds no package: a machine without them
+        env["PKG_CONFIG_LIBDIR"] = str(pkg_config_libdir)
+        env.pop("PKG_CONFIG_PATH", None)
+    return subprocess.run(["cmake", "-S", str(REPO / "native" / "dart_plant"), "-B", str(tmp_path / "build"),
+                           *defines], env=env, capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake is not installed (scripts/debian-packages.txt)")
+def test_without_ign_physics_the_native_build_succeeds_and_builds_nothing_saying_why(tmp_path):
+    empty = tmp_path / "no-pkg-config"
+    empty.mkdir()
+    done = _configure(tmp_path, pkg_config_libdir=empty)
+    assert done.returncode == 0, done.stdout + done.stderr
+    said = " ".join(done.stderr.split())
+    assert "libmarsnav_dart (the DART physics back end, `--physics dart`) is not built" in said
+    assert "not found: ignition-physics5, ignition-physics5-dartsim, ignition-plugin1-loader, sdformat12, ode" in said
+    assert all(p in said for p in resources.DART_DEBIAN_PACKAGES)
+    built = subprocess.run(["cmake", "--build", str(tmp_path / "build")], capture_output=True, text=True, timeout=300)
+    assert built.returncode == 0, built.stdout + built.stderr
+    assert not list((tmp_path / "build").rglob(resources.DART_LIBRARY_NAME))
+    # MARSNAV_DART=ON (what `make dart` passes): missing packages are an error; OFF skips quietly
+    required = _configure(tmp_path / "on", "-DMARSNAV_DART=ON", pkg_config_libdir=empty)
+    assert required.returncode != 0 and "libmarsnav_dart needs ign-physics5, sdformat12 and ODE" in required.stderr
+    skipped = _configure(tmp_path / "off", "-DMARSNAV_DART=OFF")
+    assert skipped.returncode == 0 and "libmarsnav_dart is not built (MARSNAV_DART=OFF)" in skipped.stdout
 
 
 def _declared_patterns() -> list[str]:
-    pyproject = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
-    return pyproject["tool"]["setuptools"]["package-data"]["marsnav._data"]
+    """The files of marsnav/_data the sdist (and so the wheel) holds, relative to marsnav/_data."""
+    prefix = "/marsnav/_data/"
+    return [p.removeprefix(prefix) for p in _build_settings()["tool"]["scikit-build"]["sdist"]["include"]
+            if p.startswith(prefix)]
 
 
 def test_the_package_data_covers_every_shipped_file():
@@ -139,9 +229,13 @@ def test_the_package_data_covers_every_shipped_file():
 
 
 def test_one_version_which_the_command_prints():
-    pyproject = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
+    pyproject = _build_settings()
     assert "version" not in pyproject["project"] and "version" in pyproject["project"]["dynamic"]
-    assert pyproject["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "marsnav.__version__"}
+    assert {"provider": "scikit_build_core.metadata.regex", "field": "version",
+            "input": "marsnav/__init__.py"} in pyproject["tool"]["dynamic-metadata"]
+    # what the regex provider reads: the one assignment in marsnav/__init__.py
+    assert re.findall(r'^__version__ = "(.+)"$', (PACKAGE / "__init__.py").read_text(encoding="utf-8"),
+                      re.M) == [marsnav.__version__]
     printed = subprocess.run([str(Path(sys.executable).parent / "marsnav"), "--version"], capture_output=True,
                              text=True, cwd="/")
     assert printed.stdout.strip() == f"marsnav {marsnav.__version__}", printed.stderr

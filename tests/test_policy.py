@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from support import DEFAULT, config, deployment_filter
+from support import DEFAULT, MODELS_DIR, config, deployment_filter, documented_training
 
 from marsnav.cli import main
 from marsnav.compose import build_filter, rollout
@@ -380,15 +380,14 @@ def test_ship_copies_a_run_into_models_with_its_evaluation(trained: dict[str, Pa
         load_policy(trained["npz"]).metadata["integrity"]["weights_sha256"]
 
 
-MODELS = Path(__file__).resolve().parents[1] / "models"
-
-
-SHIPPED_TRAINING = {
-    "ppo_cbf": [],
-    "ppo_cbf_f1": ["--fidelity", "F1", "--observation", "heading", "--exp-name", "ppo_cbf_f1"],
-    "ppo_nofilter": ["--no-filter", "--exp-name", "ppo_nofilter"],
-}
+MODELS = MODELS_DIR
+SHIPPED_TRAINING = documented_training()
 """The ``marsnav train`` arguments that reproduce each shipped policy (models/README.md)."""
+
+
+def test_models_readme_documents_the_three_shipped_policies() -> None:
+    assert sorted(SHIPPED_TRAINING) == ["ppo_cbf", "ppo_cbf_f1", "ppo_nofilter"]
+    assert SHIPPED_TRAINING["ppo_cbf"] == []  # the defaults
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED_TRAINING))

@@ -192,12 +192,21 @@ def test_missing_model_file_and_bad_parameters_fail_clearly(install, tmp_path) -
         "gamma": (motion_params(tmp_path, **{"filter.gamma": 1.5}), ["filter.gamma must lie in (0, 1]"]),
         # Settings take any ROS type; the configuration names the key of a wrong one.
         "type": (motion_params(tmp_path, **{"env.max_steps": 1.5}), ["env.max_steps must be an integer"]),
+        # The controller never injects a disturbance: they are the sim node's parameters.
+        "disturbance": (motion_params(tmp_path, **{"disturbance.pose_noise_m": 0.1}),
+                        ["motion_command: error: parameter disturbance.pose_noise_m is 0.1, but motion_command "
+                         "never injects a disturbance"]),
     }
     procs = {k: start(install, "motion_command", p, domain, tmp_path / k) for k, (p, _) in cases.items()}
+    detector = start(install, "obstacle_detector", {"obstacles": [3.0, 20.0], "disturbance.pose_dropout": 0.1},
+                     domain, tmp_path / "detector")
     for key, (_, messages) in cases.items():
         assert procs[key].wait(60) == 2
         for message in messages:
             assert message in procs[key].output()
+    assert detector.wait(60) == 2
+    assert ("obstacle_detector: error: parameter disturbance.pose_dropout is 0.1, but obstacle_detector never "
+            "injects a disturbance") in detector.output()
     with pytest.raises(FileNotFoundError, match=str(missing)):
         run_episode(tmp_path / "out", SystemConfig(), world=DEFAULT_WORLD, policy=missing, workspace=install.parent)
 
@@ -387,8 +396,9 @@ def test_shutdown_sends_a_zero_twist_that_reaches_the_sim(install, tmp_path, sig
 def kinematic_loop(scenario: Scenario, config: SystemConfig, policy) -> dict:
     """The lockstep episode of the ROS graph with the kinematic backend, in one process: the
     sim's core on the same rover (DiffDrive's limits from the configuration, the sim node's
-    stale-command rule), the detector, the controller's cycle, and what the wire does to the
-    numbers (the distance as Float32, the yaw through a quaternion)."""
+    stale-command rule, its disturbances: the pose it sends is measured), the detector, the
+    controller's cycle, and what the wire does to the numbers (the distance as Float32, the yaw
+    through a quaternion)."""
     sim = SimCore(make_backend("kinematic", None, limits=config.derived.diff_drive), scenario, config,
                   command_timeout_s=config.env.dt_s + COMMAND_GRACE_S)
     detector = ObstacleDetector(scenario.boulders, config.env.boulder_radius_m)
@@ -396,7 +406,7 @@ def kinematic_loop(scenario: Scenario, config: SystemConfig, policy) -> dict:
     trajectory = [[sim.time_s, *sim.pose()]]
     event = Event.NONE
     while event == Event.NONE:
-        x, y, yaw = sim.pose()
+        x, y, yaw = sim.measured_pose()
         yaw = yaw_from_quaternion(*quaternion_from_yaw(yaw))
         reading = detector.detect(x, y)
         command = core.step(x, y, yaw, float(np.float32(reading.distance_m)), reading.direction)
@@ -439,6 +449,62 @@ def test_f3_lockstep_equals_the_kinematic_loop_and_f1s_events(install, tmp_path)
             again = run_episode(tmp_path / "again", config, scenario_json=path, policy="straight_line",
                                 backend="kinematic", workspace=install.parent, domain_id=next_domain())
             assert again["trajectory"] == result["trajectory"] and again["commands"] == result["commands"]
+
+
+def test_a_disturbed_episode_misleads_the_controller_never_the_judge(install, tmp_path) -> None:
+    """The sim injects the configuration's disturbances (issue 19): motion_command's log holds the
+    measured poses the sim sent, within noise + bias of the true trajectory on every cycle with a
+    new pose (the previous measurement again on a dropped one), while the sim judges the true
+    trajectory (its clearance is the true one); and the graph is the in-process loop with the
+    same disturbances, cycle for cycle."""
+    config = SystemConfig().replace(**{
+        "disturbance.pose_noise_m": 0.05, "disturbance.pose_bias_m": 0.03, "disturbance.heading_noise_deg": 2.0,
+        "disturbance.command_latency_s": 0.2, "disturbance.pose_dropout": 0.1, "disturbance.speed_scale_error": 0.1})
+    path = scenario_file(tmp_path, 1)
+    scenario = Scenario.from_dict(json.loads(path.read_text()))
+    result = run_episode(tmp_path / "run", config, scenario_json=path, policy="straight_line", backend="kinematic",
+                         workspace=install.parent, domain_id=next_domain())
+    assert result["event"] == "reached_target" and result["faults"] == []
+    rows = read_log(result["log_path"])
+    true, measured = np.array(result["trajectory"]), np.array(result["measured"])
+    assert len(rows) == len(true) == len(measured) == result["cycles"] + 1 and not any(r.stale for r in rows)
+    for row, sent in zip(rows, measured):  # the controller decided on the measured pose
+        assert (row.x_m, row.y_m) == (sent[1], sent[2]) and row.yaw_rad == pytest.approx(sent[3], abs=1e-9)
+    new = measured[:, 4] == 0.0
+    assert result["poses_reused"] == int((~new).sum()) > 0 and new[0]
+    for i in np.flatnonzero(~new):  # a dropped pose: the previous measurement again
+        assert np.array_equal(measured[i, 1:4], measured[i - 1, 1:4])
+    offset = np.hypot(*(measured[:, 1:3] - true[:, 1:3]).T)
+    assert 0.0 < offset[new].max() <= 0.05 + 0.03 + 1e-9
+    # The judge's clearance is the true trajectory's, not what the controller was told.
+    true_clearance = min(float(nearest_obstacle(p, scenario.boulders)[0]) for p in true[:, 1:3])
+    assert result["min_clearance_m"] == pytest.approx(true_clearance, abs=1e-9)
+    assert min(r.obstacle_distance_m for r in rows) != pytest.approx(true_clearance, abs=1e-3)
+    expected = kinematic_loop(scenario, config, StraightLinePolicy())
+    assert (result["event"], result["cycles"]) == (expected["event"], expected["cycles"])
+    np.testing.assert_allclose(result["trajectory"], expected["trajectory"], atol=1e-4)
+
+
+def test_the_sim_node_refuses_a_disturbance_it_cannot_run(install, tmp_path) -> None:
+    """Exit status 2 and one line, never an undisturbed run: a wheel friction the world file does
+    not hold (or on the kinematic backend), two command latencies."""
+    slippery = {"disturbance.wheel_friction_scale": 0.5}
+    cases = {
+        "world": ({"world_file": str(DEFAULT_WORLD), "backend": "physics", **slippery},
+                  f"sim: error: {DEFAULT_WORLD}: disturbance.wheel_friction_scale is 0.5, but the world's wheel"),
+        "kinematic": ({"world_file": str(DEFAULT_WORLD), "backend": "kinematic", **slippery},
+                      "sim: error: disturbance.wheel_friction_scale is 0.5, but the kinematic backend"),
+        "latencies": ({"world_file": str(DEFAULT_WORLD), "backend": "kinematic", "command_latency_ms": 100.0,
+                       "disturbance.command_latency_s": 0.2},
+                      "sim: error: parameters command_latency_ms (100 ms) and disturbance.command_latency_s "
+                      "(0.2 s) are both set"),
+    }
+    procs = {case: start(install, "sim", params, next_domain(), tmp_path / case) for case, (params, _) in cases.items()}
+    for case, (_, words) in cases.items():
+        assert procs[case].wait(60) == 2, procs[case].output()
+        errors = [line for line in procs[case].output().splitlines() if line.startswith("sim: error:")]
+        assert len(errors) == 1 and errors[0].startswith(words), errors
+        assert "Traceback" not in procs[case].output()
 
 
 # --- the private rclpy the nodes use, on this distribution ------------------------------------------

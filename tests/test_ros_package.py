@@ -147,7 +147,7 @@ def test_package_xml_declares_the_runtime_dependencies() -> None:
 def test_versions_agree() -> None:
     # the one version, marsnav.__version__, which pyproject.toml reads (tests/test_package.py)
     from marsnav import __version__ as project
-    assert re.search(r'^version = \{ attr = "marsnav.__version__" \}$', (ROOT / "pyproject.toml").read_text(), re.M)
+    assert re.search(r'^field = "version"\ninput = "marsnav/__init__.py"$', (ROOT / "pyproject.toml").read_text(), re.M)
     assert ET.parse(PKG / "package.xml").getroot().findtext("version") == project
     assert setup_keywords()["version"] == project
 

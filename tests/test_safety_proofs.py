@@ -16,7 +16,7 @@ z3 = pytest.importorskip("z3")
 
 from support import ASSIGNMENT_EXECUTION, DEFAULT, prove  # noqa: E402
 
-from marsnav.compose import build_filter  # noqa: E402
+from marsnav.compose import build_filter, build_stack  # noqa: E402
 from marsnav.safety.deployment import DeploymentMargin  # noqa: E402
 
 EXECUTION_CONFIGS = {
@@ -200,3 +200,27 @@ def test_the_shipped_margin_satisfies_the_proved_inequality(execution):
     triangle = [dist_qp >= dist_q - norm_p, dist_true >= dist_qp - norm_f]
     bounds = [0 <= norm_p, norm_p <= delta, 0 <= norm_f, norm_f <= drift]
     assert prove(triangle + bounds + [dist_q >= guarded], dist_true >= big_r) == z3.unsat
+
+
+# -- liveness under pose error: arrival judged from the measured pose ------------------------------
+
+def test_a_measured_pose_in_the_arrival_square_puts_the_true_pose_in_the_target():
+    """The stop rule judges the *measured* reference point ``m = x + p`` (``‖p‖ ≤ δ``) against
+    the target square shrunk by ``δ`` (half side ``h − δ``, ``derived.arrival_half_size_m``).
+    Whenever it stops the rover, the true point is in the target square (half side ``h``), so the
+    judge ends the episode there: a pose error within the budget never leaves the rover stopped
+    for good just outside the target. Coordinates relative to the target's centre."""
+    x, y, px, py, h, delta = _reals("x y px py h delta")
+    bounds = [delta >= 0, h > delta, px * px + py * py <= delta * delta]
+    measured_in = [z3.Abs(x + px) <= h - delta, z3.Abs(y + py) <= h - delta]
+    true_in = z3.And(z3.Abs(x) <= h, z3.Abs(y) <= h)
+    assert prove(bounds + measured_in, true_in) == z3.unsat
+    # the shrink is needed: judged on the target square itself, a stop can come from outside it
+    assert prove(bounds + [delta > 0, z3.Abs(x + px) <= h, z3.Abs(y + py) <= h], true_in) == z3.sat
+
+
+def test_the_shipped_arrival_square_is_the_target_shrunk_by_the_pose_error_budget():
+    for config in (DEFAULT, DEFAULT.replace(**{"filter.pose_error_m": 0.2})):
+        derived, env = config.derived, config.env
+        assert derived.arrival_half_size_m == env.target_half_size_m - config.filter.pose_error_m > 0
+        assert build_stack(config, "F1").arrival_half_size_m == derived.arrival_half_size_m

@@ -66,7 +66,8 @@ def test_run_episode_writes_log_plots_video_and_summary(tmp_path):
     summary = run_episode(world, StraightLinePolicy(), tmp_path / "out", ASSIGNMENT,
                           fps=5, size=(96, 64))
     assert summary.event == "reached_target"
-    assert summary.contacts == 0
+    assert summary.contacts == 0 and summary.footprint_breach is False
+    assert summary.min_footprint_clearance_m > 0  # the chassis polygon along the physics trace
     files = summary.files
     for key in ("log", "video", "trajectory", "orientation", "obstacle_distance"):
         assert (tmp_path / "out" / files[key].split("/")[-1]).is_file(), key

@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 import pytest
+from support import PREFER_PYTHONPATH
 
 from marsnav.cli import main
 from marsnav.compose import build_filter, rollout
@@ -446,7 +447,7 @@ def test_resume_redoes_the_f2_shards_after_the_world_writer_changed(tmp_path):
             "--out", str(out)]
 
     def marsnav_of_the_copy(*extra):
-        program = ("import sys\nimport marsnav\nassert marsnav.__file__.startswith(sys.argv[1])\n"
+        program = (PREFER_PYTHONPATH + "import marsnav\nassert marsnav.__file__.startswith(sys.argv[1])\n"
                    f"from marsnav.cli import main\nsys.exit(main({[*argv, *extra]!r}))\n")
         return subprocess.run([sys.executable, "-c", program, str(copy)], cwd=tmp_path, capture_output=True,
                               text=True, env={**os.environ, "PYTHONPATH": str(site)}, timeout=600)

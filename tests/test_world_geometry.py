@@ -399,6 +399,7 @@ def test_a_grazed_unguarded_boulder_fails_the_run_though_the_target_is_reached(g
     err = capsys.readouterr().err.strip().splitlines()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["event"] == "reached_target" and summary["contacts"] >= 1
+    assert summary["footprint_breach"] is True  # at F2 the breach is the physical contact
     assert {e["boulder"] for e in summary["contact_events"]} == {"boulder_0"}
     assert err[0].startswith("marsnav sim: warning: unguarded world (--allow-unguarded-world): ")
     assert "<model name='boulder_0'>" in err[0] and "is 5.9 m from its model's origin" in err[0]

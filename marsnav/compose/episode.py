@@ -9,6 +9,11 @@ The world is checked first (:func:`marsnav.sdf.check.check_world`): nothing move
 whose physics, obstacles or rover the filter does not match. ``allow_unguarded=True`` runs a
 world with obstacles (or a rover) the filter does not guard all the same, to study what happens:
 the summary lists them (``unguarded``) and every contact, against any obstacle.
+
+The configuration's disturbances apply as in every rollout (:func:`marsnav.loop.disturbance.disturb`:
+the log records the pose the decision measured); the wheel friction is the world file's own,
+which must hold the one ``disturbance.wheel_friction_scale`` asks for when it is not 1
+(:func:`marsnav.sdf.world.wheel_friction_mismatch`).
 """
 
 from __future__ import annotations
@@ -31,9 +36,11 @@ from marsnav.env.rules import Event, nearest_obstacle
 from marsnav.env.scenario import ScenarioBatch
 from marsnav.interfaces import Command, Policy
 from marsnav.loop.closed_loop import Cycle, run_closed_loop
+from marsnav.loop.disturbance import disturb
 from marsnav.sdf.check import UnguardedWorldError, check_world, world_guard
 from marsnav.sdf.reader import parse_world
 from marsnav.sdf.schema import SdfError
+from marsnav.sdf.world import wheel_friction_mismatch
 from marsnav.sim.episode import render_video
 from marsnav.sim.film import (
     DEFAULT_CAMERA,
@@ -85,6 +92,13 @@ class EpisodeSummary:
     """Each contact: ``time_s``, ``boulder``, ``link``."""
     min_clearance_m: float
     min_segment_clearance_m: float
+    footprint_breach: bool
+    """A physical contact of the rover with an obstacle: at F2 the footprint breach is the
+    contact the physics reports, as in a campaign row."""
+    min_footprint_clearance_m: float
+    """The footprint's smallest clearance from a boulder along the physics trace (m; the chassis
+    polygon at the interpolated heading, :mod:`marsnav.env.footprint`): a geometric estimate
+    beside the physical contacts."""
     path_length_m: float
     filter_interventions: int
     config: dict[str, Any]
@@ -95,11 +109,11 @@ class EpisodeSummary:
     video_render_s: float
     files: dict[str, str]
     filter: dict[str, Any] | None = None
+    """What ``marsnav sim`` records of its filter (``mode``, ``set_by``); absent from the
+    document when None."""
     film: dict[str, Any] | None = None
     """The film's frames, fps, size, speed, camera and largest step between two frames
     (:class:`marsnav.sim.filmmaker.FilmResult`); absent from the document without a video."""
-    """What ``marsnav sim`` records of its filter (``mode``, ``set_by``); absent from the
-    document when None."""
 
     def to_dict(self) -> dict[str, Any]:
         """The ``summary.json`` document (a deep copy: the result stays as it is)."""
@@ -169,6 +183,9 @@ def run_episode(world_path: str | os.PathLike[str], policy: Policy, out_dir: str
         scenario = check_world(world, config, allow_unguarded=allow_unguarded)
     except SdfError as error:
         raise WorldMismatchError(str(error), isinstance(error, UnguardedWorldError)) from None
+    friction = wheel_friction_mismatch(world, config.disturbance.wheel_friction_scale)
+    if friction is not None:
+        raise WorldMismatchError(f"{world_path}: {friction}")
     unguarded = list(world_guard(world, config).unguarded) if allow_unguarded else []
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -176,6 +193,7 @@ def run_episode(world_path: str | os.PathLike[str], policy: Policy, out_dir: str
     step_s = world.max_step_size_s if physics == "dart" else DEFAULT_PHYSICS.timestep_s
     plant = PhysicsPlant(1, config.env.dt_s, lambda _batch, _i: text, engine_loader(physics),
                          state_period_s=state_period_s(step_s) if video else None)
+    driven, sensor = disturb(plant, 1, config)
     stack = build_stack(config, "F2")
     rules = episode_limit(config, "F2")
     log_path = out / LOG_NAME
@@ -193,8 +211,8 @@ def run_episode(world_path: str | os.PathLike[str], policy: Policy, out_dir: str
     started = time.perf_counter()
     try:
         with RoverLogWriter(log_path) as log:
-            batch = run_closed_loop(plant, policy, stack, ScenarioBatch.stack([scenario]), rules,
-                                    on_cycle=log_cycle)
+            batch = run_closed_loop(driven, policy, stack, ScenarioBatch.stack([scenario]), rules,
+                                    on_cycle=log_cycle, sensor=sensor)
             # The last line: where the episode ended, with the stop the node sends on arrival.
             position, yaw = plant.pose(ONE)
             plant.apply(ONE, Command(np.zeros((1, 2)), np.zeros(1), np.zeros(1)))
@@ -227,6 +245,8 @@ def run_episode(world_path: str | os.PathLike[str], policy: Policy, out_dir: str
         contact_events=[{"time_s": c.time_s, "boulder": c.boulder, "link": c.link} for c in contacts],
         min_clearance_m=float(batch.min_clearance_m[0]),
         min_segment_clearance_m=float(batch.min_segment_clearance_m[0]),
+        footprint_breach=bool(contacts),
+        min_footprint_clearance_m=float(batch.min_footprint_clearance_m[0]),
         path_length_m=float(batch.path_length_m[0]),
         filter_interventions=int(batch.interventions[0]),
         config=config.to_dict(),

@@ -52,18 +52,22 @@ def build_stack(config: SystemConfig, fidelity: str) -> ControlStack:
     if fidelity not in FIDELITIES + ("F3",):
         raise ValueError(f"unknown fidelity {fidelity!r}; choose from {', '.join(FIDELITIES)} or F3")
     controller = None if fidelity == "F0" else build_controller(config)
-    return assemble_stack(config.env, build_filter(config), controller, config.derived.pocket_near_m)
+    return assemble_stack(config.env, build_filter(config), controller, config.derived.pocket_near_m,
+                          config.derived.arrival_half_size_m)
 
 
 def assemble_stack(env: EnvConfig, safety_filter: VelocityFilter | None, controller: Controller | None = None,
-                   pocket_near_m: float | None = None) -> ControlStack:
+                   pocket_near_m: float | None = None, arrival_half_size_m: float | None = None) -> ControlStack:
     """The stack of a given filter and controller on ``env``'s rules: the pocket rule acts within
-    ``pocket_near_m`` of a guarded circle (None: no pocket rule; without a filter there is none).
+    ``pocket_near_m`` of a guarded circle (None: no pocket rule; without a filter there is none);
+    the rover stops in the square of ``arrival_half_size_m`` (None: the target square itself,
+    for the F0 envs, which have no controller and so no stop rule).
     :func:`build_stack` builds every stack of a configuration through it; the single env's
     wrapper and the batched env, which are handed a filter, do too."""
     pockets = (None if safety_filter is None or pocket_near_m is None
                else PocketRule.for_filter(safety_filter, pocket_near_m))
-    return ControlStack(speed_m_s=env.speed_m_s, target_half_size_m=env.target_half_size_m,
+    arrival = env.target_half_size_m if arrival_half_size_m is None else arrival_half_size_m
+    return ControlStack(speed_m_s=env.speed_m_s, arrival_half_size_m=arrival,
                         safety_filter=safety_filter, controller=controller, pocket_rule=pockets)
 
 

@@ -19,6 +19,7 @@ from marsnav.env.config import EnvConfig
 from marsnav.env.scenario import ScenarioBatch
 from marsnav.interfaces import Plant, Policy
 from marsnav.loop.closed_loop import CycleObserver, run_closed_loop
+from marsnav.loop.disturbance import disturb
 from marsnav.loop.plants import HolonomicPlant, UnicyclePlant
 from marsnav.loop.stack import ControlStack
 from marsnav.loop.tracker import EpisodeBatch
@@ -48,12 +49,15 @@ def rollout(fidelity: str, policy: Policy, scenarios: ScenarioBatch, config: Sys
             stack: ControlStack | None = None, initial_yaw_rad: ArrayLike = 0.0,
             record_trajectories: bool = False, on_cycle: CycleObserver | None = None) -> EpisodeBatch:
     """One episode per scenario at ``fidelity``, with ``config``'s filter and controller (or
-    ``stack``), its rules, and the fidelity's time limit (:func:`episode_limit`)."""
+    ``stack``), its rules, the fidelity's time limit (:func:`episode_limit`) and its
+    disturbances (:func:`marsnav.loop.disturbance.disturb`: none when every setting of
+    ``config.disturbance`` is neutral; the wheel friction is the F2 world's own)."""
     stack = stack if stack is not None else build_stack(config, fidelity)
     rules = episode_limit(config, fidelity)
     plant = make_plant(fidelity, len(scenarios), config)
+    driven, sensor = disturb(plant, len(scenarios), config)
     try:
-        return run_closed_loop(plant, policy, stack, scenarios, rules, initial_yaw_rad=initial_yaw_rad,
-                               record_trajectories=record_trajectories, on_cycle=on_cycle)
+        return run_closed_loop(driven, policy, stack, scenarios, rules, initial_yaw_rad=initial_yaw_rad,
+                               record_trajectories=record_trajectories, on_cycle=on_cycle, sensor=sensor)
     finally:
         plant.close()

@@ -54,7 +54,7 @@ class SafetyFilterWrapper(gym.Wrapper):
         if stack.controller is not None or stack.safety_filter is None:
             raise ValueError("SafetyFilterWrapper needs an F0 stack with a filter (no controller)")
         check_filter_matches(stack.safety_filter, config, "cbf_filter")
-        if stack.speed_m_s != config.speed_m_s or stack.target_half_size_m != config.target_half_size_m:
+        if stack.speed_m_s != config.speed_m_s or stack.arrival_half_size_m > config.target_half_size_m:
             raise ValueError("the stack was built for another speed or target; build it from the env's configuration")
         self.cbf_filter = stack.safety_filter
         self.stack = stack

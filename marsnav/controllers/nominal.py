@@ -45,7 +45,10 @@ class RandomDirectionPolicy:
 class TangentPolicy:
     """Go to the target square, round the nearest boulder along its tangent (a reactive planner).
 
-    Aims at the nearest point of the target square (the shortest way in). When the straight
+    Aims at the nearest point of the target square (the shortest way in), or from inside it at
+    its centre (a rover whose measured pose is inside the target but not yet inside the arrival
+    square, :attr:`marsnav.system.derived.Derived.arrival_half_size_m`, must go on in rather
+    than stay). When the straight
     segment there passes within ``guarded_radius_m`` of the nearest boulder's centre, it heads
     along the tangent from the rover to that circle, on the side the target lies: the first leg
     of the shortest path round one disk (on the circle, the tangent is the circle's own, which
@@ -76,6 +79,8 @@ class TangentPolicy:
         obs = np.atleast_2d(obs)
         position, target = obs[:, 0:2], obs[:, 2:4]
         goal = np.clip(position, target - self.half_m, target + self.half_m) - position
+        inside = np.all(goal == 0.0, axis=1)
+        goal[inside] = (target - position)[inside]
         length = np.hypot(goal[:, 0], goal[:, 1])
         along = goal / np.maximum(length, 1e-9)[:, None]
         centre = obs[:, 5:7] * (obs[:, 4] + self.boulder_radius_m)[:, None]  # rover → boulder centre

@@ -28,7 +28,7 @@ from marsnav.deploy.orchestrator import (
 )
 from marsnav.deploy.params import max_command_latency_ms
 from marsnav.deploy.parity import FREE_RUNNING_FILE, PARITY_FILE, f3_vs_f2, free_running_vs_lockstep
-from marsnav.deploy.simcore import BACKENDS
+from marsnav.deploy.simcore import BACKENDS, friction_problem
 from marsnav.policy.loading import require_trusted_file
 from marsnav.policy.signing import (
     add_trust_arguments,
@@ -111,6 +111,23 @@ def _check_latency(args: argparse.Namespace, config) -> str | None:  # noqa: ANN
     return None
 
 
+def _check_disturbance(args: argparse.Namespace, config) -> str | None:  # noqa: ANN001 - a SystemConfig
+    """What the sim node cannot run of ``config.disturbance`` with these flags (naming the
+    flag and the key), or None. (A world file without the wheel friction asked for is refused as
+    a world.)"""
+    latency_s = config.disturbance.command_latency_s
+    spread = args.parity and args.free_running and args.command_latency_ms is None
+    latency_ms = DEFAULT_PARITY_LATENCY_MS if spread else (args.command_latency_ms or 0.0)
+    if latency_s > 0 and latency_ms > 0:
+        given = (f"(--parity --free-running spreads it over 0..{latency_ms:g} ms by default)" if spread
+                 else f"({latency_ms:g} ms)")
+        return (f"--command-latency-ms {given} and disturbance.command_latency_s ({latency_s:g} s) are both set: "
+                "they are the one command latency at the sim; set only one")
+    if not args.parity:
+        return friction_problem(args.backend, None, config) if args.backend == "kinematic" else None
+    return None
+
+
 def _check_out(out: Path) -> None:
     """``--out`` as a writable folder, or :class:`UsageError` naming it (exit 2)."""
     try:
@@ -129,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
         trusted = trusted_keys_of(args)
         require_trusted_file(args.policy, trusted)  # the nodes check again (node_environment)
         config = deployment_config(args.policy, args.config, args.filter_mode)
-        problem = _check_latency(args, config)
+        problem = _check_latency(args, config) or _check_disturbance(args, config)
         if problem is not None:
             return fail(problem, 2)
         _check_out(args.out)

@@ -53,8 +53,10 @@ from marsnav.deploy.graph import (
     stop_child,
 )
 from marsnav.deploy.params import SIM_DEFAULTS, graph_parameters, max_command_latency_ms
+from marsnav.deploy.simcore import both_latencies, friction_problem
 from marsnav.deploy.video import render_command
 from marsnav.env.scenario import Scenario
+from marsnav.sdf.schema import SdfError
 from marsnav.sdf.world import SHIPPED_WORLD
 from marsnav.sim.film import FilmSettings
 from marsnav.system.config import SystemConfig
@@ -212,6 +214,7 @@ def _run_graph(out: Path, config: SystemConfig, *, world: Path | None, policy: s
     out.mkdir(parents=True, exist_ok=True)
     scenario = _check_inputs(world, policy, scenario_json, config)
     _check_latency(command_latency_ms, config)
+    _check_disturbance(config, backend, world, command_latency_ms)
     started = time.monotonic()
     with INTERRUPTS.armed():
         install = build_workspace(workspace if workspace is not None else out / "ros_ws")
@@ -296,6 +299,18 @@ def _check_latency(command_latency_ms: float, config: SystemConfig) -> None:
     if not (math.isfinite(command_latency_ms) and 0.0 <= command_latency_ms < bound):
         raise ValueError(f"command latency must be finite, >= 0 and below one control period ({bound:g} ms), "
                          f"got {command_latency_ms!r} ms")
+
+
+def _check_disturbance(config: SystemConfig, backend: str, world: Path | None, command_latency_ms: float) -> None:
+    """What the sim node would refuse of ``config.disturbance``, before anything is built:
+    ``ValueError`` for a ``command_latency_ms`` beside ``disturbance.command_latency_s`` or a
+    wheel friction scale on the kinematic backend; ``SdfError`` for a world file that does not
+    hold the wheel friction asked for (the rule of ``marsnav sim``)."""
+    if command_latency_ms and config.disturbance.command_latency_s > 0:
+        raise ValueError(both_latencies(command_latency_ms, config.disturbance.command_latency_s))
+    problem = friction_problem(backend, str(world) if world is not None else None, config)
+    if problem is not None:
+        raise (ValueError if backend == "kinematic" else SdfError)(problem)
 
 
 def run_episode(out_dir: str | os.PathLike[str], config: SystemConfig, *,

@@ -25,10 +25,11 @@ import yaml
 from marsnav import rover_spec
 from marsnav.deploy.core import MAX_FAILED_CYCLES
 from marsnav.deploy.graph_guard import CMD_VEL_PUBLISHERS, STOP_PUBLISHERS, check_allowed
-from marsnav.deploy.simcore import BACKENDS
+from marsnav.deploy.simcore import BACKENDS, both_latencies
 from marsnav.env.scenario import Scenario
 from marsnav.sim.film import STATE_PERIOD_S
 from marsnav.system.config import SystemConfig
+from marsnav.system.sections import DisturbanceConfig
 
 NODE_EXECUTABLES = ("obstacle_detector", "motion_command", "command_watchdog", "sim")
 """The package's nodes (node name = executable name), in the order ``marsnav deploy`` starts them."""
@@ -150,6 +151,33 @@ def config_of(params: Mapping[str, Any]) -> SystemConfig:
                                   "ROS parameters")
 
 
+DISTURBANCE_KEYS = tuple(key for key in CONFIG_DEFAULTS if key.startswith("disturbance."))
+"""The ``disturbance.*`` parameters: the sim node's alone (it injects them); the deployed nodes
+refuse a non-neutral one (:func:`refuse_disturbance`)."""
+
+
+def refuse_disturbance(node: str, params: Mapping[str, Any]) -> None:
+    """``ValueError`` naming the first ``disturbance.*`` parameter of ``node`` (``motion_command``,
+    ``obstacle_detector``, ``command_watchdog``: the nodes a real rover runs) that is not neutral.
+    A disturbance is injected by the simulator (the ``sim`` node, or a test bench), never by the
+    controller: given to a deployed node it is a mistake, and taking it silently would either
+    disturb a real rover or run undisturbed while the user thinks otherwise. ``disturbance.seed``
+    alone disturbs nothing and is accepted."""
+    neutral = DisturbanceConfig()
+    for key in DISTURBANCE_KEYS:
+        name = key.partition(".")[2]
+        if name != "seed" and key in params and params[key] != getattr(neutral, name):
+            raise ValueError(f"parameter {key} is {params[key]!r}, but {node} never injects a disturbance: "
+                             f"disturbances are the sim node's parameters (leave {key} at "
+                             f"{getattr(neutral, name)!r} here)")
+
+
+def controller_settings(config: SystemConfig) -> dict[str, Any]:
+    """``config.flat()`` with the disturbance section neutral: what the deployed nodes get (the
+    sim node alone gets ``config``'s disturbances, and injects them)."""
+    return config.replace(disturbance=DisturbanceConfig()).flat()
+
+
 def check_declared(node: str, given: Iterable[str], declared: Iterable[str]) -> None:
     """Refuse, by name, a parameter given to ``node`` (``-p`` or a parameters file) that it does
     not declare: rclpy would ignore it without a word, and the node would run on a default the
@@ -242,6 +270,7 @@ def sim_progress_bound_s(parameters: Mapping[str, Mapping[str, Any]]) -> float:
 def validate_motion_command(params: Mapping[str, Any]) -> None:
     """Raise ``ValueError`` with the reason for the first invalid parameter."""
     config_of(params)
+    refuse_disturbance("motion_command", params)
     stale = params["stale_cycles"]
     if isinstance(stale, bool) or not isinstance(stale, int) or stale < 1:
         raise ValueError(f"parameter stale_cycles must be an integer >= 1, got {stale!r}")
@@ -259,6 +288,7 @@ def validate_motion_command(params: Mapping[str, Any]) -> None:
 
 def validate_obstacle_detector(params: Mapping[str, Any]) -> None:
     config_of(params)
+    refuse_disturbance("obstacle_detector", params)
     _obstacles(params)
 
 
@@ -269,6 +299,7 @@ def _publishers(params: Mapping[str, Any]) -> None:
 
 def validate_command_watchdog(params: Mapping[str, Any]) -> None:
     command_timeout_s(params)
+    refuse_disturbance("command_watchdog", params)
     _publishers(params)
 
 
@@ -291,6 +322,9 @@ def validate_sim(params: Mapping[str, Any]) -> None:
         raise ValueError(f"parameter command_latency_ms must be below one control period "
                          f"({max_latency_ms:g} ms: env.dt_s = {max_latency_ms / 1000:g} s), got "
                          f"{params['command_latency_ms']!r}")
+    disturbance_latency_s = config_of(params).disturbance.command_latency_s
+    if params["command_latency_ms"] > 0 and disturbance_latency_s > 0:
+        raise ValueError(f"parameters {both_latencies(params['command_latency_ms'], disturbance_latency_s)}")
     drop = _number(params, "drop_fraction")
     if not (0.0 <= drop < 1.0):
         raise ValueError(f"parameter drop_fraction must be in [0, 1), got {drop!r}")
@@ -312,8 +346,10 @@ def graph_parameters(world_file: str, policy: str, log_path: str, config: System
                      lockstep: bool = True, use_sim_time: bool = True, scenario_json: str = "",
                      **sim_overrides: Any) -> dict[str, dict[str, Any]]:
     """Parameters of the four nodes for one deployment (what ``sim.launch.py`` gives them). The
-    command watchdog and the sim get the same ``command_grace_s``."""
-    settings = config.flat()
+    command watchdog and the sim get the same ``command_grace_s``. Only the sim gets
+    ``config``'s disturbances (it injects them); the other nodes get the section neutral
+    (:func:`controller_settings`), as they would on a real rover."""
+    settings = controller_settings(config)
     grace = sim_overrides.pop("command_grace_s", COMMAND_GRACE_S)
     detector = {"world_file": world_file, "use_sim_time": use_sim_time, **settings}
     motion = {"world_file": world_file, "policy": policy, "log_path": log_path,
@@ -326,7 +362,7 @@ def graph_parameters(world_file: str, policy: str, log_path: str, config: System
     # The sim is the clock: it never follows /clock itself.
     sim = {"world_file": world_file, "backend": backend, "lockstep": lockstep, "use_sim_time": False,
            "result_path": result_path, "video_path": video_path, "scenario_json": scenario_json,
-           "command_grace_s": grace, **settings}
+           "command_grace_s": grace, **config.flat()}
     sim.update(sim_overrides)
     return {"obstacle_detector": detector, "motion_command": motion, "command_watchdog": watchdog, "sim": sim}
 
@@ -343,7 +379,8 @@ def ros_parameters_yaml(config: SystemConfig) -> str:
         "sim": {"ros__parameters": {k: v for k, v in SIM_DEFAULTS.items() if k not in PER_RUN_SIM_PARAMETERS}},
     }
     header = ("# Parameters of the marsnav_ros nodes: the system configuration (sections env, rover,\n"
-              "# filter; see marsnav/system/config.py for what each setting means) and the run defaults.\n"
+              "# filter, disturbance; see marsnav/system/config.py for what each setting means) and the\n"
+              "# run defaults.\n"
               "# Generated by marsnav.deploy.params.ros_parameters_yaml(SystemConfig()); a test keeps it so.\n"
               "# Per-run values (world_file, policy, log_path, result_path) come from the launch files.\n")
     return header + yaml.safe_dump(document, sort_keys=False, default_flow_style=False)

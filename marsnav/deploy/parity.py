@@ -28,6 +28,7 @@ from marsnav.compose.fidelities import rollout
 from marsnav.deploy.core import load_deployed_policy
 from marsnav.deploy.graph import DeployInterrupted, build_workspace
 from marsnav.deploy.orchestrator import DEFAULT_POLICY, INTERRUPTS, _display, run_episode
+from marsnav.deploy.simcore import both_latencies
 from marsnav.env.rules import Event
 from marsnav.env.scenario import sample_scenarios
 from marsnav.sdf.world import write_world
@@ -149,6 +150,8 @@ def free_running_vs_lockstep(out_dir: str | os.PathLike[str], config: SystemConf
     """Run ``n`` scenarios at F3 lockstep and F3 free-running at ``real_time_factor`` with
     the command latencies of :func:`latencies_ms`; write and return the comparison
     (``out_dir/parity_free_running.json``)."""
+    if max_latency_ms > 0 and config.disturbance.command_latency_s > 0:
+        raise ValueError(both_latencies(max_latency_ms, config.disturbance.command_latency_s))
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     install = build_workspace(workspace if workspace is not None else out / "ros_ws")

@@ -12,15 +12,28 @@ kinematic one through :class:`marsnav.sim.diff_drive.DiffDrive` with the configu
 (``config.derived.diff_drive``, the numbers the world is written and checked with), so no command,
 however large, moves the rover faster than the configured speed and turn rate.
 
-Two things a real DiffDrive does not do, on purpose:
+Things a real DiffDrive does not do, on purpose:
 
-* a command takes effect ``latency_s`` after it was received (the transport latency, injected);
+* a command takes effect ``latency_s`` after it was received (the transport latency, injected),
+  or ``disturbance.command_latency_s`` after it (the configuration's command latency: in lockstep
+  the command of a cycle arrives at the period's start, so the previous one acts for the latency
+  into each period, as :class:`marsnav.loop.disturbance.DelayedActuation` at F2; switched at the
+  physics step nearest it, as F2 does); never both;
 * a command older than ``command_timeout_s`` (one control period plus a grace) is treated as
   zero: DiffDrive would hold the last command forever, and the sim must not leave the command
   watchdog as the only safety;
 * a non-finite command is treated as zero (DiffDrive would pass a NaN to the wheels);
 * :meth:`SimCore.halt` stops the rover for good (a foreign command publisher, see
   :mod:`marsnav.deploy.graph_guard`): every command after it is refused.
+
+The configuration's other disturbances (``config.disturbance``) are the ones of F0–F2, with the
+same draws for the same scenario (:mod:`marsnav.loop.disturbance`): every command is executed
+scaled by the episode's factors (``speed_scale_error``, ``turn_rate_scale_error``:
+:func:`~marsnav.loop.disturbance.actuation_factors`, as ``ScaledActuation``), and
+:meth:`SimCore.measured_pose` is the pose the controller is sent, measured by the very
+:class:`~marsnav.loop.disturbance.PoseSensor` of F2 (noise, bias, heading noise, dropout) while
+the judge keeps the true pose. ``wheel_friction_scale`` is the world file's own
+(:func:`friction_problem`).
 
 :class:`PoseFaults` decides which pose messages are dropped or delayed (seeded); :class:`Pacer`
 keeps a free-running clock at a real-time factor.
@@ -42,6 +55,7 @@ from marsnav.compose.fidelities import episode_limit
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario, ScenarioBatch
 from marsnav.interfaces import Command, FloatArray, Plant, Rows
+from marsnav.loop.disturbance import actuation_factors, pose_sensor
 from marsnav.loop.plants import UnicyclePlant
 from marsnav.loop.tracker import EpisodeBatch, EpisodeTracker
 from marsnav.rover_spec import (
@@ -52,6 +66,8 @@ from marsnav.rover_spec import (
     WHEEL_SEPARATION_M,
 )
 from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits
+from marsnav.sdf.reader import read_world
+from marsnav.sdf.world import wheel_friction_mismatch
 from marsnav.sim.diff_drive import DiffDrive
 from marsnav.sim.film import state_period_s as whole_period
 from marsnav.sim.plant import PhysicsPlant, engine_loader
@@ -244,7 +260,13 @@ class SimCore:
         initial_yaw_rad: the spawn heading.
         command_timeout_s: treat a command as zero once it has been in force this long (one
             control period plus a grace); ``None``: hold it forever, as DiffDrive does.
-        latency_s: every command takes effect this long after it was received (sim time).
+        latency_s: every command takes effect this long after it was received (sim time; the
+            ``command_latency_ms`` of the sim node). ``ValueError`` when
+            ``config.disturbance.command_latency_s`` is set too: both are the one latency at the
+            sim (the configuration's takes effect at the step nearest it, this one at the first
+            step after it).
+
+    ``config.disturbance`` is applied as at F2 (see the module docstring).
     """
 
     def __init__(self, plant: SimPlant, scenario: Scenario, config: SystemConfig, initial_yaw_rad: float = 0.0, *,
@@ -256,7 +278,19 @@ class SimCore:
         self.ticks_per_period = whole_steps("env.dt_s", config.env.dt_s, self.tick_s)
         if latency_s < 0 or not math.isfinite(latency_s):
             raise ValueError(f"command latency must be finite and >= 0 s, got {latency_s}")
-        self.latency_ticks = math.ceil(latency_s / self.tick_s - 1e-9)
+        disturbance = config.disturbance
+        if latency_s > 0 and disturbance.command_latency_s > 0:
+            raise ValueError(both_latencies(latency_s * 1000.0, disturbance.command_latency_s))
+        self.latency_ticks = (round(disturbance.command_latency_s / self.tick_s) if disturbance.command_latency_s > 0
+                              else math.ceil(latency_s / self.tick_s - 1e-9))
+        # The episode's actuation factors and pose sensor: those of F2 for this scenario.
+        speed, turn = actuation_factors(disturbance, batch)
+        self.speed_factor, self.turn_factor = float(speed[0]), float(turn[0])
+        self.sensor = pose_sensor(1, config)
+        if self.sensor is not None:
+            self.sensor.reset(ONE, batch)
+        self.poses_reused = 0
+        """Measured poses that were the previous measurement again (``disturbance.pose_dropout``)."""
         if command_timeout_s is not None and not (command_timeout_s > 0 and math.isfinite(command_timeout_s)):
             raise ValueError(f"command timeout must be > 0 s, got {command_timeout_s}")
         self.timeout_ticks = None if command_timeout_s is None else _ticks_ceil(command_timeout_s, self.tick_s)
@@ -289,6 +323,19 @@ class SimCore:
     def _pose_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         x, y, yaw = self.pose()
         return np.array([[x, y]]), np.array([yaw])
+
+    def measured_pose(self) -> tuple[float, float, float]:
+        """The pose the controller is sent for this cycle: the true pose measured by the
+        episode's :class:`~marsnav.loop.disturbance.PoseSensor` (the true pose itself when no
+        pose error is set). One cycle of the sensor's stream per call: call it once per published
+        cycle pose, the first at t = 0, as the closed loop measures once per cycle. A dropped
+        measurement (``pose_dropout``) is the previous one again."""
+        if self.sensor is None:
+            return self.pose()
+        position, yaw = self.plant.pose(ONE)
+        measured, heading = self.sensor.measure(ONE, position, yaw, self.tracker.boulders[ONE])
+        self.poses_reused += int(self.sensor.dropped[0])
+        return float(measured[0, 0]), float(measured[0, 1]), float(heading[0])
 
     @property
     def simulation(self) -> Any | None:
@@ -335,7 +382,9 @@ class SimCore:
         age_s = (self.tick - self._held_since) * self.tick_s
         moving = self.held != (0.0, 0.0)
         self.held, self._held_since = command, self.tick
-        self.plant.apply(ONE, Command(None, np.array([command[0]]), np.array([command[1]])))
+        # Executed scaled (disturbance.*_scale_error; factors 1 without), as ScaledActuation at F2.
+        self.plant.apply(ONE, Command(None, np.array([command[0] * self.speed_factor]),
+                                      np.array([command[1] * self.turn_factor])))
         if command != (0.0, 0.0):
             self._resting = None
         elif moving:
@@ -436,6 +485,30 @@ class SimCore:
 
     def close(self) -> None:
         self.plant.close()
+
+
+def both_latencies(command_latency_ms: float, command_latency_s: float) -> str:
+    """Why a sim refuses ``command_latency_ms`` beside ``disturbance.command_latency_s``."""
+    return (f"command_latency_ms ({command_latency_ms:g} ms) and disturbance.command_latency_s "
+            f"({command_latency_s:g} s) are both set: they are the one command latency at the sim; set only one")
+
+
+def friction_problem(backend: str, world_file: str | None, config: SystemConfig) -> str | None:
+    """Why the sim cannot run ``config.disturbance.wheel_friction_scale`` (None: it can). The
+    physics backends run the world file as written, so the file must hold that friction (the
+    rule of ``marsnav sim``: :func:`marsnav.sdf.world.wheel_friction_mismatch`; ``marsnav world
+    --config`` writes it); the kinematic backend has no wheels on the ground, so a scale other
+    than 1 is refused rather than ignored."""
+    scale = config.disturbance.wheel_friction_scale
+    if scale == 1.0:
+        return None
+    if backend == "kinematic":
+        return (f"disturbance.wheel_friction_scale is {scale:g}, but the kinematic backend (F1 kinematics) "
+                "has no wheel friction; use the physics or dart backend, or leave it at 1")
+    if not world_file:
+        return None  # the backend refuses a missing world itself
+    mismatch = wheel_friction_mismatch(read_world(world_file), scale)
+    return None if mismatch is None else f"{world_file}: {mismatch}"
 
 
 def _ticks_ceil(seconds: float, tick_s: float) -> int:

@@ -93,6 +93,14 @@ class Range:
             raise ConfigError(key, f"must be {self.text()} ({self.why}), got {quote(value)}")
 
 
+def no_room(margin_m: float, map_size_m: float) -> str | None:
+    """Why a margin kept from every side of a square map leaves nothing inside it (``2·margin ≥
+    side``: the placement margin, the filter's wall margin), or None when it leaves room."""
+    if 2 * margin_m >= map_size_m:
+        return f"leaves no room on a {map_size_m} m map; use a margin below {map_size_m / 2}"
+    return None
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """The assignment's rules (defaults) and every knob a campaign may sweep.
@@ -133,10 +141,9 @@ class EnvConfig:
     def __post_init__(self) -> None:
         for name, bound in ENV_RANGES.items():
             bound.check(f"env.{name}", getattr(self, name))
-        if 2 * self.placement_margin_m >= self.map_size_m:
-            raise ConfigError("env.placement_margin_m",
-                              f"= {self.placement_margin_m} leaves no room on a {self.map_size_m} m "
-                              f"map; use a margin below {self.map_size_m / 2}")
+        crowded = no_room(self.placement_margin_m, self.map_size_m)
+        if crowded:
+            raise ConfigError("env.placement_margin_m", f"= {self.placement_margin_m} {crowded}")
 
     @property
     def guarded_radius_m(self) -> float:

@@ -6,6 +6,11 @@ of its layout, :meth:`ControlStack.decide` turns its output into a command, the 
 for one period and :class:`EpisodeTracker` judges the new pose. Finished rovers leave the batch,
 so a batch costs as much as its longest episode's live rows. The training env
 (:mod:`marsnav.loop.vec_env`) steps the same :func:`cycle`.
+
+Under a disturbance (:mod:`marsnav.loop.disturbance`) a :class:`PoseSensor` stands between the
+plant and the decision: the observation (its nearest boulder included), the policy and the stack
+see the measured pose, while the plant (perhaps wrapped in actuation errors) moves the true rover
+and the tracker judges the true pose. Without a sensor the loop is the undisturbed one, bit for bit.
 """
 
 from __future__ import annotations
@@ -16,10 +21,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from marsnav.env import rules as env_rules
 from marsnav.env.config import EnvConfig
 from marsnav.env.observation import build_observation
 from marsnav.env.scenario import ScenarioBatch
 from marsnav.interfaces import FloatArray, Plant, Policy, Rows
+from marsnav.loop.disturbance import PoseSensor
 from marsnav.loop.stack import ControlStack, Decision
 from marsnav.loop.tracker import EpisodeBatch, EpisodeTracker
 
@@ -32,12 +39,14 @@ class Cycle:
     time_s: FloatArray
     """``(n,)`` time at the start of the cycle (s since the episode began)."""
     position: FloatArray
+    """``(n, 2)`` the position the decision saw (under a disturbance, the measured one)."""
     yaw: FloatArray
+    """``(n,)`` the heading the decision saw."""
     observation: NDArray[np.float32]
     distance: FloatArray
-    """``(n,)`` distance to the nearest boulder edge (m)."""
+    """``(n,)`` distance to the nearest boulder edge (m), from ``position``."""
     direction: FloatArray
-    """``(n, 2)`` unit vector to the nearest boulder's centre."""
+    """``(n, 2)`` unit vector to the nearest boulder's centre, from ``position``."""
     decision: Decision
 
 
@@ -56,18 +65,34 @@ def initial_yaw(yaw_rad: ArrayLike, n: int) -> FloatArray:
     return yaw
 
 
-def observe(tracker: EpisodeTracker, plant: Plant, policy: Policy, rows: Rows
-            ) -> tuple[FloatArray, FloatArray, NDArray[np.float32]]:
-    """``(position, yaw, observation)`` of ``rows`` as the policy's layout wants it."""
+def perceive(tracker: EpisodeTracker, plant: Plant, rows: Rows, sensor: PoseSensor | None = None
+             ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``(position (n, 2), yaw (n,), distance (n,), direction (n, 2))`` of ``rows`` as the
+    decision sees them: the plant's pose and the tracker's nearest boulder, or with a ``sensor``
+    the measured pose and the nearest boulder of the measured position."""
     position, yaw = plant.pose(rows)
-    distance, direction = tracker.nearest(rows)
+    if sensor is None:
+        distance, direction = tracker.nearest(rows)
+        return position, yaw, distance, direction
+    boulders = tracker.boulders[rows]
+    position, yaw = sensor.measure(rows, position, yaw, boulders)
+    distance, direction = env_rules.nearest_obstacle(position, boulders, tracker.config.boulder_radius_m)
+    return position, yaw, distance, direction
+
+
+def observe(tracker: EpisodeTracker, plant: Plant, policy: Policy, rows: Rows, sensor: PoseSensor | None = None
+            ) -> tuple[FloatArray, FloatArray, NDArray[np.float32]]:
+    """``(position, yaw, observation)`` of ``rows`` as the policy's layout wants it (measured by
+    ``sensor`` when given, :func:`perceive`)."""
+    position, yaw, distance, direction = perceive(tracker, plant, rows, sensor)
     obs = build_observation(policy.observation_names, position, yaw, tracker.target[rows], distance, direction)
     return position, yaw, obs
 
 
 def cycle(tracker: EpisodeTracker, plant: Plant, stack: ControlStack, rows: Rows, action: NDArray[np.floating],
           position: FloatArray, yaw: FloatArray) -> tuple[Decision, NDArray[np.int64]]:
-    """Decide, execute one period and judge, for ``rows``; returns the decision and the outcomes."""
+    """Decide on ``position``/``yaw`` (what the decision sees, perhaps measured), execute one
+    period and judge the plant's true pose, for ``rows``; returns the decision and the outcomes."""
     decision = stack.decide(action, position, yaw, tracker.boulders[rows], tracker.target[rows])
     plant.apply(rows, decision.command)
     plant.advance(rows)
@@ -79,7 +104,7 @@ def cycle(tracker: EpisodeTracker, plant: Plant, stack: ControlStack, rows: Rows
 
 def run_closed_loop(plant: Plant, policy: Policy, stack: ControlStack, scenarios: ScenarioBatch,
                     rules: EnvConfig, *, initial_yaw_rad: ArrayLike = 0.0, record_trajectories: bool = False,
-                    on_cycle: CycleObserver | None = None) -> EpisodeBatch:
+                    on_cycle: CycleObserver | None = None, sensor: PoseSensor | None = None) -> EpisodeBatch:
     """Run one episode per scenario to its end, all at once.
 
     Args:
@@ -91,10 +116,12 @@ def run_closed_loop(plant: Plant, policy: Policy, stack: ControlStack, scenarios
         initial_yaw_rad: heading at the start, scalar or ``(n,)`` (0 faces +x).
         record_trajectories: keep every sample's position (and yaw).
         on_cycle: called with each :class:`Cycle` once it ran (what the rover saw and did).
+        sensor: measures the pose the decision sees (:func:`marsnav.loop.disturbance.disturb`);
+            None: the true pose.
 
     Returns:
         The :class:`EpisodeBatch`; its ``extra`` holds the plant's results (e.g. contacts).
-        Same scenarios, policy and stack ⇒ the same result.
+        Same scenarios, policy, stack (and sensor settings) ⇒ the same result.
     """
     period = getattr(stack.controller, "dt_s", rules.dt_s)
     if period != rules.dt_s:
@@ -106,11 +133,13 @@ def run_closed_loop(plant: Plant, policy: Policy, stack: ControlStack, scenarios
     plant.reset(rows, scenarios, initial_yaw(initial_yaw_rad, n))
     tracker = EpisodeTracker(n, rules, record_trajectories)
     tracker.start(rows, scenarios, *plant.pose(rows))
+    if sensor is not None:
+        sensor.reset(rows, scenarios)
     while tracker.live.size:
         live = tracker.live
         time_s = tracker.steps[live] * rules.dt_s
-        distance, direction = tracker.nearest(live)
-        position, yaw, obs = observe(tracker, plant, policy, live)
+        position, yaw, distance, direction = perceive(tracker, plant, live, sensor)
+        obs = build_observation(policy.observation_names, position, yaw, tracker.target[live], distance, direction)
         decision, _ = cycle(tracker, plant, stack, live, policy.act(obs), position, yaw)
         if on_cycle is not None:
             on_cycle(Cycle(live, time_s, position, yaw, obs, distance, direction, decision))

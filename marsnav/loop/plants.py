@@ -30,6 +30,23 @@ class _ArrayPlant:
     def pose(self, rows: Rows) -> tuple[FloatArray, FloatArray]:
         return self.position[rows], self.yaw[rows]
 
+    def apply(self, rows: Rows, command: Command) -> None:
+        self._hold(rows, self._held(command))
+
+    def advance(self, rows: Rows) -> None:
+        self._move(rows, self.dt_s)
+
+    def advance_switching(self, rows: Rows, switch_s: float, command: Command) -> None:
+        """One period with a command latency (:class:`marsnav.loop.disturbance.DelayedActuation`),
+        exactly: the held command for ``switch_s`` (``0 ≤ switch_s ≤ dt_s``), then ``command``
+        for ``dt_s − switch_s``; ``command`` is checked before anything moves."""
+        if not 0.0 <= switch_s <= self.dt_s:
+            raise ValueError(f"switch_s must lie in [0, dt_s = {self.dt_s}] s, got {switch_s!r}")
+        held = self._held(command)
+        self._move(rows, switch_s)
+        self._hold(rows, held)
+        self._move(rows, self.dt_s - switch_s)
+
     def trace(self, rows: Rows) -> None:
         return None  # the path between samples is the straight chord
 
@@ -48,13 +65,16 @@ class HolonomicPlant(_ArrayPlant):
         super().__init__(n, dt_s)
         self.velocity = np.zeros((n, 2))
 
-    def apply(self, rows: Rows, command: Command) -> None:
+    def _held(self, command: Command) -> FloatArray:
         if command.velocity_m_s is None:
             raise ValueError("the holonomic plant (F0) moves by a velocity; the command has none")
-        self.velocity[rows] = command.velocity_m_s
+        return command.velocity_m_s
 
-    def advance(self, rows: Rows) -> None:
-        self.position[rows] = rules.advance(self.position[rows], self.velocity[rows], self.dt_s)
+    def _hold(self, rows: Rows, velocity: FloatArray) -> None:
+        self.velocity[rows] = velocity
+
+    def _move(self, rows: Rows, seconds: float) -> None:
+        self.position[rows] = rules.advance(self.position[rows], self.velocity[rows], seconds)
 
 
 class UnicyclePlant(_ArrayPlant):
@@ -68,7 +88,7 @@ class UnicyclePlant(_ArrayPlant):
         self.linear = np.zeros(n)
         self.angular = np.zeros(n)
 
-    def apply(self, rows: Rows, command: Command) -> None:
+    def _held(self, command: Command) -> tuple[FloatArray, FloatArray]:
         if command.linear_m_s is None or command.angular_rad_s is None:
             raise ValueError("the unicycle plant (F1) takes a twist (linear, angular); the command has none")
         linear = np.asarray(command.linear_m_s, dtype=np.float64)
@@ -76,18 +96,21 @@ class UnicyclePlant(_ArrayPlant):
         if not (np.all(np.isfinite(linear)) and np.all(np.isfinite(angular))):
             raise ValueError(f"non-finite twist ({linear.tolist()}, {angular.tolist()}); the previous "
                              "command stays in force")
-        self.linear[rows], self.angular[rows] = linear, angular
+        return linear, angular
 
-    def advance(self, rows: Rows) -> None:
+    def _hold(self, rows: Rows, twist: tuple[FloatArray, FloatArray]) -> None:
+        self.linear[rows], self.angular[rows] = twist
+
+    def _move(self, rows: Rows, seconds: float) -> None:
         heading = self.yaw[rows]
-        step = (self.linear[rows] * self.dt_s)[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
-        turned = wrap_angle(heading + self.angular[rows] * self.dt_s)
+        step = (self.linear[rows] * seconds)[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+        turned = wrap_angle(heading + self.angular[rows] * seconds)
         # A turn in place keeps the position bit for bit; a drive keeps the heading.
         self.yaw[rows] = turned
         moving = self.linear[rows] != 0.0
         if np.any(moving & (self.angular[rows] != 0.0)):
             # Turn first, then drive along the new heading (never sent by the heading controller).
-            step = (self.linear[rows] * self.dt_s)[:, None] * np.stack([np.cos(turned), np.sin(turned)], axis=-1)
+            step = (self.linear[rows] * seconds)[:, None] * np.stack([np.cos(turned), np.sin(turned)], axis=-1)
         self.position[rows] = self.position[rows] + step
 
 

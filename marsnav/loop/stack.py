@@ -8,7 +8,7 @@
     w_nom ← pocket_rule(position, boulders, w_nom)         (with a filter: out of wall–disk pockets)
     w* = safety_filter(position, boulders, w_nom)          (or w_nom without a filter)
     (linear, angular) = controller(yaw, w*, certified speed along the heading)
-    zero command inside the target square                  (the assignment's §6 step 5)
+    zero command inside the arrival square                 (the assignment's §6 step 5)
 
 Without a controller (F0) the plant moves by ``w*`` itself. Build stacks with
 :func:`marsnav.compose.build_stack` so that every number comes from the system configuration.
@@ -38,8 +38,8 @@ class Decision:
     command: Command
     """What the plant executes: ``w*`` and, with a controller, the twist."""
     arrived: NDArray[np.bool_] | None = None
-    """``(n,)`` where the reference point is in the target, so the stop-in-target rule zeroed the
-    twist (:func:`marsnav.controllers.heading.stop_in_target`); None without a controller (F0's
+    """``(n,)`` where the (measured) reference point is in the arrival square, so the
+    stop-in-target rule zeroed the twist (:func:`marsnav.controllers.heading.stop_in_target`); None without a controller (F0's
     plant moves by ``w*``, and the episode's judge ends it)."""
 
     @property
@@ -60,7 +60,10 @@ class ControlStack:
 
     Args:
         speed_m_s: the nominal speed ``v``.
-        target_half_size_m: half side of the target square (the rover stops inside it).
+        arrival_half_size_m: half side of the square, centred on the target, in which the rover
+            stops: the target square shrunk by the pose-error budget
+            (``derived.arrival_half_size_m``), so that a measured pose there means the true one
+            is in the target.
         safety_filter: the filter, or None.
         controller: the heading controller, or None for a holonomic plant (F0).
         pocket_rule: rewrites the nominal velocity of a rover caught between a guarded disk and
@@ -69,7 +72,7 @@ class ControlStack:
     """
 
     speed_m_s: float
-    target_half_size_m: float
+    arrival_half_size_m: float
     safety_filter: VelocityFilter | None
     controller: Controller | None
     pocket_rule: PocketRule | None = None
@@ -96,5 +99,5 @@ class ControlStack:
             certified = (np.full(len(yaw), self.speed_m_s) if self.safety_filter is None
                          else self.safety_filter.certified_speed(position, boulders, heading))
         linear, angular = self.controller.command_batch(yaw, velocity, certified)
-        linear, angular, arrived = stop_in_target(linear, angular, position, target, self.target_half_size_m)
+        linear, angular, arrived = stop_in_target(linear, angular, position, target, self.arrival_half_size_m)
         return Decision(direction, nominal, Command(velocity, linear, angular), arrived)

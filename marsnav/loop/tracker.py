@@ -3,8 +3,11 @@
 :class:`EpisodeTracker` follows a batch of rovers through their episodes: after every control
 cycle it records the new pose, judges it with :func:`marsnav.env.rules.classify` (collision,
 out of bounds, reached target, timeout, in that precedence) and keeps the smallest clearance at
-the samples and along the path between them. :class:`EpisodeBatch` is what it reports, the same
-for F0 (assignment kinematics), F1 (unicycle), F2 (physics) and F3 (the ROS graph).
+the samples and along the path between them. Beside the assignment's rule (the reference point's
+clearance) it keeps the physical one: the smallest clearance of the rover's plan-view footprint
+(:mod:`marsnav.env.footprint`) over every period, and whether the footprint overlapped a boulder
+(a *footprint breach*). :class:`EpisodeBatch` is what it reports, the same for F0 (assignment
+kinematics), F1 (unicycle), F2 (physics) and F3 (the ROS graph).
 """
 
 from __future__ import annotations
@@ -17,9 +20,16 @@ from numpy.typing import NDArray
 
 from marsnav.env import rules
 from marsnav.env.config import EnvConfig
+from marsnav.env.footprint import (
+    BOUND_SLACK_M,
+    TWO_PI,
+    placement_clearance,
+    turn_and_drive_clearance_below,
+)
 from marsnav.env.rules import Event
 from marsnav.env.scenario import ScenarioBatch
 from marsnav.interfaces import Command, FloatArray, Rows
+from marsnav.rover_spec import Footprint, footprint
 
 
 @dataclass
@@ -41,6 +51,19 @@ class EpisodeBatch:
     """Cycles in which the safety filter changed the policy's velocity."""
     path_length_m: NDArray[np.float64]
     """Distance travelled by the reference point."""
+    min_footprint_clearance_m: NDArray[np.float64]
+    """Smallest clearance (m) between the rover's plan-view footprint and a boulder over the
+    episode, at the samples and along the path between them (:mod:`marsnav.env.footprint`;
+    negative: they overlapped). F0 has no heading: the disk of the footprint's circumradius
+    around the reference point, swept along the chord. Twist commands (F1): each period's turn
+    in place and drive, both orders where the rover did both. With the plant's trace (F2, F3):
+    each step of the trace, the heading interpolated between the samples' (an estimate: the
+    physics reports the true contacts, ``extra["contacts"]``)."""
+    footprint_breach: NDArray[np.bool_]
+    """``min_footprint_clearance_m < 0``: the footprint overlapped a boulder (touching exactly
+    is not a breach). The assignment's collision rule (``event``) judges the reference point
+    only; this judges the rover's body. At F2 the breach that counts is the physical contact
+    the plant reports (``extra["contacts"] > 0``); the campaign rows count those."""
     trajectories: list[NDArray[np.float64]] | None = None
     """Optional per-episode positions, shape ``(steps + 1, 2)`` each."""
     extra: dict[str, Any] = field(default_factory=dict)
@@ -68,11 +91,15 @@ class EpisodeTracker:
         n: number of slots.
         config: the rules; ``config.max_steps`` is the fidelity's time limit in cycles.
         record_trajectories: keep every sample's position and yaw.
+        shape: the rover's plan-view footprint (default :func:`marsnav.rover_spec.footprint`).
     """
 
-    def __init__(self, n: int, config: EnvConfig, record_trajectories: bool = False) -> None:
+    def __init__(self, n: int, config: EnvConfig, record_trajectories: bool = False,
+                 shape: Footprint | None = None) -> None:
         self.config = config
         self.record = record_trajectories
+        self.shape = footprint() if shape is None else shape
+        self._reach_m = self.shape.circumradius_m
         k = config.num_boulders
         self.target = np.zeros((n, 2))
         self.boulders = np.zeros((n, k, 2))
@@ -86,6 +113,8 @@ class EpisodeTracker:
         self.drive_cycles = np.zeros(n, dtype=np.int64)
         self.min_clear = np.zeros(n)
         self.min_seg = np.zeros(n)
+        self.min_footprint = np.full(n, np.inf)
+        self._footprint_seed = np.full(n, np.inf)
         self._distance = np.zeros(n)
         self._direction = np.zeros((n, 2))
         # Every sample, as (rows, positions, yaws) per cycle: vectorised appends; an episode's
@@ -115,6 +144,13 @@ class EpisodeTracker:
         self._distance[rows], self._direction[rows] = distance, direction
         self.min_clear[rows] = distance
         self.min_seg[rows] = distance
+        # Each period's footprint sweep includes both its samples, so the first covers the start.
+        # The start's clearance at the start heading is a value a twist plant's episode attains:
+        # the bound the first period's exact computations are skipped against.
+        self.min_footprint[rows] = np.inf
+        self._footprint_seed[rows] = np.min(placement_clearance(
+            np.asarray(position, dtype=np.float64)[:, None, :], np.asarray(yaw, dtype=np.float64)[:, None],
+            scenarios.boulders, self.config.boulder_radius_m, self.shape), axis=-1, initial=np.inf)
         if self.record:
             self._episode_start[rows] = len(self._samples)
             self._samples.append((np.array(rows, dtype=np.intp), np.array(position, dtype=np.float64),
@@ -138,6 +174,11 @@ class EpisodeTracker:
 
         ``intervened``: where the filter changed the velocity (None when unknown, e.g. a twist
         received over ROS). ``trace``: the plant's path between the samples (None: the chord).
+
+        The footprint's clearance of the period (see :attr:`EpisodeBatch.min_footprint_clearance_m`):
+        without a twist (F0) the circumradius disk along the path; with one, the executed turn
+        (:func:`executed_sweep`) and drive in both orders, or, with a trace, the same for every
+        step of the trace at interpolated headings.
         """
         config = self.config
         old, boulders = self.position[rows], self.boulders[rows]
@@ -150,13 +191,22 @@ class EpisodeTracker:
         distance, direction = rules.nearest_obstacle(new_position, boulders, config.boulder_radius_m)
         self._distance[rows], self._direction[rows] = distance, direction
         self.min_clear[rows] = np.minimum(self.min_clear[rows], distance)
+        chord = None
         if trace is None:
             self.path[rows] += np.hypot(*(new_position - old).T)
-            segment = rules.segment_clearance(old, new_position, boulders, config.boulder_radius_m)
+            chord = rules.segment_distance(old, new_position, boulders)  # (n, k)
+            segment = np.min(chord, axis=-1) - config.boulder_radius_m  # rules.segment_clearance
         else:
             length, segment = _trace_measures(trace, boulders, config.boulder_radius_m)
             self.path[rows] += length
         self.min_seg[rows] = np.minimum(self.min_seg[rows], segment)
+        if command.linear_m_s is None:  # no heading (F0): the circumradius disk along the path
+            body = segment - self._reach_m
+        else:
+            sweep = executed_sweep(self.yaw[rows], new_yaw, command.angular_rad_s, config.dt_s)
+            body = (self._period_footprint(rows, old, new_position, sweep, boulders, chord) if trace is None
+                    else self._trace_footprint(rows, trace, old, new_position, sweep, boulders))
+        self.min_footprint[rows] = np.minimum(self.min_footprint[rows], body)
         self.position[rows] = new_position
         self.yaw[rows] = new_yaw
         if self.record:
@@ -166,6 +216,57 @@ class EpisodeTracker:
         self.event[rows] = outcome
         self._running[np.asarray(rows)[outcome != Event.NONE]] = False
         return outcome
+
+    def _footprint_near(self, start: FloatArray, end: FloatArray, yaw: FloatArray, sweep: FloatArray,
+                        boulders: FloatArray, chord: FloatArray, best: FloatArray) -> FloatArray:
+        """Smallest footprint clearance ``(m,)`` of ``m`` turn-and-drive motions (``start``,
+        ``end`` ``(m, 2)``, ``yaw``, ``sweep`` ``(m,)``) from their boulders ``(m, k, 2)``: exact
+        where it is below ``best`` ``(m,)``, else at least ``best`` (``inf`` or a clearance the
+        motion attains), so that ``min(best, result)`` is exact.
+
+        ``chord`` ``(m, k)``: each boulder centre's distance to the reference point's path. No
+        part of the rover is farther than the circumradius from the reference point, so a
+        boulder with ``chord − r − circumradius ≥ best`` is left out (usually all but one);
+        :func:`marsnav.env.footprint.turn_and_drive_clearance_below` sweeps the others only
+        where it matters.
+        """
+        radius = self.config.boulder_radius_m
+        row, boulder = np.nonzero(chord - (radius + self._reach_m) < (best + BOUND_SLACK_M)[:, None])
+        smallest = np.full(len(chord), np.inf)
+        if row.size:
+            value = turn_and_drive_clearance_below(start[row], end[row], yaw[row], sweep[row], boulders[row, boulder],
+                                                   radius, best[row], group=row, shape=self.shape)
+            _reduce_min(smallest, row, value)
+        return smallest
+
+    def _footprint_bound(self, rows: Rows | int) -> FloatArray:
+        """A footprint clearance the episode attains so far (the smallest of the periods', or the
+        start's for a twist plant): what a period's exact computations are skipped against."""
+        return np.minimum(self.min_footprint[rows], self._footprint_seed[rows])
+
+    def _period_footprint(self, rows: Rows, old: FloatArray, new: FloatArray, sweep: FloatArray,
+                          boulders: FloatArray, chord: FloatArray) -> FloatArray:
+        """The footprint's clearance ``(n,)`` over the period of a twist plant without a trace
+        (F1): a turn in place by ``sweep`` and a drive from ``old`` to ``new``, either order."""
+        return self._footprint_near(old, new, self.yaw[rows], sweep, boulders, chord, self._footprint_bound(rows))
+
+    def _trace_footprint(self, rows: Rows, trace: list[FloatArray], old: FloatArray, new: FloatArray,
+                         sweep: FloatArray, boulders: FloatArray) -> FloatArray:
+        """The same along each row's trace ``(m_i, 2)`` (positions only): every step of it a turn
+        and a drive, the heading interpolated in time (the trace's points are evenly timed)
+        from the old sample's to the new one's."""
+        clearance = np.full(len(trace), np.inf)
+        for i, (row, points) in enumerate(zip(np.asarray(rows).tolist(), trace)):
+            points = np.asarray(points, dtype=np.float64)
+            if len(points) < 2:
+                points = np.stack([old[i], new[i]])
+            yaws = self.yaw[row] + sweep[i] * np.linspace(0.0, 1.0, len(points))
+            steps = len(points) - 1
+            near = np.broadcast_to(boulders[i], (steps, *boulders[i].shape))
+            chord = rules.segment_distance(points[:-1], points[1:], near)
+            clearance[i] = np.min(self._footprint_near(points[:-1], points[1:], yaws[:-1], np.diff(yaws), near,
+                                                       chord, np.full(steps, self._footprint_bound(row))))
+        return clearance
 
     def trajectories(self, rows: Rows) -> tuple[list[FloatArray], list[FloatArray]]:
         """The recorded positions ``(steps + 1, 2)`` and yaws ``(steps + 1,)`` of the current
@@ -205,6 +306,7 @@ class EpisodeTracker:
             event=self.event[rows], steps=self.steps[rows], time_s=self.steps[rows] * self.config.dt_s,
             min_clearance_m=self.min_clear[rows], min_segment_clearance_m=self.min_seg[rows],
             interventions=self.interventions[rows], path_length_m=self.path[rows],
+            min_footprint_clearance_m=self.min_footprint[rows], footprint_breach=self.min_footprint[rows] < 0,
             trajectories=positions,
             extra=extras,
         )
@@ -224,3 +326,29 @@ def _trace_measures(trace: list[FloatArray], boulders: FloatArray, boulder_radiu
                                           boulder_radius_m)
         clearance[i] = float(np.min(segment))
     return length, clearance
+
+
+def executed_sweep(yaw_before: FloatArray, yaw_after: FloatArray, angular_rad_s: FloatArray | None,
+                   dt_s: float) -> FloatArray:
+    """The signed turn (rad) a plant executed between two samples, ``(n,)``: the heading change,
+    on the branch (``± 2π·j``) nearest the commanded turn ``angular_rad_s · dt_s``.
+
+    Plants wrap headings into ``(−π, π]``, so the change alone gives the turn only up to whole
+    revolutions, and the shorter way is not assumed: the command says which way the rover went
+    (a command that was not in force for the whole period, e.g. behind latency, still picks the
+    right branch while the executed turn is within π of it). Without a command (``None``) the
+    change itself, brought into ``[−π, π]``. A heading kept bit for bit gives exactly 0.
+    """
+    change = np.asarray(yaw_after, dtype=np.float64) - np.asarray(yaw_before, dtype=np.float64)
+    commanded = 0.0 if angular_rad_s is None else np.asarray(angular_rad_s, dtype=np.float64) * dt_s
+    return change + TWO_PI * np.round((commanded - change) / TWO_PI)
+
+
+def _reduce_min(smallest: FloatArray, rows: Rows, values: FloatArray) -> None:
+    """``smallest[r] = min(smallest[r], values of r)`` for each row ``r`` in ``rows`` (sorted)."""
+    starts = np.empty(len(rows), dtype=bool)
+    starts[0] = True
+    np.not_equal(rows[1:], rows[:-1], out=starts[1:])
+    first = np.flatnonzero(starts)
+    at = rows[first]
+    smallest[at] = np.minimum(smallest[at], np.minimum.reduceat(values, first))

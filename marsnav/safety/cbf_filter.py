@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from marsnav.env.config import no_room
 from marsnav.safety import barriers, exact
 from marsnav.safety.result import (
     STATUS_CORRECTED,
@@ -100,9 +101,9 @@ class CBFFilter:
         if not 0.0 < self.gamma <= 1.0:
             raise ValueError(f"CBFFilter gamma must lie in (0, 1] (the discrete CBF condition "
                              f"h' >= (1 - gamma) h), got {self.gamma}")
-        if 2 * self.wall_margin_m >= self.map_size_m:
-            raise ValueError(f"CBFFilter wall_margin_m={self.wall_margin_m} leaves no room on a "
-                             f"{self.map_size_m} m map; use a margin below {self.map_size_m / 2}")
+        crowded = no_room(self.wall_margin_m, self.map_size_m)
+        if crowded:
+            raise ValueError(f"CBFFilter wall_margin_m={self.wall_margin_m} {crowded}")
         if solver not in SOLVERS:
             raise ValueError(f"CBFFilter solver must be one of {SOLVERS}, got {solver!r}")
         self.solver = solver

@@ -9,7 +9,9 @@ it is, not by its name: every model other than the rover with a collision shape 
 ground plane (:func:`scenario_from_world`).
 
 The rover's geometry comes from :mod:`marsnav.rover_spec`; the map, the boulders and the
-actuation limits written into DiffDrive come from the system configuration.
+actuation limits written into DiffDrive come from the system configuration, and so does the
+wheels' friction under a disturbance (:func:`friction_coefficients`; neutral: no ``<surface>``
+element at all, the world of every release before it).
 """
 
 from __future__ import annotations
@@ -163,8 +165,23 @@ def _geometry(w: _Writer, kind: str, **size: str) -> None:
     w.close("geometry")
 
 
+def _surface(w: _Writer, mu: float | None) -> None:
+    """``<surface><friction><ode>`` with ``mu`` in both tangent directions (None: nothing, the
+    SDF default 1). Both ``mu`` and ``mu2``: Gazebo's DART reads each direction's coefficient."""
+    if mu is None:
+        return
+    w.open("surface")
+    w.open("friction")
+    w.open("ode")
+    w.leaf("mu", _num(mu))
+    w.leaf("mu2", _num(mu))
+    w.close("ode")
+    w.close("friction")
+    w.close("surface")
+
+
 def _shape(w: _Writer, kind: str, rgba: tuple[float, float, float, float], collide: bool = True,
-           **size: str) -> None:
+           mu: float | None = None, **size: str) -> None:
     w.open("visual", name="visual")
     _geometry(w, kind, **size)
     _material(w, rgba)
@@ -172,7 +189,22 @@ def _shape(w: _Writer, kind: str, rgba: tuple[float, float, float, float], colli
     if collide:
         w.open("collision", name="collision")
         _geometry(w, kind, **size)
+        _surface(w, mu)
         w.close("collision")
+
+
+def friction_coefficients(wheel_friction_scale: float) -> tuple[float | None, float | None]:
+    """``(wheels' mu, ground's mu)`` to write for ``disturbance.wheel_friction_scale`` ``s``
+    (None: write none, the SDF default 1).
+
+    A contact's coefficient is the smaller of its two shapes' in Gazebo's DART (and in the MuJoCo
+    stand-in, :mod:`marsnav.sim.mjcf`), so ``s`` goes on the wheels and, above 1, on the ground
+    too: wheel–ground is then ``min(s, max(1, s)) = s`` while the caster's ground contact stays
+    ``min(1, max(1, s)) = 1``. At ``s = 1`` nothing is written: the world is byte for byte the
+    undisturbed one."""
+    if wheel_friction_scale == 1.0:
+        return None, None
+    return wheel_friction_scale, (wheel_friction_scale if wheel_friction_scale > 1.0 else None)
 
 
 # --- the models ----------------------------------------------------------------------------------
@@ -182,7 +214,29 @@ TARGET_RGBA = (0.1, 0.85, 0.2, 1.0)
 BOULDER_RGBA = (0.45, 0.36, 0.3, 1.0)
 
 
-def _ground(w: _Writer, config: EnvConfig) -> None:
+def wheel_friction_mismatch(world, wheel_friction_scale: float) -> str | None:  # noqa: ANN001 - a World
+    """Why ``world`` does not hold the wheel friction ``disturbance.wheel_friction_scale`` asks for
+    (its rover's wheel collisions' ``<mu>`` against :func:`friction_coefficients`), or None.
+    A scale of 1 asks for nothing: the world's own friction, whatever it is, runs as it is."""
+    if wheel_friction_scale == 1.0:
+        return None
+    wheel_mu, ground_mu = friction_coefficients(wheel_friction_scale)
+    rover, ground = world.models.get(spec.MODEL_NAME), world.models.get(GROUND_MODEL)
+    shapes = {f"wheel '{name}'": (wheel_mu, rover.links.get(name) if rover is not None else None)
+              for name in (spec.LEFT_WHEEL_LINK, spec.RIGHT_WHEEL_LINK)}
+    if ground_mu is not None:
+        shapes[f"model '{GROUND_MODEL}'"] = (ground_mu, ground.links.get("link") if ground is not None else None)
+    for what, (wanted, link) in shapes.items():
+        found = [1.0 if c.friction is None else c.friction for c in (link.collisions if link else ())]
+        if not found or any(mu != wanted for mu in found):
+            return (f"disturbance.wheel_friction_scale is {_num(wheel_friction_scale)}, but the world's "
+                    f"{what} has friction {found or 'no collision'} (wanted {_num(wanted)}): the world file "
+                    "holds the friction it runs with; write it with this configuration "
+                    "(marsnav world --config FILE), or leave the key at 1")
+    return None
+
+
+def _ground(w: _Writer, config: EnvConfig, mu: float | None = None) -> None:
     half = config.map_size_m / 2
     w.open("model", name=GROUND_MODEL)
     w.leaf("static", "true")
@@ -190,6 +244,7 @@ def _ground(w: _Writer, config: EnvConfig) -> None:
     w.open("link", name="link")
     w.open("collision", name="collision")
     _geometry(w, "plane", normal="0 0 1", size=_nums((config.map_size_m, config.map_size_m)))
+    _surface(w, mu)
     w.close("collision")
     w.open("visual", name="visual")
     _geometry(w, "plane", normal="0 0 1", size=_nums((config.map_size_m, config.map_size_m)))
@@ -225,7 +280,7 @@ def _boulder(w: _Writer, index: int, centre: np.ndarray, config: EnvConfig) -> N
     w.close("model")
 
 
-def _rover(w: _Writer, start: np.ndarray, flavour: _Flavour, derived: Derived) -> None:
+def _rover(w: _Writer, start: np.ndarray, flavour: _Flavour, derived: Derived, wheel_mu: float | None = None) -> None:
     w.open("model", name=spec.MODEL_NAME, canonical_link=spec.CHASSIS_LINK)
     # Yaw 0 (facing +x), as every fidelity starts; the model origin is the wheel-axle midpoint on
     # the ground, the reference point the scenario's rover position names.
@@ -242,7 +297,8 @@ def _rover(w: _Writer, start: np.ndarray, flavour: _Flavour, derived: Derived) -
         w.open("link", name=name)
         _pose(w, pose, relative_to=spec.CHASSIS_LINK)
         _inertial(w, spec.WHEEL_MASS_KG, spec.WHEEL_INERTIA)
-        _shape(w, "cylinder", spec.WHEEL_RGBA, radius=_num(spec.WHEEL_RADIUS_M), length=_num(spec.WHEEL_LENGTH_M))
+        _shape(w, "cylinder", spec.WHEEL_RGBA, mu=wheel_mu, radius=_num(spec.WHEEL_RADIUS_M),
+               length=_num(spec.WHEEL_LENGTH_M))
         w.close("link")
 
     w.open("frame", name=spec.CASTER_FRAME, attached_to=spec.CHASSIS_LINK)
@@ -317,7 +373,7 @@ def world_sdf(scenario: Scenario, gazebo: str = "harmonic", config: SystemConfig
         scenario: rover start, target centre, boulder centres (m).
         gazebo: ``"harmonic"`` (``gz-sim-*`` plugins) or ``"fortress"`` (``ignition-gazebo-*``).
         config: the system configuration (map size, boulder radius, target size, DiffDrive's
-            limits); default ``SystemConfig()``.
+            limits, ``disturbance.wheel_friction_scale``); default ``SystemConfig()``.
         seed: recorded in the header comment when the scenario was drawn from a seed.
     """
     config = config if config is not None else SystemConfig()
@@ -346,11 +402,12 @@ def world_sdf(scenario: Scenario, gazebo: str = "harmonic", config: SystemConfig
     w.leaf("specular", "0.2 0.2 0.2 1")
     w.leaf("direction", "-0.5 0.1 -0.9")
     w.close("light")
-    _ground(w, config.env)
+    wheel_mu, ground_mu = friction_coefficients(config.disturbance.wheel_friction_scale)
+    _ground(w, config.env, ground_mu)
     _target(w, scenario.target, config.env)
     for i, centre in enumerate(scenario.boulders):
         _boulder(w, i, centre, config.env)
-    _rover(w, scenario.rover, flavour, config.derived)
+    _rover(w, scenario.rover, flavour, config.derived, wheel_mu)
     w.close("world")
     w.close("sdf")
     return w.text()

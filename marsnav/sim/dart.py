@@ -34,11 +34,14 @@ poses DART recorded, so a DART episode's video is the MuJoCo episode's, with DAR
 handle is not thread-safe; separate handles run in parallel (the library releases the GIL while
 it steps).
 
-The library is ``$MARSNAV_DART_LIBRARY``, else ``native/dart_plant/build/libmarsnav_dart.so`` in
-the checkout marsnav is an editable install of (:func:`marsnav.resources.dart_library`; it is not
-part of the package); the dartsim plugin is ``$MARSNAV_DART_PLUGIN``, else the file Gazebo Fortress
-loads (``<ign-physics engine dir>/libignition-physics-dartsim-plugin.so``). Without them,
-:class:`DartUnavailable` says what to install and build; there is no fallback to MuJoCo.
+The library is (:func:`marsnav.resources.dart_library`) ``$MARSNAV_DART_LIBRARY``, else the
+installed package's ``marsnav/_native/libmarsnav_dart.so`` (a wheel's build compiles it from
+``native/dart_plant`` where Debian's ign-physics5 and sdformat12 are installed, and leaves it out
+where they are not), else ``native/dart_plant/build/libmarsnav_dart.so`` in the checkout marsnav
+is an editable install of (``make dart``); the dartsim plugin is ``$MARSNAV_DART_PLUGIN``, else
+the file Gazebo Fortress loads (``<ign-physics engine dir>/libignition-physics-dartsim-plugin.so``).
+Without them, :class:`DartUnavailable` says what to install and build; there is no fallback to
+MuJoCo.
 """
 
 from __future__ import annotations
@@ -66,7 +69,10 @@ REPO_ROOT = resources.source_checkout()
 """The checkout marsnav is an editable install of (``None`` for an installed wheel)."""
 BUILT_LIBRARY = resources.checkout_dart_library()
 """Where ``make dart`` builds the library in that checkout (``None`` for an installed wheel)."""
-DEBIAN_PACKAGES = ("libignition-physics-dev", "libignition-physics5-dartsim-plugin5", "libsdformat-dev")
+PACKAGED_LIBRARY = resources.packaged_dart_library()
+"""Where an installed wheel holds the library (absent from a checkout, and from a wheel built
+without the Debian packages)."""
+DEBIAN_PACKAGES = resources.DART_DEBIAN_PACKAGES
 BUILD_COMMAND = ("cmake -S native/dart_plant -B native/dart_plant/build -DCMAKE_BUILD_TYPE=Release"
                  " && cmake --build native/dart_plant/build -j")
 ABI_VERSION = 3
@@ -113,20 +119,23 @@ class _Contact(ctypes.Structure):
 
 def _unavailable(reason: str) -> DartUnavailable:
     return DartUnavailable(f"the DART physics back end is unavailable: {reason}; install the Debian "
-                           f"packages ({' '.join(DEBIAN_PACKAGES)}) and build it with `make dart` "
-                           f"(from the repository root: `{BUILD_COMMAND}`; or point {LIBRARY_ENV} at "
-                           "the library)")
+                           f"packages ({' '.join(DEBIAN_PACKAGES)}), then reinstall marsnav (its build "
+                           f"compiles the library into the package) or, in a checkout, build it with "
+                           f"`make dart` (from the repository root: `{BUILD_COMMAND}`; or point "
+                           f"{LIBRARY_ENV} at the library)")
 
 
 def library_path() -> Path:
-    """Where the library is looked for: ``$MARSNAV_DART_LIBRARY``, else the checkout's build
-    (what :func:`library` loads, through :func:`marsnav.resources.dart_library`); outside a
-    checkout without the variable, the bare library name (not a file: :func:`library` then says
-    what to install)."""
+    """Where the library is looked for, as :func:`marsnav.resources.dart_library` (what
+    :func:`library` loads) looks: ``$MARSNAV_DART_LIBRARY``, else the installed package's copy if
+    it has one, else the checkout's build; for an installed wheel without a copy, that missing
+    copy (not a file: :func:`library` then says what to install)."""
     override = os.environ.get(LIBRARY_ENV)
     if override:
         return Path(override)
-    return BUILT_LIBRARY if BUILT_LIBRARY is not None else Path(resources.DART_LIBRARY_NAME)
+    if PACKAGED_LIBRARY.is_file() or BUILT_LIBRARY is None:
+        return PACKAGED_LIBRARY
+    return BUILT_LIBRARY
 
 
 _library: ctypes.CDLL | None = None
@@ -138,7 +147,7 @@ def library() -> ctypes.CDLL:
     if _library is not None:
         return _library
     try:
-        path = resources.dart_library()  # $MARSNAV_DART_LIBRARY, else the checkout's build
+        path = resources.dart_library()  # $MARSNAV_DART_LIBRARY, the package's, the checkout's build
     except resources.MissingData as error:
         raise _unavailable(str(error)) from None
     where = f"{LIBRARY_ENV}={path}" if os.environ.get(LIBRARY_ENV) else str(path)
@@ -523,5 +532,5 @@ def dart_available() -> bool:
 
 
 __all__ = ["BUILT_LIBRARY", "CHUNK_STEPS", "Contact", "DartPlant", "DartSimulation", "DartUnavailable",
-           "PhysicsDivergence", "PhysicsFault", "dart_available", "library", "library_path",
+           "PACKAGED_LIBRARY", "PhysicsDivergence", "PhysicsFault", "dart_available", "library", "library_path",
            "load_dart_world", "load_dart_world_text"]

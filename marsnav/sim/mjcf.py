@@ -14,7 +14,11 @@ Mapping:
   (group 4; :attr:`PhysicsOptions.wheel_ground_contact` says why) and everything else through
   the whole cylinder;
 * each DiffDrive wheel joint gets a velocity servo; DiffDrive itself runs in Python
-  (:mod:`marsnav.sim.diff_drive`).
+  (:mod:`marsnav.sim.diff_drive`);
+* a contact's sliding friction is the smaller of its two shapes' ``μ``, as in DART (MuJoCo's
+  own rule takes the larger): where a world's shapes differ in ``μ`` (a disturbance's wheel
+  friction), each collision geom gets a ``priority`` that ranks the smaller ``μ`` higher
+  (:func:`friction_priorities`); a world whose shapes all share one ``μ`` gets none.
 
 Names: body ``"<model>/<link>"``, joint ``"<model>/<joint>"``, geom ``"<model>/<link>/<shape>"``
 (collision shapes are prefixed ``c:``, visual ones ``v:``; a wheel's tyre disc is
@@ -171,7 +175,23 @@ TYRE_HALF_WIDTH_M = 0.0005
 plane (:attr:`PhysicsOptions.wheel_ground_contact` ``"centre_line"``)."""
 
 
-def _geom(model: Model, link: Link, shape: Shape, options: PhysicsOptions, wheel: bool = False) -> list[str]:
+def _mu(shape: Shape, options: PhysicsOptions) -> float:
+    """A collision shape's sliding friction: its ``<mu>``, else the SDF default DART applies."""
+    return shape.friction if shape.friction is not None else options.friction[0]
+
+
+def friction_priorities(world: World, options: PhysicsOptions = DEFAULT_PHYSICS) -> dict[float, int]:
+    """MuJoCo geom priority per sliding friction ``μ`` of the world's collision shapes: the
+    higher priority the smaller ``μ`` (0 for the largest), so that a contact takes the smaller of
+    its two shapes' ``μ``, as DART does (MuJoCo uses the higher-priority geom's parameters, and
+    the larger friction between equals)."""
+    mus = {_mu(shape, options) for model in world.models.values() for link in model.links.values()
+           for shape in link.collisions}
+    return {mu: rank for rank, mu in enumerate(sorted(mus, reverse=True))}
+
+
+def _geom(model: Model, link: Link, shape: Shape, options: PhysicsOptions, wheel: bool = False,
+          priorities: dict[float, int] | None = None) -> list[str]:
     """The geom lines of one shape (a wheel's collision cylinder may add its tyre disc)."""
     kind, size = _geom_size(shape.geometry)
     pose = shape.pose_in_link
@@ -183,8 +203,11 @@ def _geom(model: Model, link: Link, shape: Shape, options: PhysicsOptions, wheel
         rgba = shape.rgba or (0.7, 0.7, 0.7, 1.0)
         material = ' material="grid"' if kind == "plane" else ""
         return [f'<geom {attrs} group="0" contype="0" conaffinity="0" rgba="{_f(rgba)}"{material}/>']
-    mu = shape.friction if shape.friction is not None else options.friction[0]
+    mu = _mu(shape, options)
     contact = f'condim="{options.condim}" friction="{_f((mu, *options.friction[1:]))}"'
+    priority = (priorities or {}).get(mu, 0)
+    if priority:
+        contact += f' priority="{priority}"'
     tyre = wheel and kind == "cylinder" and options.wheel_ground_contact == "centre_line"
     role = "plane" if kind == "plane" else "wheel" if tyre else "other"
     lines = [f'<geom {attrs} group="3" contype="{_MASKS[role][0]}" conaffinity="{_MASKS[role][1]}" '
@@ -238,7 +261,8 @@ def _tree(model: Model) -> tuple[list[str], dict[str, list[str]], dict[str, str]
 
 def _body(model: Model, name: str, parent_pose: Transform, children: dict[str, list[str]],
           parent_joint: dict[str, str], options: PhysicsOptions, out: list[str], built: BuiltModel,
-          indent: str, free_root: bool = True, wheels: frozenset[str] = frozenset()) -> None:
+          indent: str, free_root: bool = True, wheels: frozenset[str] = frozenset(),
+          priorities: dict[float, int] | None = None) -> None:
     link = model.links[name]
     body = f"{model.name}/{name}"
     built.body_of_link[(model.name, name)] = body
@@ -268,12 +292,13 @@ def _body(model: Model, name: str, parent_pose: Transform, children: dict[str, l
             # fixed: no joint, the child body is welded to its parent
     out.append(inner + _inertial(link))
     for shape in (*link.collisions, *link.visuals):
-        out.extend(inner + line for line in _geom(model, link, shape, options, name in wheels))
+        out.extend(inner + line for line in _geom(model, link, shape, options, name in wheels, priorities))
         if shape.role == "collision":
             built.collision_geoms.setdefault(model.name, []).append(
                 f"{model.name}/{link.name}/c:{shape.name}")
     for child in children[name]:
-        _body(model, child, link.pose, children, parent_joint, options, out, built, inner, wheels=wheels)
+        _body(model, child, link.pose, children, parent_joint, options, out, built, inner, wheels=wheels,
+              priorities=priorities)
     out.append(f"{indent}</body>")
 
 
@@ -307,6 +332,7 @@ def build_mjcf(world: World, options: PhysicsOptions = DEFAULT_PHYSICS,
         '    <light name="sun" directional="true" pos="12.5 12.5 40" dir="-0.3 0.2 -1" castshadow="false"/>',
     ]
     body_lines: list[str] = []
+    priorities = friction_priorities(world, options)
     for model in world.models.values():
         if not model.links:
             continue
@@ -321,10 +347,10 @@ def build_mjcf(world: World, options: PhysicsOptions = DEFAULT_PHYSICS,
                                    "supported as a fixed joint")
                 below = {k: v for k, v in parent_joint.items() if k != root}
                 _body(model, root, Transform.identity(), children, below, options, body_lines,
-                      built, "    ", free_root=False, wheels=wheels)
+                      built, "    ", free_root=False, wheels=wheels, priorities=priorities)
             else:
                 _body(model, root, Transform.identity(), children, parent_joint, options, body_lines,
-                      built, "    ", wheels=wheels)
+                      built, "    ", wheels=wheels, priorities=priorities)
     lines += body_lines
     lines.append("  </worldbody>")
     actuators = []

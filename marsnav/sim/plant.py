@@ -116,6 +116,36 @@ class PhysicsPlant:
             sim.advance(self.dt_s)
             self._physics_s[r] += time.perf_counter() - start
 
+    def advance_switching(self, rows: Rows, switch_s: float, command: Command) -> None:
+        """One period with a command latency (:class:`marsnav.loop.disturbance.DelayedActuation`):
+        the held command until the physics step nearest ``switch_s`` (``0 ≤ switch_s ≤ dt_s``),
+        then ``command`` for the rest of the period; the trace covers the whole period. The
+        engines' steps divide the period, so the two parts are whole numbers of steps."""
+        if not 0.0 <= switch_s <= self.dt_s:
+            raise ValueError(f"switch_s must lie in [0, dt_s = {self.dt_s}] s, got {switch_s!r}")
+        twists = self._twists(rows, command)
+        for r, (linear, angular) in zip(np.asarray(rows).tolist(), twists):
+            sim = self._sim(r)
+            first_s = round(switch_s / sim.timestep_s) * sim.timestep_s
+            self._trail_start[r] = len(sim.trail) - 1
+            start = time.perf_counter()
+            sim.advance(first_s)
+            sim.apply(linear, angular)
+            sim.advance(self.dt_s - first_s)
+            self._physics_s[r] += time.perf_counter() - start
+
+    @staticmethod
+    def _twists(rows: Rows, command: Command) -> list[tuple[float, float]]:
+        """``(linear, angular)`` per row of ``command``, all finite (checked before any moves)."""
+        if command.linear_m_s is None or command.angular_rad_s is None:
+            raise ValueError("the physics plant (F2) takes a twist (linear, angular); the command has none")
+        linear = np.broadcast_to(np.asarray(command.linear_m_s, dtype=np.float64), (len(rows),))
+        angular = np.broadcast_to(np.asarray(command.angular_rad_s, dtype=np.float64), (len(rows),))
+        if not (np.all(np.isfinite(linear)) and np.all(np.isfinite(angular))):
+            raise ValueError(f"non-finite twist ({linear.tolist()}, {angular.tolist()}); the previous "
+                             "command stays in force")
+        return list(zip(linear.tolist(), angular.tolist()))
+
     def trace(self, rows: Rows) -> list[FloatArray]:
         return [np.asarray(self._sim(r).trail[self._trail_start[r]:], dtype=np.float64)
                 for r in np.asarray(rows).tolist()]

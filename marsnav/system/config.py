@@ -1,6 +1,6 @@
 """The system configuration: every setting of the rover system, written once.
 
-:class:`SystemConfig` has three sections, each a frozen dataclass whose defaults are the
+:class:`SystemConfig` has four sections, each a frozen dataclass whose defaults are the
 assignment's values (or the shipped design's where the assignment is silent):
 
 * ``env`` (:class:`marsnav.env.EnvConfig`): the rules of the map, the boulders and the
@@ -8,7 +8,10 @@ assignment's values (or the shipped design's where the assignment is silent):
 * ``rover`` (:class:`RoverConfig`): how the deployed rover turns a velocity into wheel commands
   (execution rule, turn rate, alignment tolerance, DiffDrive's acceleration limits);
 * ``filter`` (:class:`FilterConfig`): which safety filter guards the rover, its CBF rate and the
-  error budget of the deployment margin.
+  error budget of the deployment margin;
+* ``disturbance`` (:class:`DisturbanceConfig`): pose measurement errors, actuation errors,
+  command latency and the physics' wheel friction that a run injects to measure the stack under
+  them (every default neutral: today's exact world).
 
 Every derived number (guarded radius, heading and wall margins, the F1 cycle limit, DiffDrive's
 limits in the SDF, the ROS parameters) is computed from these by :mod:`marsnav.system.derived`,
@@ -32,19 +35,24 @@ from typing import Any
 from marsnav.env.config import ENV_RANGES, ConfigError, EnvConfig, Range, quote
 from marsnav.system.derived import Derived, derive
 from marsnav.system.sections import (
+    DISTURBANCE_RANGES,
     EXECUTION_MODES,
     FILTER_MODES,
     FILTER_RANGES,
     ROVER_RANGES,
+    DisturbanceConfig,
     FilterConfig,
     RoverConfig,
 )
 
-__all__ = ["EXECUTION_MODES", "FILTER_MODES", "RANGES", "SECTIONS", "FilterConfig", "RoverConfig", "SystemConfig"]
+__all__ = ["EXECUTION_MODES", "FILTER_MODES", "RANGES", "SECTIONS", "DisturbanceConfig", "FilterConfig",
+           "RoverConfig", "SystemConfig"]
 
-SECTIONS: dict[str, type] = {"env": EnvConfig, "rover": RoverConfig, "filter": FilterConfig}
+SECTIONS: dict[str, type] = {"env": EnvConfig, "rover": RoverConfig, "filter": FilterConfig,
+                             "disturbance": DisturbanceConfig}
 RANGES: dict[str, Range] = {f"{section}.{name}": bound for section, table in
-                            (("env", ENV_RANGES), ("rover", ROVER_RANGES), ("filter", FILTER_RANGES))
+                            (("env", ENV_RANGES), ("rover", ROVER_RANGES), ("filter", FILTER_RANGES),
+                             ("disturbance", DISTURBANCE_RANGES))
                             for name, bound in table.items()}
 """Every numeric setting's sane range under its dotted key: the sections' tables in one view
 (each section checks its own on construction)."""
@@ -57,11 +65,17 @@ class SystemConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
     rover: RoverConfig = field(default_factory=RoverConfig)
     filter: FilterConfig = field(default_factory=FilterConfig)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
 
     def __post_init__(self) -> None:
         for name, kind in SECTIONS.items():
             if not isinstance(getattr(self, name), kind):
                 raise ConfigError(name, f"must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
+        latency, period = self.disturbance.command_latency_s, self.env.dt_s
+        if latency >= period:
+            # The previous command acts for the latency, the new one for the rest of the period.
+            raise ConfigError("disturbance.command_latency_s", f"must be below env.dt_s = {period:g} s (the "
+                              f"control period: the new command must act for part of it), got {quote(latency)}")
         # Derive once: it validates the combination (a config that exists can run safely).
         object.__setattr__(self, "_derived", derive(self.env, self.rover, self.filter))
 

@@ -62,6 +62,11 @@ class Derived:
     pocket_near_m: float | None
     """How close to a guarded circle the pocket rule acts: one full step ``v·Δt`` (None: no
     filter, or ``filter.pocket_escape`` off)."""
+    arrival_half_size_m: float
+    """Half side of the square the decision stops the rover in: the target square shrunk by the
+    pose-error budget, ``env.target_half_size_m − filter.pose_error_m``. A measured pose inside
+    it puts the true pose inside the target square for every error within the budget, so the
+    rover never stops for good just outside the target (:func:`arrival_half_size_m`)."""
 
     def max_cycles(self, fidelity: str, max_steps: int) -> int:
         """The time limit of a fidelity: the env's ``max_steps`` at F0, F1's limit beyond."""
@@ -90,6 +95,13 @@ def f1_max_cycles(max_steps: int, step_m: float, slide_radius_m: float, turn_per
     return max_steps * (1 + per_drive) + initial
 
 
+def arrival_half_size_m(target_half_size_m: float, pose_error_m: float) -> float:
+    """Half side of the square in which a measured pose proves arrival: ``|x̂ − x| ≤ δ`` and
+    ``|x̂ − c|∞ ≤ h − δ`` give ``|x − c|∞ ≤ h`` (each coordinate of the error is at most its
+    norm; machine-checked in ``tests/test_safety_proofs.py``)."""
+    return target_half_size_m - pose_error_m
+
+
 def derive(env: EnvConfig, rover: RoverConfig, filt: FilterConfig) -> Derived:
     """The :class:`Derived` numbers of a configuration's sections; raises :class:`ConfigError`
     naming the key to change when the combination cannot be run safely, would imply an episode
@@ -113,6 +125,13 @@ def derive(env: EnvConfig, rover: RoverConfig, filt: FilterConfig) -> Derived:
     turn = rover.max_turn_rate_rad_s * env.dt_s
     cycles = _episode_cycles(sections, step_m, turn)
     check_placement(env)
+    arrival = arrival_half_size_m(env.target_half_size_m, filt.pose_error_m)
+    if not arrival > 0.0:
+        key = _culprit(sections, ("filter.pose_error_m", "env.target_half_size_m"))
+        raise ConfigError(key, f"leaves no square in which a measured pose proves arrival: "
+                          f"filter.pose_error_m = {filt.pose_error_m:g} m is not below "
+                          f"env.target_half_size_m = {env.target_half_size_m:g} m; the rover could "
+                          "never know it is in the target")
     return Derived(
         guarded_radius_m=radius,
         filter_clearance_m=None if radius is None else radius - env.boulder_radius_m,
@@ -125,6 +144,7 @@ def derive(env: EnvConfig, rover: RoverConfig, filt: FilterConfig) -> Derived:
                                    rover.max_angular_acceleration_rad_s2),
         pose_rate_hz=1.0 / env.dt_s,
         pocket_near_m=step_m if radius is not None and filt.pocket_escape else None,
+        arrival_half_size_m=arrival,
     )
 
 

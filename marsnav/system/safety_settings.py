@@ -5,7 +5,8 @@ corruption, not authorship (anyone can edit the metadata and re-seal it), so not
 file may make a run less safe than the user's configuration (``--config``, else
 :class:`~marsnav.system.config.SystemConfig`'s defaults, whose filter is the deployment filter).
 :func:`conservative_config` is the one rule: for every safety setting (:data:`SAFETY_ORDER`) the
-more conservative of the user's value and the policy's; for every other setting the user's where
+more conservative of the user's value and the policy's; for every setting of the ``disturbance``
+section always the user's (:data:`USER_ONLY_SECTIONS`); for every other setting the user's where
 the user set it, else the policy's (the task and the tuning it was trained for). A policy trained
 without a filter therefore runs with the user's filter; running without one takes an explicit
 ``--filter none`` (see :func:`marsnav.system.io.resolve_config`), which the run announces
@@ -69,6 +70,13 @@ under ``assignment`` the heading-drift term ``v·dt·tolerance`` is derived from
 nominal, before the filter)."""
 
 
+USER_ONLY_SECTIONS: tuple[str, ...] = ("disturbance",)
+"""Sections whose settings are always the user's, whatever a policy's metadata says: the
+disturbances a run injects (:class:`~marsnav.system.sections.DisturbanceConfig`) are not safety
+settings but the conditions of the experiment, which the user chooses (their file's values, else
+the neutral defaults); a policy file must never disturb a run, nor hide a disturbance asked for."""
+
+
 def conservative_config(user: SystemConfig, trained: SystemConfig | None,
                         given: Collection[str] = frozenset(), source: str = "the policy") -> SystemConfig:
     """The configuration a policy runs with: ``user`` (the user's configuration, default
@@ -80,6 +88,8 @@ def conservative_config(user: SystemConfig, trained: SystemConfig | None,
       ``filter.pose_error_m``, ``filter.footprint_m``, ``env.boulder_radius_m`` and
       ``env.clearance_m``; the smaller ``filter.gamma``, ``env.speed_m_s``,
       ``rover.max_turn_rate_deg_s``, ``rover.max_linear_acceleration_m_s2`` and ``rover.max_angular_acceleration_deg_s2``;
+    * every setting of a :data:`USER_ONLY_SECTIONS` section (``disturbance.*``) is the user's,
+      set or not;
     * every other setting is the user's when its dotted key is in ``given`` (the keys the user's
       file set), else the policy's.
 
@@ -93,7 +103,8 @@ def conservative_config(user: SystemConfig, trained: SystemConfig | None,
         return user
     mine, theirs = user.flat(), trained.flat()
     merged = {key: SAFETY_ORDER[key].pick(value, theirs[key]) if key in SAFETY_ORDER
-              else (value if key in given else theirs[key]) for key, value in mine.items()}
+              else value if key in given or key.partition(".")[0] in USER_ONLY_SECTIONS
+              else theirs[key] for key, value in mine.items()}
     try:
         return SystemConfig.from_flat(merged, f"the merge with {source}")
     except ConfigError as error:

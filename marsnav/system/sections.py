@@ -1,4 +1,5 @@
-"""The rover's and the filter's sections of the system configuration (see :mod:`marsnav.system.config`)."""
+"""The rover's, the filter's and the disturbance sections of the system configuration (see
+:mod:`marsnav.system.config`)."""
 
 from __future__ import annotations
 
@@ -143,3 +144,86 @@ FILTER_RANGES: dict[str, Range] = {
     "footprint_m": Range(0.0, 100.0, "metres"),
 }
 """The sane range of every numeric :class:`FilterConfig` setting (checked on construction)."""
+
+
+@dataclass(frozen=True)
+class DisturbanceConfig:
+    """Errors between what the control stack believes and what the rover does, injected in the
+    closed loop (:mod:`marsnav.loop.disturbance`) to measure the stack under them: the decision
+    (policy, pocket rule, filter, controller, stop-in-target rule) sees the *measured* pose,
+    the plant moves the true rover, and the episode is judged on the *true* pose.
+
+    Every setting's neutral value is today's exact world, and with every setting neutral no
+    disturbance is inserted at all (results bit for bit those without this section): 0 for
+    every key but ``wheel_friction_scale``, whose neutral value is 1. Draws are reproducible:
+    the same configuration, scenarios and ``seed`` give the same episodes, each scenario's
+    draws its own (keyed by the seed and the scenario, not by its row or its batch). Ranges:
+    :data:`DISTURBANCE_RANGES`. Training (the ``VecEnv``) runs undisturbed; in the ROS graph (F3)
+    the sim node injects them (docs/ROS.md, "Disturbances (F3)").
+    """
+
+    pose_noise_m: float = 0.0
+    """Measurement error of the position: uniform in a disk of this radius (m), drawn anew
+    every cycle."""
+    pose_bias_m: float = 0.0
+    """Adversarial position error of this size (m) every cycle: the measured position is pushed
+    along the outward normal of the nearest constraint (away from the nearest guarded disk's
+    centre, or inward from the nearest wall margin, whichever is nearer), so that the filter
+    believes the rover safer than it is. Added to ``pose_noise_m``."""
+    heading_noise_deg: float = 0.0
+    """Measurement error of the heading: uniform in ``[−e, e]`` degrees, every cycle."""
+    speed_scale_error: float = 0.0
+    """Relative actuation error of the speed: each episode draws a factor uniform in
+    ``[1 − e, 1 + e]`` per rover, which multiplies every commanded speed (F0: the velocity
+    ``w*``; F1–F2: the forward speed). At F2 DiffDrive's limiter still caps the result."""
+    turn_rate_scale_error: float = 0.0
+    """Relative actuation error of the turn rate: a factor uniform in ``[1 − e, 1 + e]`` per
+    rover and episode multiplies every commanded yaw rate (F1–F2; F0 has no heading)."""
+    command_latency_s: float = 0.0
+    """The previous command keeps acting for this long (s) into each control period, the new one
+    for the rest; must be below ``env.dt_s``. At F2 the command switches at the physics step
+    nearest this time. The first command of an episode follows a standing start."""
+    pose_dropout: float = 0.0
+    """Probability in ``[0, 1)`` that a cycle gets no new pose, so that the decision reuses the
+    previous measured pose (the first cycle of an episode always gets one)."""
+    wheel_friction_scale: float = 1.0
+    """F2 only: multiplies the wheel–ground friction coefficient of the SDF world (the one key
+    whose neutral value is 1: the world as today, written without a ``<friction>`` element)."""
+    seed: int = 0
+    """Seeds every disturbance draw (with each scenario's coordinates)."""
+
+    def __post_init__(self) -> None:
+        _check_ranges("disturbance", self, DISTURBANCE_RANGES)
+        if self.pose_dropout >= 1.0:
+            raise ConfigError("disturbance.pose_dropout", f"must be below 1 (a probability that a cycle "
+                              f"gets no pose; at 1 no pose ever arrives), got {quote(self.pose_dropout)}")
+
+    @property
+    def neutral(self) -> bool:
+        """True when every setting but ``seed`` is at its neutral value: no disturbance at all."""
+        return self == DisturbanceConfig(seed=self.seed)
+
+    @property
+    def heading_noise_rad(self) -> float:
+        return math.radians(self.heading_noise_deg)
+
+
+# Why each range: position errors up to 100 m, the bound of every length in the filter section;
+# the heading error up to a half turn (beyond, uniform in [−e, e] covers the circle twice);
+# scale errors up to 1, so that a factor is never negative (a rover that drives backwards is a
+# wiring fault, not an actuation error); the latency up to the longest control period (its own
+# check bounds it by env.dt_s); the friction scale from 1 % (MuJoCo clamps a coefficient below
+# 1e-5, and a tyre at 1 % cannot move the rover) to 100 times the world's; the seed an int64,
+# as a ROS parameter holds it.
+DISTURBANCE_RANGES: dict[str, Range] = {
+    "pose_noise_m": Range(0.0, 100.0, "metres"),
+    "pose_bias_m": Range(0.0, 100.0, "metres"),
+    "heading_noise_deg": Range(0.0, 180.0, "degrees, up to a half turn"),
+    "speed_scale_error": Range(0.0, 1.0, "a fraction: the factor lies in [1 - e, 1 + e]"),
+    "turn_rate_scale_error": Range(0.0, 1.0, "a fraction: the factor lies in [1 - e, 1 + e]"),
+    "command_latency_s": Range(0.0, 3600.0, "seconds, below env.dt_s"),
+    "pose_dropout": Range(0.0, 1.0, "a probability below 1"),
+    "wheel_friction_scale": Range(0.01, 100.0, "times the world's wheel-ground friction"),
+    "seed": Range(0, 2**63 - 1, "a non-negative int64", integer=True),
+}
+"""The sane range of every :class:`DisturbanceConfig` setting (checked on construction)."""

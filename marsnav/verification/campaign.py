@@ -100,8 +100,9 @@ def worst_trajectories(spec: CampaignSpec, out_dir: Path, count: int) -> list[di
         parts = _shard_arrays(out_dir, shards.of_row(row), spec)
         kept = {int(i): p[f"{WORST_PREFIX}trajectory_{j}"] for p in parts
                 for j, i in enumerate(p[f"{WORST_PREFIX}index"])}
-        arrays = {name: np.concatenate([p[name] for p in parts]) for name in ("event", "steps",
-                                                                             "min_segment_clearance_m")}
+        arrays = {name: np.concatenate([p[name] for p in parts])
+                  for name in ("event", "steps", "min_segment_clearance_m", "footprint_breach", "extra_contacts")
+                  if name in parts[0]}
         candidates = np.array(sorted(kept), dtype=np.int64)
         picked = worst_episodes({k: v[candidates] for k, v in arrays.items()}, min(per_row, len(candidates)))
         for index in candidates[picked].tolist():

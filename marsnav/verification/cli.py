@@ -21,6 +21,7 @@ import os
 import signal
 import sys
 from pathlib import Path
+from typing import Any
 
 from marsnav import resources
 from marsnav.cli import (
@@ -91,7 +92,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--video-worst", type=bounded_int(0, MAX_FILMS, "each film takes a second or two"),
                         default=0, metavar="K",
                         help="also write top-down films of the K worst episodes the shards kept "
-                             "(collisions, leaving the map, timeouts, then the smallest clearance) "
+                             "(collisions, footprint breaches, leaving the map, timeouts, then the smallest clearance) "
                              f"into OUT/films/ (at most {MAX_FILMS}; needs marsnav[sim])")
     parser.add_argument("--no-progress", action="store_true")
     add_trust_arguments(parser)
@@ -161,21 +162,30 @@ def build_spec(args: argparse.Namespace) -> CampaignSpec:
         raise UsageError(f"{error}") from None
 
 
-def run(args: argparse.Namespace) -> int:
+def run_spec(spec: CampaignSpec, args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """Run (or, with ``args.resume``, resume) the campaign ``spec`` in the folder ``out`` with the
+    backend (``--ray``, ``--workers``), progress, plot and worst-episode options of ``args``;
+    returns its summary (also in ``out/summary.json``). SIGINT or SIGTERM stop it at once:
+    :class:`~marsnav.cli.Interrupted`, saying that the finished shards are kept in ``out`` and
+    that ``--resume`` continues. ``marsnav verify`` runs one; ``marsnav stress`` one per magnitude."""
     from marsnav.verification.campaign import run_campaign
 
-    spec = build_spec(args)  # a command line that names no campaign leaves no folder behind
-    output_dir(args.out)  # a file or a read-only folder: refused before any work
     try:
-        summary = run_campaign(spec, args.out, resume=args.resume, workers=args.workers,
-                               use_ray=args.ray is not None, ray_address=args.ray,
-                               progress=not args.no_progress, plots=not args.no_plots, worst=args.worst)
+        return run_campaign(spec, out, resume=args.resume, workers=args.workers,
+                            use_ray=args.ray is not None, ray_address=args.ray,
+                            progress=not args.no_progress, plots=not args.no_plots, worst=args.worst)
     except KeyboardInterrupt as interrupt:  # SIGINT, or SIGTERM (marsnav.cli.Interrupted)
         signum = getattr(interrupt, "signum", signal.SIGINT)
         # A private pool or Ray instance is gone; tasks already on a shared Ray cluster may run on.
         stopped = "every worker has stopped; " if args.ray in (None, "local") else ""
-        raise Interrupted(signum, f"{stopped}the finished shards are kept in {args.out}: run the "
+        raise Interrupted(signum, f"{stopped}the finished shards are kept in {out}: run the "
                                   "same command with --resume to continue") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    spec = build_spec(args)  # a command line that names no campaign leaves no folder behind
+    output_dir(args.out)  # a file or a read-only folder: refused before any work
+    summary = run_spec(spec, args, args.out)
     print(markdown_table(summary))
     print(f"\nwrote {args.out}/summary.json, table.md and plots in {summary['run']['wall_time_s']:.1f} s")
     if args.video_worst:

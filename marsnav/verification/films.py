@@ -184,8 +184,8 @@ def render_trajectory_film(path: Path, trajectory: NDArray[np.float64], scenario
 
 def worst_films(spec: CampaignSpec, out_dir: Path, count: int, settings: FilmSettings = DEFAULT_FILM) -> list[Path]:
     """Films of the campaign's ``count`` worst episodes among those its shards kept (collisions,
-    then leaving the map, timeouts, then the smallest clearance along the path, across every
-    row), into ``out_dir/films/worst_<rank>_<row>_<episode>.mp4``."""
+    then footprint breaches, leaving the map, timeouts, then the smallest clearance along the
+    path, across every row), into ``out_dir/films/worst_<rank>_<row>_<episode>.mp4``."""
     found = worst_trajectories(spec, Path(out_dir), count * max(1, len(spec.rows)))  # up to count per row
     if not found:
         return []

@@ -124,7 +124,7 @@ def plot_worst(found: list[dict[str, Any]], spec: CampaignSpec, path: Path,
         row = item["row"]
         ax.set_title(f"{row.key} #{item['index']}\n{item['event']}, {item['steps']} steps, "
                      f"clearance {item['clearance']:.2f} m", fontsize=7)
-    fig.suptitle("Worst episodes (collisions, then leaving the map, timeouts, smallest clearance)")
+    fig.suptitle("Worst episodes (collisions, then footprint breaches, leaving the map, timeouts, smallest clearance)")
     _save(plt, fig, path, dpi=110)
 
 

@@ -17,6 +17,14 @@ def _bound(value: float) -> str:
     return f"{value:.2e}"
 
 
+def _breaches(row: dict[str, Any]) -> str:
+    """``k (bound)``: footprint breaches and their CP 95 % bound (``–`` in a summary written
+    before the metric existed)."""
+    if row.get("footprint_breaches") is None:
+        return "–"
+    return f"{row['footprint_breaches']:,} ({_bound(row['footprint_breach_cp95_upper'])})"
+
+
 def _reference(row: dict[str, Any]) -> str:
     if "time_over_f1_reference" not in row:
         return "–"
@@ -28,7 +36,9 @@ def markdown_table(summary: dict[str, Any]) -> str:
 
     Columns: fidelity, policy and filter (with its guarded radius), episodes, success rate with
     its Wilson 95% interval, collisions and the Clopper–Pearson 95% upper bound on the collision
-    probability, out-of-map and timeout counts, time relative to the oracle (mean / p50 / p95,
+    probability (the assignment's rule: the reference point), footprint breaches with their
+    Clopper–Pearson 95% upper bound (the rover's body: the plan-view footprint swept over the path
+    touching a boulder at F0 and F1, a physical contact at F2), out-of-map and timeout counts, time relative to the oracle (mean / p50 / p95,
     successful episodes; the oracle avoids the env's 2 m disks), mean time relative to the oracle
     around the row's own filter disks (the fastest possible while keeping that clearance), at F1
     and F2 the mean time relative to the F1 reference and to its lower bound (that oracle path
@@ -37,10 +47,11 @@ def markdown_table(summary: dict[str, Any]) -> str:
     filter interventions per episode.
     """
     header = ("| fidelity | policy + filter | episodes | success % (Wilson 95%) | collisions | "
-              "P(collision) ≤ (CP 95%) | out of map | timeout | time / oracle mean · p50 · p95 | "
+              "P(collision) ≤ (CP 95%) | footprint breaches (CP 95%) | out of map | timeout | "
+              "time / oracle mean · p50 · p95 | "
               "time / filter-radius oracle mean | time / F1 reference · lower bound mean | "
               "min clearance sample · segment (m) | interventions / ep |")
-    rule = "|" + "|".join(["---"] * 13) + "|"
+    rule = "|" + "|".join(["---"] * 14) + "|"
     lines = [header, rule]
     for row in summary["rows"]:
         counts, ratio = row["counts"], row["time_over_oracle"]
@@ -52,7 +63,8 @@ def markdown_table(summary: dict[str, Any]) -> str:
         lines.append(
             f"| {row['fidelity']} | {row['label']} | {row['episodes']:,} | "
             f"{_pct(row['success_rate'])} ({_pct(low)}–{_pct(high)}) | {collisions} | "
-            f"{_bound(row['collision_cp95_upper'])} | {counts['out_of_bounds']:,} | {counts['timeout']:,} | "
+            f"{_bound(row['collision_cp95_upper'])} | {_breaches(row)} | "
+            f"{counts['out_of_bounds']:,} | {counts['timeout']:,} | "
             f"{_num(ratio['mean'])} · {_num(ratio['p50'])} · {_num(ratio['p95'])} | "
             f"{_num(row.get('time_over_filter_oracle', {}).get('mean'))} | "
             f"{_reference(row)} | "
@@ -62,7 +74,7 @@ def markdown_table(summary: dict[str, Any]) -> str:
     if oracle is not None:
         t = oracle["time_to_target_s"]
         lines.append(
-            f"| – | {oracle['label']} | {oracle['episodes']:,} | {_pct(oracle['success_rate'])} | 0 | – | – | "
+            f"| – | {oracle['label']} | {oracle['episodes']:,} | {_pct(oracle['success_rate'])} | 0 | – | – | – | "
             f"{oracle['counts']['unreachable']:,} unreachable | 1 (mean time {_num(t['mean'], 1)} s) | – | – | – | – |")
     campaign = summary["campaign"]
     lines.append("")

@@ -24,7 +24,7 @@ from marsnav.verification.spec import Arrays, PolicySpec, Row, Shard, row_config
 from marsnav.verification.summary import worst_episodes
 
 EPISODE_FIELDS = ("event", "steps", "time_s", "min_clearance_m", "min_segment_clearance_m",
-                  "interventions", "path_length_m")
+                  "interventions", "path_length_m", "min_footprint_clearance_m", "footprint_breach")
 """Per-episode arrays every fidelity reports (see :class:`marsnav.loop.tracker.EpisodeBatch`)."""
 ORACLE_FIELDS = ("oracle_length_m", "oracle_first_heading_rad", "oracle_arc_turn_rad")
 """Per-episode arrays of an oracle shard (the shortest routes, :func:`oracle_routes`)."""

@@ -87,11 +87,23 @@ class RowSummary(_Document):
     extra_totals: dict[str, float] | None = None
     """Rows whose plant reports extras (F2's contacts): their sums, and the episodes with any."""
     extra_episodes_nonzero: dict[str, int] | None = None
+    footprint_breaches: int | None = None
+    """Episodes in which the rover's body touched a boulder (:func:`footprint_breaches`): the
+    plan-view footprint swept over the path overlapped a boulder disk (F0, F1), or the physics
+    reported a rover–boulder contact (F2). The assignment's rule (``counts["collision"]``) judges
+    the reference point only. None in summaries written before the metric existed."""
+    footprint_breach_cp95_upper: float | None = None
+    """Clopper–Pearson 95 % upper bound on the probability of a footprint breach."""
+    min_footprint_clearance_m: dict[str, Any] | None = None
+    """Smallest clearance (m) of the plan-view footprint per episode (``min`` and percentiles;
+    negative: overlap; F0: the circumradius disk; F2: the kinematic estimate along the physics
+    trace, the contacts being what counts)."""
 
     OPTIONAL: ClassVar[frozenset[str]] = frozenset({
         "filter_oracle_radius_m", "time_over_filter_oracle", "faster_than_filter_oracle",
         "time_over_f1_reference", "time_over_f1_lower_bound", "f1_reference_time_s", "extra_totals",
-        "extra_episodes_nonzero"})
+        "extra_episodes_nonzero", "footprint_breaches", "footprint_breach_cp95_upper",
+        "min_footprint_clearance_m"})
 
 
 @dataclass(frozen=True)
@@ -133,6 +145,18 @@ def faster_than_oracle(path_length_m: NDArray[np.float64], oracle_length_m: NDAr
                        factor: float) -> NDArray[np.bool_]:
     """Episodes whose path beats the oracle by more than the 1 Hz chord allowance (and 1 nm)."""
     return path_length_m * factor < oracle_length_m - 1e-9
+
+
+def footprint_breaches(arrays: Arrays) -> NDArray[np.bool_]:
+    """Per episode, whether the rover's body touched a boulder: where the plant reports physical
+    contacts (``extra_contacts``, F2's physics) a contact, else the plan-view footprint's
+    overlap (``footprint_breach``, :class:`marsnav.loop.tracker.EpisodeBatch`); all False for
+    arrays that carry neither."""
+    if "extra_contacts" in arrays:
+        return np.asarray(arrays["extra_contacts"]) > 0
+    if "footprint_breach" in arrays:
+        return np.asarray(arrays["footprint_breach"]).astype(bool)
+    return np.zeros(np.shape(arrays["event"]), dtype=bool)
 
 
 def _percentiles(values: NDArray[np.float64], qs: tuple[float, ...]) -> dict[str, float | None]:
@@ -196,6 +220,12 @@ def row_summary(row: Row, arrays: Arrays, oracle: Arrays, spec: CampaignSpec,
     if extras:
         optional["extra_totals"] = {name: float(np.sum(value)) for name, value in extras.items()}
         optional["extra_episodes_nonzero"] = {name: int(np.sum(value != 0)) for name, value in extras.items()}
+    k_breach = int(np.sum(footprint_breaches(arrays)))
+    optional["footprint_breaches"] = k_breach
+    optional["footprint_breach_cp95_upper"] = clopper_pearson_upper(k_breach, n)
+    if "min_footprint_clearance_m" in arrays:
+        body = arrays["min_footprint_clearance_m"].astype(np.float64)
+        optional["min_footprint_clearance_m"] = {"min": float(np.min(body)), **_percentiles(body, (0.1, 1, 50))}
     return RowSummary(
         key=row.key, label=label, policy=row.policy.name, fidelity=row.fidelity, filter=row.filter_kind,
         filter_config=filter_info, episodes=n, counts=counts, success_rate=k_success / n,
@@ -229,13 +259,15 @@ def oracle_row(oracle_length_m: NDArray[np.float64], spec: CampaignSpec) -> Orac
 
 
 def worst_episodes(arrays: Arrays, count: int = 1) -> list[int]:
-    """Indices (within the row) of its worst episodes: collisions first, then leaving the map,
-    then timeouts, then the smallest segment clearance."""
-    severity = {int(Event.COLLISION): 0, int(Event.OUT_OF_BOUNDS): 1, int(Event.TIMEOUT): 2,
-                int(Event.REACHED_TARGET): 3}
+    """Indices (within the row) of its worst episodes: collisions first, then footprint breaches
+    (:func:`footprint_breaches`), then leaving the map, then timeouts, then the smallest segment
+    clearance."""
+    severity = {int(Event.OUT_OF_BOUNDS): 2, int(Event.TIMEOUT): 3, int(Event.REACHED_TARGET): 4}
     codes = arrays["event"].astype(np.int64)
-    rank = np.full(codes.shape, 3)
+    rank = np.full(codes.shape, 4)
     for code, value in severity.items():
         rank[codes == code] = value
+    rank[footprint_breaches(arrays)] = 1
+    rank[codes == int(Event.COLLISION)] = 0
     order = np.lexsort((arrays["min_segment_clearance_m"], rank))
     return [int(i) for i in order[:count]]

@@ -26,6 +26,17 @@ stop received while the sim waited for it: :meth:`SimNode.drain`). Every backend
 commands as DiffDrive does (the kinematic one with the configuration's limits,
 :class:`marsnav.deploy.simcore.DiffDriveUnicyclePlant`); a non-finite command counts as zero. ``drop_fraction`` and ``delay_cycles`` inject pose-message faults.
 
+**Disturbances** (the configuration's ``disturbance.*`` parameters, which only this node takes:
+the controller nodes refuse them) are injected here as at F2, with F2's draws for the same
+scenario (:mod:`marsnav.loop.disturbance`): every published cycle pose is the true pose measured by
+the episode's ``PoseSensor`` (pose and heading noise, adversarial bias; a dropped pose,
+``pose_dropout``, is the previous measurement published again, so the controller decides on it
+as F2's loop does), while the sim's judge keeps the true pose; ``command_latency_s`` is the
+latency of every command (the previous one acts that long into each period, in lockstep);
+the scale errors scale every executed command. ``wheel_friction_scale`` must be the world
+file's own (refused otherwise, exit status 2; the kinematic backend refuses any but 1). The pose
+faults apply to the measured pose.
+
 **One controller per rover.** While it takes the commands (at least every
 :data:`GUARD_EVERY_S` of wall time, and at every control cycle) the sim looks at who publishes on
 the two command topics (:mod:`marsnav.deploy.graph_guard`; parameters ``cmd_vel_publishers``,
@@ -56,6 +67,7 @@ from rosgraph_msgs.msg import Clock
 from marsnav.deploy.core import quaternion_from_yaw, scenario_of
 from marsnav.deploy.graph_guard import ForeignPublisher
 from marsnav.deploy.params import (
+    CONFIG_DEFAULTS,
     EPISODE_STARTED,
     SIM_DEFAULTS,
     TOPICS,
@@ -64,7 +76,14 @@ from marsnav.deploy.params import (
     validate_sim,
     video_state_period_s,
 )
-from marsnav.deploy.simcore import Pacer, PoseFaults, SimCore, contact_dict, make_backend
+from marsnav.deploy.simcore import (
+    Pacer,
+    PoseFaults,
+    SimCore,
+    contact_dict,
+    friction_problem,
+    make_backend,
+)
 from marsnav.env.rules import Event
 from marsnav_ros.common import (
     StopRequest,
@@ -110,6 +129,9 @@ class SimNode(Node):
         self.p = p
         config = config_of(p)
         self.scenario = scenario_of(p["world_file"], p["scenario_json"], config)
+        friction = friction_problem(p["backend"], p["world_file"], config)
+        if friction is not None:
+            raise ValueError(friction)
         self.period_s = config.env.dt_s
         self.timeout_s = command_timeout_s(p)
         recording = bool(p["video_path"] or p["states_path"])
@@ -134,6 +156,9 @@ class SimNode(Node):
         self.inbox: deque[tuple[str, float, float]] = deque()
         self.controller_arrived = False
         self.trajectory: list[list[float]] = []
+        # The poses sent for each sample, before the pose faults: [t, x, y, yaw, 1.0 if it is the
+        # previous measurement again (pose_dropout) else 0.0].
+        self.measured: list[list[float]] = []
         self.commands: list[list[float]] = []
         self.received: list[list[Any]] = []
         self.missing = 0
@@ -142,8 +167,12 @@ class SimNode(Node):
         self.achieved_rtf: float | None = None
         self.error: str | None = None
         mode = "lockstep" if p["lockstep"] else f"free-running at {p['real_time_factor']:g}x real time"
+        changed = {k: v for k, v in config.flat().items() if k.startswith("disturbance.") and v != CONFIG_DEFAULTS[k]}
+        injected = "" if config.disturbance.neutral else ", injecting " + ", ".join(
+            f"{k}={v:g}" for k, v in changed.items())
         self.get_logger().info(f"backend {p['backend']}, {mode}, command latency {p['command_latency_ms']:g} ms, "
-                               f"stale command after {self.timeout_s:g} s, world {p['world_file'] or p['scenario_json']}")
+                               f"stale command after {self.timeout_s:g} s, world {p['world_file'] or p['scenario_json']}"
+                               f"{injected}")
 
     # --- topics ---------------------------------------------------------------------------------
     def guard_commands(self, force: bool = False) -> None:
@@ -269,8 +298,8 @@ class SimNode(Node):
         taken as the next pose's obstacle data, and every cycle of the episode ran on the
         previous pose's data, or not, depending on the timing.) ``/clock``, which
         motion_command needs before it acts, is re-sent until the first command comes back."""
-        pose = self.core.pose()
-        self.trajectory.append([self.core.time_s, *pose])
+        self.trajectory.append([self.core.time_s, *self.core.pose()])
+        pose = self.measure()
         timeout_s = self.p["expected_nodes_timeout_s"]
         deadline = time.monotonic() + timeout_s
         while not stop and self.pose_pub.get_subscription_count() < POSE_READERS:
@@ -284,13 +313,20 @@ class SimNode(Node):
             raise TimeoutError(f"no command from motion_command within {timeout_s} s of the first pose; see its log")
         self.faults.filter(pose, first=True)
 
+    def measure(self) -> tuple[float, float, float]:
+        """This cycle's pose for the controller (:meth:`SimCore.measured_pose`: the true pose
+        under no pose disturbance), recorded."""
+        reused = self.core.poses_reused
+        pose = self.core.measured_pose()
+        self.measured.append([self.core.time_s, *pose, float(self.core.poses_reused > reused)])
+        return pose
+
     def sampled(self, event: Event) -> None:
-        """A period boundary: look at the command topics' publishers, record the pose and publish
-        it (unless a fault drops it)."""
+        """A period boundary: look at the command topics' publishers, record the true pose and
+        publish the measured one (unless a fault drops it)."""
         self.guard_commands(force=True)  # every control cycle
-        pose = self.core.pose()
-        self.trajectory.append([self.core.time_s, *pose])
-        out = self.faults.filter(pose)
+        self.trajectory.append([self.core.time_s, *self.core.pose()])
+        out = self.faults.filter(self.measure())
         if out is not None:
             self.publish_pose(out)
         self.pose_out = out is not None
@@ -427,6 +463,9 @@ class SimNode(Node):
             "min_segment_clearance_m": float(batch.min_segment_clearance_m[0]),
             "path_length_m": float(batch.path_length_m[0]),
             "poses_dropped": self.faults.dropped,
+            "poses_reused": self.core.poses_reused,
+            "speed_factor": self.core.speed_factor,
+            "turn_factor": self.core.turn_factor,
             "missing_commands": int(sum(1 for c in self.commands if not c[3])),
             "stops": self.core.stop_records(),
             "halted": None if self.core.halted is None else {"reason": self.core.halted,
@@ -436,6 +475,7 @@ class SimNode(Node):
             "final_pose": list(self.core.pose()),
             "cpu_s": time.process_time(),
             "trajectory": self.trajectory,
+            "measured": self.measured,
             "commands": self.commands,
             "received": self.received,
         }
