@@ -330,15 +330,7 @@ def test_kinematic_backend_is_f1() -> None:
             expected = rollout("F1", StraightLinePolicy(), ScenarioBatch.stack([scenario]), system,
                                record_trajectories=True)
             sim = SimCore(make_backend("kinematic", None), scenario, system)
-            detector = ObstacleDetector(scenario.boulders, system.env.boulder_radius_m)
-            c = MotionCore(StraightLinePolicy(), scenario.target, scenario.boulders, system)
-            event = Event.NONE
-            while event == Event.NONE:
-                x, y, yaw = sim.pose()
-                reading = detector.detect(x, y)
-                # Float32 on the wire, as in the ROS graph.
-                command = c.step(x, y, yaw, float(np.float32(reading.distance_m)), reading.direction)
-                event = sim.step((command.linear_m_s, command.angular_rad_s))
+            event = node_cycle(sim, scenario, system)  # undisturbed: the measured pose is the true one
             got = sim.result()
             assert event == Event(int(expected.event[0])) and sim.cycles == int(expected.steps[0])
             np.testing.assert_allclose(sim.pose()[:2], expected.trajectories[0][-1], atol=1e-9)

@@ -640,3 +640,11 @@ def test_a_pose_bias_at_the_budget_no_longer_stalls_the_rover_beside_the_target(
     scenarios = sample_scenarios(np.random.default_rng(4), 300)
     batch = rollout("F1", tangent_policy(config), scenarios, config)
     assert batch.counts()["reached_target"] == 300, batch.counts()
+
+
+def test_bench_disturbance_prints_the_cost_ratio_of_a_disturbed_rollout(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "disturbance", "--episodes", "40", "--repeats", "1"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["benchmark"] == "disturbance" and result["policy"] == "ppo_cbf_f1"
+    assert result["ratio_disturbed_vs_undisturbed"] == pytest.approx(result["disturbed_s"] / result["undisturbed_s"], rel=0.01)
+    assert result["cycles_disturbed"] != result["cycles_undisturbed"]  # the disturbances were on

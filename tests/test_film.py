@@ -14,6 +14,7 @@ import pytest
 from support import ASSIGNMENT, DEFAULT
 
 from marsnav.cli import main
+from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario
 from marsnav.sdf import write_world
 from marsnav.sdf.world import SHIPPED_WORLD
@@ -415,6 +416,30 @@ def test_verify_video_worst_films_the_worst_kept_episodes(tmp_path: Path, capsys
     times, xy, _ = trajectory_frames(np.array([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0]]), 1.0, FILM_FPS, FILM_SPEED)
     assert np.hypot(*np.diff(xy, axis=0).T).max() == pytest.approx(0.5 * FILM_SPEED / FILM_FPS)
     assert "film " in capsys.readouterr().out
+
+
+def test_verify_video_by_time_replays_the_slowest_successful_episodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--video-by time``: the slowest successful episodes over the oracle's time, replayed one
+    scenario each (the replay's cycle count is checked against the campaign's), with captions
+    that say so; a campaign of the random policy is refused before any work (exit 2)."""
+    from marsnav.verification.films import slowest_episodes
+
+    out = tmp_path / "campaign"
+    assert main(["verify", "--policies", "tangent", "--fidelity", "F1", "--filter", "on", "--episodes", "30",
+                 "--workers", "1", "--out", str(out), "--no-progress", "--no-plots",
+                 "--video-worst", "2", "--video-by", "time"]) == 0
+    films = sorted((out / "films").glob("slowest_*.mp4"))
+    assert [p.name[:11] for p in films] == ["slowest_01_", "slowest_02_"]
+    assert probe(films[0])["frames"] > probe(films[1])["frames"] * 0.5
+    # The films are the two largest time ratios among the successful episodes.
+    event = np.array([Event.REACHED_TARGET, Event.COLLISION, Event.REACHED_TARGET, Event.REACHED_TARGET])
+    assert slowest_episodes(np.array([40.0, 99.0, 60.0, 35.0]), event, np.array([20.0, 10.0, 20.0, 10.0]), 2) == [3, 2]
+    assert slowest_episodes(np.array([40.0]), np.array([Event.TIMEOUT]), np.array([20.0]), 2) == []
+    capsys.readouterr()
+    assert main(["verify", "--policies", "random", "--fidelity", "F1", "--episodes", "4", "--out",
+                 str(tmp_path / "random"), "--video-worst", "1", "--video-by", "time"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the random policy" in err[0] and not (tmp_path / "random").exists()
 
 
 def test_trajectory_films_turn_in_place_between_legs() -> None:

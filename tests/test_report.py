@@ -89,3 +89,27 @@ def test_report_command(tmp_path) -> None:
                  "--deploy", str(deploy)]) == 0
     assert "33.0×" in out.read_text()
     assert main(["report", "--out", str(out), "--deploy", str(tmp_path / "nope")]) == 1
+
+
+def test_the_report_gathers_every_sweep_into_one_envelope_table(tmp_path) -> None:
+    """Section 3: one row per swept disturbance and campaign row, read from its
+    ``envelope.json``; the sweep's per-magnitude campaigns are not listed again as campaigns."""
+    results = tmp_path / "results"
+    sweep = results / "envelope" / "sweep_pose_bias_m"
+    point = sweep / "pose_bias_m=0.1"
+    point.mkdir(parents=True)
+    (point / "summary.json").write_text(json.dumps({"rows": [], "campaign": {}}))
+
+    def at(value: float, breaches: int, success: float) -> dict:
+        return {"value": value, "episodes": 500, "footprint_breaches": breaches,
+                "footprint_breach_cp95_upper": 0.0123 if breaches else 0.006, "success_rate": success}
+
+    (sweep / "envelope.json").write_text(json.dumps({
+        "disturbance": "pose_bias_m", "episodes": 500,
+        "rows": [{"label": "tangent + CBF", "fidelity": "F1", "budget_m": 0.05, "first_breach": 0.1,
+                  "points": [at(0.0, 0, 1.0), at(0.05, 0, 0.998), at(0.1, 4, 0.9731)]}]}))
+    text = build_report(tmp_path / "docs" / "REPORT.md", tmp_path / "none", results, None).read_text()
+    section = text[text.index("## 3. Under the deployment's errors"):text.index("## 4. The ROS graph")]
+    assert ("| `pose_bias_m` | tangent + CBF (F1) | 0 0.05 0.1 | 500 | 0.05 m | 0.05 | 0.1 | 4 (1.23e-02) | "
+            "97.31 % |") in section
+    assert "pose_bias_m=0.1" not in text  # the point's campaign is the envelope's, not a section of its own

@@ -12,6 +12,7 @@ BENCHMARKS = {
     "env": ("marsnav.benchmarks.env", "single env vs DummyVecEnv vs the batched env (steps/s)"),
     "filter": ("marsnav.benchmarks.filter", "exact vs OSQP vs CVXPY safety filter (latency, batched throughput)"),
     "train": ("marsnav.benchmarks.train", "PPO on the batched env vs on DummyVecEnv of single envs (steps/s)"),
+    "disturbance": ("marsnav.benchmarks.disturbance", "a campaign's rollout with every disturbance on vs undisturbed (time ratio)"),
     "sim": ("marsnav.benchmarks.physics_cli", "F2 physics, MuJoCo and DART side by side: tracking and x real time"),
 }
 

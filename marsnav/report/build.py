@@ -125,10 +125,49 @@ def _evaluations(data: dict[str, Any], path: Path, doc_dir: Path) -> str:
     return "\n".join(lines)
 
 
+def _in_sweep(path: Path, results: Path) -> bool:
+    """Whether a campaign's ``summary.json`` is one magnitude of a ``marsnav stress`` sweep (its
+    folder's parent holds the ``envelope.json``): the envelope section reports those."""
+    return path.parent.parent != results.parent and (path.parent.parent / "envelope.json").exists()
+
+
+def envelope_section(results: Path, doc_dir: Path) -> str:
+    """One table from every ``envelope.json`` under ``results``: where each swept disturbance
+    starts to breach the footprint, beside the budget the configuration certifies."""
+    envelopes = sorted(results.rglob("envelope.json")) if results.is_dir() else []
+    if not envelopes:
+        return f"No disturbance sweeps in `{_rel(results, doc_dir)}/` yet (run `marsnav stress`)."
+    lines = ["| disturbance | row | magnitudes | episodes each | certified budget | largest magnitude "
+             "without a breach | first breach | breaches there (CP 95 %) | success there |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    figures = []
+    for path in envelopes:
+        data = json.loads(path.read_text())
+        for row in data["rows"]:
+            points, first = row["points"], row["first_breach"]
+            clean = [p["value"] for p in points if first is None or p["value"] < first]
+            at = next((p for p in points if p["value"] == first), None)
+            budget = "–" if row["budget_m"] is None else f"{row['budget_m']:g} m"
+            there = ("–", "–") if at is None else (
+                f"{at['footprint_breaches']} ({at['footprint_breach_cp95_upper']:.2e})", f"{100 * at['success_rate']:.2f} %")
+            magnitudes = " ".join(f"{p['value']:g}" for p in points)
+            lines.append(f"| `{data['disturbance']}` | {row['label']} ({row['fidelity']}) | "
+                         f"{magnitudes} | {data['episodes']:,} | {budget} | "
+                         f"{_fmt(max(clean)) if clean else '–'} | {'none' if first is None else f'{first:g}'} | "
+                         f"{there[0]} | {there[1]} |")
+        png = path.parent / "envelope.png"
+        if png.exists():
+            figures.append(f"![{path.parent.name}]({_rel(png, doc_dir)})")
+    sources = ", ".join(f"`{_rel(p, doc_dir)}`" for p in envelopes)
+    return "\n".join([*lines, "", f"Sources: {sources}.", "", *figures])
+
+
 def campaign_section(results: Path, doc_dir: Path, parity: Path | None = None) -> str:
     summaries = sorted(results.rglob("summary.json")) if results.is_dir() else []
     parts = []
     for path in summaries:
+        if _in_sweep(path, results):
+            continue
         data = json.loads(path.read_text())
         if "rows" not in data or "campaign" not in data:
             continue
@@ -233,7 +272,16 @@ def build_report(out: Path, models: Path, results: Path, deploy: Path | None,
         "",
         campaign_section(results, doc_dir, parity),
         "",
-        "## 3. The ROS graph",
+        "## 3. Under the deployment's errors: where the guarantee ends",
+        "",
+        "Each row sweeps one setting of the configuration's `disturbance` section (`marsnav stress`; "
+        "the decision sees the measured pose, the judge the true one) and says up to which magnitude "
+        "no episode's footprint touched a boulder, and where the first breach came, beside the "
+        "error budget the filter's margin certifies (`filter.pose_error_m` for the pose errors).",
+        "",
+        envelope_section(results, doc_dir),
+        "",
+        "## 4. The ROS graph",
         "",
         "Three nodes of the ament_python package `marsnav_ros` (`ros_nodes/`); with Gazebo, "
         "`gazebo.launch.py` replaces `sim` by `gz sim` and `ros_gz_bridge`'s parameter_bridge. "
@@ -242,7 +290,7 @@ def build_report(out: Path, models: Path, results: Path, deploy: Path | None,
         "",
         ros_graph_mermaid(),
         "",
-        "## 4. Deployment",
+        "## 5. Deployment",
         "",
         deployment_section(deploy, doc_dir),
         "",

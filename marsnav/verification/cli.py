@@ -38,7 +38,7 @@ from marsnav.policy.loading import load_policy, require_trusted_policy
 from marsnav.policy.signing import add_trust_arguments, trusted_keys_of
 from marsnav.system.io import load_config
 from marsnav.verification.backends import MAX_WORKERS
-from marsnav.verification.films import MAX_FILMS
+from marsnav.verification.films import FILM_ORDERS, MAX_FILMS, slowest_films, worst_films
 from marsnav.verification.report import markdown_table
 from marsnav.verification.spec import (
     BUILTIN_POLICIES,
@@ -94,6 +94,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also write top-down films of the K worst episodes the shards kept "
                              "(collisions, footprint breaches, leaving the map, timeouts, then the smallest clearance) "
                              f"into OUT/films/ (at most {MAX_FILMS}; needs marsnav[sim])")
+    parser.add_argument("--video-by", choices=FILM_ORDERS, default="clearance",
+                        help="what --video-worst ranks by: clearance (collisions, breaches, ..., the "
+                             "smallest clearance) or time (the slowest successful episodes, over the "
+                             "oracle's time, replayed)")
     parser.add_argument("--no-progress", action="store_true")
     add_trust_arguments(parser)
 
@@ -182,15 +186,23 @@ def run_spec(spec: CampaignSpec, args: argparse.Namespace, out: Path) -> dict[st
                                   "same command with --resume to continue") from None
 
 
+def check_film_options(args: argparse.Namespace, spec: CampaignSpec) -> None:
+    """:class:`UsageError` for films that cannot be made: ``--video-by time`` replays episodes one
+    by one, which the random policy's per-shard stream does not allow."""
+    if args.video_worst and args.video_by == "time" and any(row.policy.name == "random" for row in spec.rows):
+        raise UsageError("--video-by time replays episodes one by one, which the random policy's "
+                         "per-shard stream does not allow; leave random out or use --video-by clearance")
+
+
 def run(args: argparse.Namespace) -> int:
     spec = build_spec(args)  # a command line that names no campaign leaves no folder behind
+    check_film_options(args, spec)
     output_dir(args.out)  # a file or a read-only folder: refused before any work
     summary = run_spec(spec, args, args.out)
     print(markdown_table(summary))
     print(f"\nwrote {args.out}/summary.json, table.md and plots in {summary['run']['wall_time_s']:.1f} s")
     if args.video_worst:
-        from marsnav.verification.films import worst_films
-
-        for path in worst_films(spec, args.out, args.video_worst):
+        films = worst_films if args.video_by == "clearance" else slowest_films
+        for path in films(spec, args.out, args.video_worst):
             print(f"film {path}")
     return 0

@@ -1,4 +1,5 @@
-"""Top-down films of a campaign's worst episodes (``marsnav verify --video-worst K``).
+"""Top-down films of a campaign's worst episodes (``marsnav verify --video-worst K``), by
+clearance (the default) or by time (``--video-by time``).
 
 Each shard keeps the trajectories of its worst episodes (:func:`marsnav.verification.shard.worst_arrays`);
 these are F0/F1 episodes, positions at the control samples and no physics, so a film is drawn
@@ -6,6 +7,11 @@ from the trajectory alone: the map (boulders, the clearance rule's disks, the ro
 disks, the target) drawn once with Matplotlib, then per frame the trail so far and the rover,
 with Pillow, on a copy of that picture. One Matplotlib draw per film rather than per frame: a
 720p Matplotlib frame costs tens of milliseconds, a Pillow trail on a cached picture one or two.
+
+The slowest episodes (time over the oracle's, successful ones) are not among the trajectories the
+shards keep; they are run again, one scenario each, through the same rollout (every episode is a
+pure function of its scenario, policy and configuration, so the replay is that episode: its cycle
+count is checked against the campaign's).
 
 Frames are interpolated as the physics films' are (:func:`marsnav.sim.film.frame_times`): at
 ``speed`` sim seconds per film second, the position linear between the two samples around each
@@ -25,15 +31,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from marsnav.compose.fidelities import rollout
 from marsnav.env.render import BOULDER, GUARD, ROVER, SOIL, TARGET, TRAIL
 from marsnav.env.rules import Event
 from marsnav.sim.film import DEFAULT_FILM, FilmSettings, frame_times, wrap_angle
 from marsnav.sim.filmmaker import Mp4Writer
 from marsnav.sim.overlay import font
-from marsnav.verification.campaign import worst_trajectories
+from marsnav.verification.campaign import load_row, worst_trajectories
+from marsnav.verification.shard import campaign_scenarios, make_policy
 from marsnav.verification.spec import CampaignSpec, row_config
 from marsnav.verification.summary import worst_episodes
 
+FILM_ORDERS = ("clearance", "time")
+"""What ``--video-by`` ranks the worst episodes by."""
 FILMS_DIR = "films"
 """The films are written into this folder of the campaign's directory."""
 MAX_FILMS = 100
@@ -206,4 +216,49 @@ def worst_films(spec: CampaignSpec, out_dir: Path, count: int, settings: FilmSet
         render_trajectory_film(path, item["trajectory"], item["scenario"], config, config.derived.guarded_radius_m,
                                caption, settings)
         written.append(path)
+    return written
+
+
+def slowest_episodes(time_s: NDArray[np.float64], event: NDArray[np.int64], oracle_time_s: NDArray[np.float64],
+                     count: int) -> list[int]:
+    """Indices of the ``count`` successful episodes with the largest time over the oracle's
+    (ties: the earlier episode first)."""
+    ratio = np.where(event == int(Event.REACHED_TARGET), time_s / np.maximum(oracle_time_s, 1e-9), -np.inf)
+    order = np.lexsort((np.arange(len(ratio)), -ratio))
+    return [int(i) for i in order[:count] if np.isfinite(ratio[i])]
+
+
+def slowest_films(spec: CampaignSpec, out_dir: Path, count: int, settings: FilmSettings = DEFAULT_FILM) -> list[Path]:
+    """Films of the ``count`` slowest successful episodes (time over the oracle's; shared evenly
+    between the rows, at least one each), replayed (module docstring), into
+    ``out_dir/films/slowest_<rank>_<row>_<episode>.mp4``. A row of the ``random`` policy, whose
+    directions depend on its shard's stream, cannot be replayed one scenario at a time: refused."""
+    out_dir = Path(out_dir)
+    shards = spec.shards()
+    speed = spec.config.env.speed_m_s
+    oracle_time = load_row(out_dir, shards.oracle(None), spec)["oracle_length_m"] / speed
+    per_row = max(1, count // max(1, len(spec.rows)))
+    films = out_dir / FILMS_DIR
+    written = []
+    for row in spec.rows[:count]:
+        if row.policy.name == "random":
+            raise ValueError(f"row {row.key}: the random policy's episodes cannot be replayed one by one; "
+                             "use --video-by clearance")
+        arrays = load_row(out_dir, shards.of_row(row), spec)
+        config = row_config(row, spec.config)
+        for rank, index in enumerate(slowest_episodes(arrays["time_s"], arrays["event"], oracle_time, per_row), 1):
+            scenarios = campaign_scenarios(spec.seed, index, index + 1, spec.block_size, spec.config.env)
+            policy = make_policy(row.policy, spec.seed, index, config)
+            batch = rollout(row.fidelity, policy, scenarios, config, record_trajectories=True)
+            if int(batch.steps[0]) != int(arrays["steps"][index]):
+                raise RuntimeError(f"episode {index} of row {row.key} replayed in {int(batch.steps[0])} cycles, "
+                                   f"the campaign's took {int(arrays['steps'][index])}: a bug, please report it")
+            films.mkdir(parents=True, exist_ok=True)
+            path = films / f"slowest_{rank:02d}_{row.key}_{index}.mp4"
+            ratio = float(arrays["time_s"][index] / oracle_time[index])
+            caption = (f"slowest #{rank}: {row.key}", f"episode {index} (seed {spec.seed})",
+                       f"reached the target in {int(batch.steps[0])} cycles", f"time {ratio:.2f} x the oracle's")
+            render_trajectory_film(path, batch.trajectories[0], scenarios[0], config,
+                                   config.derived.guarded_radius_m, caption, settings)
+            written.append(path)
     return written
