@@ -418,14 +418,7 @@ def test_the_limited_kinematic_backend_still_reaches_f1s_outcomes() -> None:
         scenario = sample_scenario(np.random.default_rng(seed))
         expected = rollout("F1", StraightLinePolicy(), ScenarioBatch.stack([scenario]), DEFAULT)
         sim = SimCore(make_backend("kinematic", None, limits=DEFAULT.derived.diff_drive), scenario, DEFAULT)
-        detector = ObstacleDetector(scenario.boulders, DEFAULT.env.boulder_radius_m)
-        c = MotionCore(StraightLinePolicy(), scenario.target, scenario.boulders, DEFAULT)
-        event = Event.NONE
-        while event == Event.NONE:
-            x, y, yaw = sim.pose()
-            reading = detector.detect(x, y)
-            command = c.step(x, y, yaw, float(np.float32(reading.distance_m)), reading.direction)
-            event = sim.step((command.linear_m_s, command.angular_rad_s))
+        event = node_cycle(sim, scenario, DEFAULT)
         assert event == Event(int(expected.event[0])) == Event.REACHED_TARGET
         assert int(expected.steps[0]) <= sim.cycles <= int(expected.steps[0]) + 1
         assert sim.result().min_segment_clearance_m[0] >= DEFAULT.env.clearance_m
