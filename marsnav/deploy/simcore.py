@@ -55,7 +55,7 @@ from marsnav.compose.fidelities import episode_limit
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario, ScenarioBatch
 from marsnav.interfaces import Command, FloatArray, Plant, Rows
-from marsnav.loop.disturbance import actuation_factors, pose_sensor
+from marsnav.loop.disturbance import actuation_factors, latency_steps, pose_sensor, scaled
 from marsnav.loop.plants import UnicyclePlant
 from marsnav.loop.tracker import EpisodeBatch, EpisodeTracker
 from marsnav.rover_spec import (
@@ -281,11 +281,11 @@ class SimCore:
         disturbance = config.disturbance
         if latency_s > 0 and disturbance.command_latency_s > 0:
             raise ValueError(both_latencies(latency_s * 1000.0, disturbance.command_latency_s))
-        self.latency_ticks = (round(disturbance.command_latency_s / self.tick_s) if disturbance.command_latency_s > 0
+        self.latency_ticks = (latency_steps(disturbance.command_latency_s, self.tick_s) if disturbance.command_latency_s > 0
                               else math.ceil(latency_s / self.tick_s - 1e-9))
         # The episode's actuation factors and pose sensor: those of F2 for this scenario.
-        speed, turn = actuation_factors(disturbance, batch)
-        self.speed_factor, self.turn_factor = float(speed[0]), float(turn[0])
+        self._factors = actuation_factors(disturbance, batch)
+        self.speed_factor, self.turn_factor = float(self._factors[0][0]), float(self._factors[1][0])
         self.sensor = pose_sensor(1, config)
         if self.sensor is not None:
             self.sensor.reset(ONE, batch)
@@ -383,8 +383,7 @@ class SimCore:
         moving = self.held != (0.0, 0.0)
         self.held, self._held_since = command, self.tick
         # Executed scaled (disturbance.*_scale_error; factors 1 without), as ScaledActuation at F2.
-        self.plant.apply(ONE, Command(None, np.array([command[0] * self.speed_factor]),
-                                      np.array([command[1] * self.turn_factor])))
+        self.plant.apply(ONE, scaled(Command(None, np.array([command[0]]), np.array([command[1]])), *self._factors))
         if command != (0.0, 0.0):
             self._resting = None
         elif moving:

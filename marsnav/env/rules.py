@@ -213,4 +213,10 @@ def segment_clearance(start: ArrayLike, end: ArrayLike, boulders: ArrayLike, bou
     The assignment judges safety at the 1 Hz samples; this is the continuous check between two
     samples. Shapes as :func:`nearest_obstacle` (``start`` and ``end`` alike).
     """
-    return np.min(segment_distance(start, end, boulders), axis=-1) - boulder_radius
+    return edge_clearance(segment_distance(start, end, boulders), boulder_radius)
+
+
+def edge_clearance(centre_distances: ArrayLike, boulder_radius: float = 1.0) -> FloatArray:
+    """Smallest distance to a boulder edge (m) from the distances ``(..., k)`` to the ``k``
+    boulder centres (of a point, or of a segment: :func:`segment_distance`)."""
+    return np.min(np.asarray(centre_distances, dtype=np.float64), axis=-1) - boulder_radius

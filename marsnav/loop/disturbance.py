@@ -227,6 +227,13 @@ class _Wrapper:
         self.plant.close()
 
 
+def latency_steps(latency_s: float, step_s: float) -> int:
+    """The whole number of steps of ``step_s`` nearest a command latency ``latency_s`` (both s):
+    where a plant that advances in fixed steps (F2's engines, the ROS graph's sim) switches to
+    the new command."""
+    return round(latency_s / step_s)
+
+
 def scaled(command: Command, speed_factor: FloatArray, turn_factor: FloatArray) -> Command:
     """``command`` with its speeds (velocity ``w*`` and forward speed) times ``speed_factor (n,)``
     and its yaw rate times ``turn_factor (n,)``."""

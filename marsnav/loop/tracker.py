@@ -92,12 +92,16 @@ class EpisodeTracker:
         config: the rules; ``config.max_steps`` is the fidelity's time limit in cycles.
         record_trajectories: keep every sample's position and yaw.
         shape: the rover's plan-view footprint (default :func:`marsnav.rover_spec.footprint`).
+        judge_footprint: keep the footprint's clearance (the default); the training ``VecEnv``,
+            which reports no episode batch, turns it off and saves its cost (its batch's
+            footprint fields would be NaN, not measured).
     """
 
     def __init__(self, n: int, config: EnvConfig, record_trajectories: bool = False,
-                 shape: Footprint | None = None) -> None:
+                 shape: Footprint | None = None, judge_footprint: bool = True) -> None:
         self.config = config
         self.record = record_trajectories
+        self.judge_footprint = judge_footprint
         self.shape = footprint() if shape is None else shape
         self._reach_m = self.shape.circumradius_m
         k = config.num_boulders
@@ -147,10 +151,11 @@ class EpisodeTracker:
         # Each period's footprint sweep includes both its samples, so the first covers the start.
         # The start's clearance at the start heading is a value a twist plant's episode attains:
         # the bound the first period's exact computations are skipped against.
-        self.min_footprint[rows] = np.inf
-        self._footprint_seed[rows] = np.min(placement_clearance(
-            np.asarray(position, dtype=np.float64)[:, None, :], np.asarray(yaw, dtype=np.float64)[:, None],
-            scenarios.boulders, self.config.boulder_radius_m, self.shape), axis=-1, initial=np.inf)
+        self.min_footprint[rows] = np.inf if self.judge_footprint else np.nan
+        if self.judge_footprint:
+            self._footprint_seed[rows] = np.min(placement_clearance(
+                np.asarray(position, dtype=np.float64)[:, None, :], np.asarray(yaw, dtype=np.float64)[:, None],
+                scenarios.boulders, self.config.boulder_radius_m, self.shape), axis=-1, initial=np.inf)
         if self.record:
             self._episode_start[rows] = len(self._samples)
             self._samples.append((np.array(rows, dtype=np.intp), np.array(position, dtype=np.float64),
@@ -195,18 +200,19 @@ class EpisodeTracker:
         if trace is None:
             self.path[rows] += np.hypot(*(new_position - old).T)
             chord = rules.segment_distance(old, new_position, boulders)  # (n, k)
-            segment = np.min(chord, axis=-1) - config.boulder_radius_m  # rules.segment_clearance
+            segment = rules.edge_clearance(chord, config.boulder_radius_m)  # as rules.segment_clearance
         else:
             length, segment = _trace_measures(trace, boulders, config.boulder_radius_m)
             self.path[rows] += length
         self.min_seg[rows] = np.minimum(self.min_seg[rows], segment)
-        if command.linear_m_s is None:  # no heading (F0): the circumradius disk along the path
-            body = segment - self._reach_m
-        else:
-            sweep = executed_sweep(self.yaw[rows], new_yaw, command.angular_rad_s, config.dt_s)
-            body = (self._period_footprint(rows, old, new_position, sweep, boulders, chord) if trace is None
-                    else self._trace_footprint(rows, trace, old, new_position, sweep, boulders))
-        self.min_footprint[rows] = np.minimum(self.min_footprint[rows], body)
+        if self.judge_footprint:
+            if command.linear_m_s is None:  # no heading (F0): the circumradius disk along the path
+                body = segment - self._reach_m
+            else:
+                sweep = executed_sweep(self.yaw[rows], new_yaw, command.angular_rad_s, config.dt_s)
+                body = (self._period_footprint(rows, old, new_position, sweep, boulders, chord) if trace is None
+                        else self._trace_footprint(rows, trace, old, new_position, sweep, boulders))
+            self.min_footprint[rows] = np.minimum(self.min_footprint[rows], body)
         self.position[rows] = new_position
         self.yaw[rows] = new_yaw
         if self.record:

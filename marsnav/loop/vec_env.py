@@ -80,7 +80,7 @@ class ClosedLoopVecEnv(VecEnv):
         self._rng = np.random.default_rng(seed)
         self._reservoir: ScenarioBatch | None = None
         self._reservoir_next = 0
-        self.tracker = EpisodeTracker(num_envs, rules)
+        self.tracker = EpisodeTracker(num_envs, rules, judge_footprint=False)  # training reports no batch
         self.start = np.zeros((num_envs, 2))
         self._all = np.arange(num_envs, dtype=np.intp)
         self._actions: NDArray[np.float64] | None = None

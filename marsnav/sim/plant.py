@@ -19,6 +19,7 @@ import numpy as np
 
 from marsnav.env.scenario import ScenarioBatch
 from marsnav.interfaces import Command, FloatArray, Rows
+from marsnav.loop.disturbance import latency_steps
 from marsnav.sdf.world import world_sdf
 from marsnav.sim.dart import load_dart_world_text
 from marsnav.system.config import SystemConfig
@@ -126,7 +127,7 @@ class PhysicsPlant:
         twists = self._twists(rows, command)
         for r, (linear, angular) in zip(np.asarray(rows).tolist(), twists):
             sim = self._sim(r)
-            first_s = round(switch_s / sim.timestep_s) * sim.timestep_s
+            first_s = latency_steps(switch_s, sim.timestep_s) * sim.timestep_s
             self._trail_start[r] = len(sim.trail) - 1
             start = time.perf_counter()
             sim.advance(first_s)
