@@ -106,7 +106,7 @@ def test_the_report_gathers_every_sweep_into_one_envelope_table(tmp_path) -> Non
 
     (sweep / "envelope.json").write_text(json.dumps({
         "disturbance": "pose_bias_m", "episodes": 500,
-        "rows": [{"label": "tangent + CBF", "fidelity": "F1", "budget_m": 0.05, "first_breach": 0.1,
+        "rows": [{"label": "tangent + CBF", "fidelity": "F1", "budget": 0.05, "first_breach": 0.1,
                   "points": [at(0.0, 0, 1.0), at(0.05, 0, 0.998), at(0.1, 4, 0.9731)]}]}))
     text = build_report(tmp_path / "docs" / "REPORT.md", tmp_path / "none", results, None).read_text()
     section = text[text.index("## 3. Under the deployment's errors"):text.index("## 4. The ROS graph")]

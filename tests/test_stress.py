@@ -109,7 +109,7 @@ def test_the_envelope_marks_the_certified_budget_and_the_first_breach(swept: Pat
     envelope = json.loads((swept / "envelope.json").read_text())
     (row,) = envelope["rows"]
     assert envelope["budget_setting"] == "filter.pose_error_m"
-    assert row["budget_m"] == SystemConfig().filter.pose_error_m == 0.05
+    assert row["budget"] == SystemConfig().filter.pose_error_m == 0.05
     breached = [p["value"] for p in row["points"] if p["footprint_breaches"] > 0]
     assert row["first_breach"] == min(breached)
     # Within the budget the filter's margin holds the body clear; twelve times beyond, it does not.
@@ -118,7 +118,7 @@ def test_the_envelope_marks_the_certified_budget_and_the_first_breach(swept: Pat
     within = [line.rsplit("|", 2)[-2].strip() for line in table.splitlines()
               if line.startswith("| F1 ") and line.count("|") == 11]
     assert within == ["yes", "yes", "**no**"]  # 0 and 0.05 within the 0.05 m budget, 0.6 beyond
-    assert "| 0.05 | 0.6 |" in table
+    assert "| 0.05 m | 0.6 |" in table
 
 
 def test_an_envelope_figure_is_drawn(tmp_path: Path) -> None:
@@ -171,10 +171,10 @@ def point(value: float, breaches: int, collisions: int = 0, n: int = 1000) -> En
 def hand_built(key: str = "pose_bias_m") -> Envelope:
     values = (0.0, 0.05, 0.1, 0.2, 0.4)
     breaching = EnvelopeRow(key="F1-a-deployment", label="a + CBF", policy="a", fidelity="F1", filter="deployment",
-                            budget_m=0.05, points=tuple(point(v, b, c) for v, b, c in
+                            budget=0.05, points=tuple(point(v, b, c) for v, b, c in
                                                         zip(values, (0, 0, 2, 0, 40), (0, 1, 5, 9, 80))))
     safe = EnvelopeRow(key="F1-b-deployment", label="b + CBF", policy="b", fidelity="F1", filter="deployment",
-                       budget_m=None, points=tuple(point(v, 0) for v in values))
+                       budget=None, points=tuple(point(v, 0) for v in values))
     return Envelope(disturbance=key, values=values, campaigns=tuple(point_dir_name(key, v) for v in values),
                     budget_setting="filter.pose_error_m", budget_note=env_mod.budget_note(key),
                     rows=(breaching, safe), seed=7, episodes=1000, command=("marsnav", "stress", "--values", "0 1"))
@@ -191,7 +191,7 @@ def test_the_first_breach_is_the_smallest_magnitude_with_a_breach() -> None:
     assert json.loads(json.dumps(data)) == data  # plain JSON: lists, numbers, strings, null
     assert data["command_line"] == "marsnav stress --values '0 1'"
     table = markdown_table(envelope)
-    assert "| F1 a + CBF | 0.05 | 0.1 |" in table and "| F1 b + CBF | none | none |" in table
+    assert "| F1 a + CBF | 0.05 m | 0.1 |" in table and "| F1 b + CBF | none | none |" in table
 
 
 def test_the_certified_budget_of_each_key() -> None:
@@ -201,8 +201,12 @@ def test_the_certified_budget_of_each_key() -> None:
     assert certified_budget("pose_bias_m", noisy) == pytest.approx(0.06)  # the noise takes its share
     assert certified_budget("pose_bias_m", default.replace(**{"filter.mode": "assignment"})) == 0.0
     assert certified_budget("pose_bias_m", default.replace(**{"filter.mode": "none"})) is None
+    assert certified_budget("pose_dropout", default) == 1.0  # the stale-pose hold: any rate
+    assert env_mod.budget_text("pose_dropout", 1.0) == "every rate"
+    assert env_mod.budget_text("pose_bias_m", 0.05) == "0.05 m" and env_mod.budget_text("pose_bias_m", None) == "none"
+    assert certified_budget("pose_dropout", default.replace(**{"filter.mode": "none"})) is None
     for key in disturbance_keys():
-        if key not in ("pose_bias_m", "pose_noise_m"):
+        if key not in ("pose_bias_m", "pose_noise_m", "pose_dropout"):
             assert certified_budget(key, default) is None
             assert env_mod.budget_note(key).startswith("null: the configuration certifies no budget")
 

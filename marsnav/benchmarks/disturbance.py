@@ -3,8 +3,8 @@
 The same scenarios and policy run through :func:`marsnav.compose.rollout` at one fidelity, once
 undisturbed and once with every disturbance of the loop on at once (the within-budget set of
 ``results/envelope/``: pose bias, actuation scale errors, command latency, pose dropout, and pose
-and heading noise), both timed in the same run (medians of repeats), so the ratio means
-something on a noisy machine. Both runs reach the same outcomes in nearly the same number of cycles; the ratio is of
+and heading noise), both timed in the same run (medians of repeats, taken in turns), so the ratio
+means something on a noisy machine. Both runs reach the same outcomes in nearly the same number of cycles; the ratio is of
 whole rollouts, as a campaign shard runs them.
 """
 
@@ -15,7 +15,7 @@ import argparse
 import numpy as np
 
 from marsnav import resources
-from marsnav.benchmarks.timing import emit, median_seconds
+from marsnav.benchmarks.timing import emit, paired_median_seconds
 from marsnav.compose.fidelities import rollout
 from marsnav.env.scenario import sample_scenarios
 from marsnav.policy.loading import load_policy
@@ -44,12 +44,13 @@ def run(args: argparse.Namespace) -> int:
     scenarios = sample_scenarios(np.random.default_rng(args.seed), args.episodes)
     cycles = {}
 
-    def timed(run_config: SystemConfig, name: str) -> float:
+    def rollout_of(run_config: SystemConfig, name: str):
         def once() -> None:
             cycles[name] = int(rollout(args.fidelity, policy, scenarios, run_config).steps.sum())
-        return median_seconds(once, args.repeats)
+        return once
 
-    plain_s, disturbed_s = timed(config, "plain"), timed(disturbed, "disturbed")
+    plain_s, disturbed_s = paired_median_seconds(rollout_of(config, "plain"), rollout_of(disturbed, "disturbed"),
+                                                 args.repeats)
     emit("disturbance", {
         "fidelity": args.fidelity, "episodes": args.episodes, "policy": policy.metadata.get("name"),
         "undisturbed_s": round(plain_s, 3), "disturbed_s": round(disturbed_s, 3),

@@ -4,7 +4,8 @@
   direction to its centre (``obstacle_detector`` node).
 * :class:`MotionCore`: pose + obstacle data -> the closed loop's per-cycle decision
   (:meth:`marsnav.loop.stack.ControlStack.decide`: policy, safety filter, heading controller)
-  -> ``(linear, angular)`` (``motion_command`` node); it counts the consecutive cycles that
+  -> ``(linear, angular)`` (``motion_command`` node), holding the rover on a stale pose as the
+  loop does (:mod:`marsnav.loop.stale_pose`); it counts the consecutive cycles that
   failed (a policy returning NaN or raising, a failing filter, non-finite input), after
   ``max_failed_cycles`` of which the node ends the run with a fault (:class:`DecisionFailed`).
 * :class:`Watchdog`: when input is too old to act on (``motion_command``'s stale input).
@@ -32,8 +33,9 @@ from marsnav.controllers.nominal import StraightLinePolicy
 from marsnav.env import rules
 from marsnav.env.observation import build_observation
 from marsnav.env.scenario import Scenario
-from marsnav.interfaces import Policy
+from marsnav.interfaces import Command, Policy
 from marsnav.loop.stack import Decision
+from marsnav.loop.stale_pose import StalePose
 from marsnav.policy.loading import load_npz
 from marsnav.sdf.check import check_scenario, check_world
 from marsnav.sdf.reader import read_world
@@ -98,6 +100,8 @@ class CycleResult:
     yaw_rad: float
     arrived: bool = False
     """The reference point is inside the target square (the command is zero)."""
+    held: bool = False
+    """The pose was the previous one again after a motion (stale): the command is zero."""
     error: str | None = None
     """Why the rover was stopped (invalid input, a failed policy or filter), for the node's error log."""
     failed_cycles: int = 0
@@ -116,13 +120,20 @@ class DecisionFailed(RuntimeError):
     """``max_failed_cycles`` cycles in a row had no decision: the run ends with this fault."""
 
 
+ONE_ROVER = np.zeros(1, dtype=np.intp)
+STANDING = Command(np.zeros((1, 2)), np.zeros(1), np.zeros(1))
+"""The command of a failed cycle: the rover stands."""
+
+
 class MotionCore:
     """One control cycle of ``motion_command``: the same decision as every fidelity's loop.
 
     The policy sees the obstacle topics, as the assignment's graph says. The safety filter
     guards every known boulder (``boulders``: from the world file or the ``obstacles``
     parameter: the assignment fixes them in advance), because its proof of forward invariance
-    holds for the full constraint set.
+    holds for the full constraint set. A pose that is the previous one again after the rover was
+    told to move is stale, and the rover is held for that cycle (:class:`StalePose`, as in the
+    loop: F3 holds on the same cycles as F2).
 
     Args:
         policy: ``.act(obs)`` with ``observation_names``.
@@ -151,6 +162,11 @@ class MotionCore:
         self.max_failed_cycles = max_failed_cycles
         self.failed_cycles = 0
         """Consecutive failed cycles so far (reset by a good one)."""
+        self.stale = StalePose(1, config.env.dt_s)
+
+    def reset(self) -> None:
+        """Forget the episode's poses and commands (a simulation reset)."""
+        self.stale.reset(ONE_ROVER)
 
     def step(self, x: float, y: float, yaw: float, distance_m: float, direction: tuple[float, float]
              ) -> CycleResult:
@@ -162,6 +178,8 @@ class MotionCore:
         if not all(math.isfinite(v) for v in values):
             return self._failed(position, yaw, f"non-finite input: pose=({x}, {y}, yaw {yaw}), obstacle distance "
                                                f"{distance_m}, direction {direction}; stopping")
+        # Before anything can fail: a failed cycle's pose is still the latest measurement.
+        held = self.stale.stale(ONE_ROVER, position[None], np.array([yaw]))
         obs = build_observation(self.policy.observation_names, position[None], np.array([yaw]),
                                 self.target[None], np.array([distance_m]), np.asarray(direction)[None])
         try:
@@ -175,7 +193,7 @@ class MotionCore:
                                                f"{action[0].tolist()}; stopping")
         try:
             decision = self.stack.decide(action, position[None], np.array([yaw]), self.boulders[None],
-                                         self.target[None])
+                                         self.target[None], held)
         except ValueError as error:
             return self._failed(position, yaw, f"policy or filter failed: {error}; stopping")
         linear = float(decision.command.linear_m_s[0])
@@ -183,11 +201,13 @@ class MotionCore:
         if not (math.isfinite(linear) and math.isfinite(angular)):
             return self._failed(position, yaw, f"non-finite command ({linear}, {angular}); stopping")
         self.failed_cycles = 0
+        self.stale.commanded(ONE_ROVER, decision.command)
         assert decision.arrived is not None  # the motion core always decides with a controller
-        return CycleResult(linear, angular, decision, position, yaw, bool(decision.arrived[0]))
+        return CycleResult(linear, angular, decision, position, yaw, bool(decision.arrived[0]), bool(held[0]))
 
     def _failed(self, position: NDArray[np.float64], yaw: float, error: str) -> CycleResult:
         self.failed_cycles += 1
+        self.stale.commanded(ONE_ROVER, STANDING)
         return CycleResult(0.0, 0.0, None, position, yaw, error=error, failed_cycles=self.failed_cycles)
 
     def check_failures(self, result: CycleResult) -> None:

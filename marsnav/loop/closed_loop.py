@@ -11,6 +11,9 @@ Under a disturbance (:mod:`marsnav.loop.disturbance`) a :class:`PoseSensor` stan
 plant and the decision: the observation (its nearest boulder included), the policy and the stack
 see the measured pose, while the plant (perhaps wrapped in actuation errors) moves the true rover
 and the tracker judges the true pose. Without a sensor the loop is the undisturbed one, bit for bit.
+A measurement that is the previous one again after the rover moved (a dropped pose) is stale, and
+the decision holds the rover for that cycle (:mod:`marsnav.loop.stale_pose`, as ``motion_command``
+does at F3); the true pose never repeats that way, so the rule only acts on a sensor's dropouts.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from marsnav.env.scenario import ScenarioBatch
 from marsnav.interfaces import FloatArray, Plant, Policy, Rows
 from marsnav.loop.disturbance import PoseSensor
 from marsnav.loop.stack import ControlStack, Decision
+from marsnav.loop.stale_pose import StalePose
 from marsnav.loop.tracker import EpisodeBatch, EpisodeTracker
 
 
@@ -90,10 +94,12 @@ def observe(tracker: EpisodeTracker, plant: Plant, policy: Policy, rows: Rows, s
 
 
 def cycle(tracker: EpisodeTracker, plant: Plant, stack: ControlStack, rows: Rows, action: NDArray[np.floating],
-          position: FloatArray, yaw: FloatArray) -> tuple[Decision, NDArray[np.int64]]:
-    """Decide on ``position``/``yaw`` (what the decision sees, perhaps measured), execute one
-    period and judge the plant's true pose, for ``rows``; returns the decision and the outcomes."""
-    decision = stack.decide(action, position, yaw, tracker.boulders[rows], tracker.target[rows])
+          position: FloatArray, yaw: FloatArray, held: NDArray[np.bool_] | None = None
+          ) -> tuple[Decision, NDArray[np.int64]]:
+    """Decide on ``position``/``yaw`` (what the decision sees, perhaps measured; ``held``: where
+    it is stale), execute one period and judge the plant's true pose, for ``rows``; returns the
+    decision and the outcomes."""
+    decision = stack.decide(action, position, yaw, tracker.boulders[rows], tracker.target[rows], held)
     plant.apply(rows, decision.command)
     plant.advance(rows)
     new_position, new_yaw = plant.pose(rows)
@@ -135,12 +141,15 @@ def run_closed_loop(plant: Plant, policy: Policy, stack: ControlStack, scenarios
     tracker.start(rows, scenarios, *plant.pose(rows))
     if sensor is not None:
         sensor.reset(rows, scenarios)
+    stale = StalePose(n, rules.dt_s)
     while tracker.live.size:
         live = tracker.live
         time_s = tracker.steps[live] * rules.dt_s
         position, yaw, distance, direction = perceive(tracker, plant, live, sensor)
         obs = build_observation(policy.observation_names, position, yaw, tracker.target[live], distance, direction)
-        decision, _ = cycle(tracker, plant, stack, live, policy.act(obs), position, yaw)
+        held = stale.stale(live, position, yaw)
+        decision, _ = cycle(tracker, plant, stack, live, policy.act(obs), position, yaw, held)
+        stale.commanded(live, decision.command)
         if on_cycle is not None:
             on_cycle(Cycle(live, time_s, position, yaw, obs, distance, direction, decision))
     return tracker.result(twist=stack.controller is not None, extra=plant.extras(rows))

@@ -42,6 +42,8 @@ from marsnav.system.sections import DisturbanceConfig
 # so that turning one disturbance on never shifts the numbers another one reads.
 NOISE_RADIUS, NOISE_ANGLE, HEADING, DROPOUT, SPEED_FACTOR, TURN_FACTOR = range(6)
 NUM_CHANNELS = 6
+SENSOR_CHANNELS = np.arange(DROPOUT + 1)[:, None]
+"""The channels :class:`PoseSensor` reads (noise radius and angle, heading, dropout), as ``(c, 1)``."""
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -76,9 +78,10 @@ def scenario_keys(seed: int, scenarios: ScenarioBatch) -> NDArray[np.uint64]:
     return key
 
 
-def uniform(keys: NDArray[np.uint64], draw: NDArray[np.int64], channel: int) -> FloatArray:
+def uniform(keys: NDArray[np.uint64], draw: NDArray[np.int64], channel: int | NDArray[np.int64]) -> FloatArray:
     """``(n,)`` numbers uniform in ``[0, 1)``: SplitMix64's output number
-    ``draw·NUM_CHANNELS + channel + 1`` of the stream seeded by each key (53 bits each)."""
+    ``draw·NUM_CHANNELS + channel + 1`` of the stream seeded by each key (53 bits each); for
+    ``channel`` of shape ``(c, 1)``, ``(c, n)``: those of each channel, in one pass."""
     index = np.asarray(draw, dtype=np.uint64) * np.uint64(NUM_CHANNELS) + np.uint64(channel + 1)
     with np.errstate(over="ignore"):  # the arithmetic is modulo 2⁶⁴ by design
         z = _mix64(np.asarray(keys, dtype=np.uint64) + index * _GOLDEN)
@@ -110,15 +113,16 @@ def outward_normal(position: FloatArray, boulders: FloatArray, guarded_radius_m:
     """
     offsets = position[:, None, :] - boulders
     distance = np.hypot(offsets[..., 0], offsets[..., 1])
-    safe = np.where(distance > 0.0, distance, 1.0)
-    disk_normals = np.where((distance > 0.0)[..., None], offsets / safe[..., None], np.array([1.0, 0.0]))
     x, y = position[:, 0], position[:, 1]
     far = map_size_m - wall_margin_m
     wall_gaps = np.stack([x - wall_margin_m, far - x, y - wall_margin_m, far - y], axis=-1)
-    gaps = np.concatenate([distance - guarded_radius_m, wall_gaps], axis=-1)
-    normals = np.concatenate([disk_normals, np.broadcast_to(_WALL_NORMALS, (len(position), 4, 2))], axis=1)
-    nearest = np.argmin(gaps, axis=-1)
-    return normals[np.arange(len(position)), nearest]
+    nearest = np.argmin(np.concatenate([distance - guarded_radius_m, wall_gaps], axis=-1), axis=-1)
+    # Only the nearest constraint's normal is formed (the campaign's cost is per call, not per flop).
+    rows, k = np.arange(len(position)), boulders.shape[1]
+    disk = np.minimum(nearest, k - 1)
+    offset, gap = offsets[rows, disk], distance[rows, disk]
+    disk_normal = np.where((gap > 0.0)[:, None], offset / np.where(gap > 0.0, gap, 1.0)[:, None], np.array([1.0, 0.0]))
+    return np.where((nearest < k)[:, None], disk_normal, _WALL_NORMALS[np.maximum(nearest - k, 0)])
 
 
 # --- the sensor ------------------------------------------------------------------------------
@@ -168,19 +172,19 @@ class PoseSensor:
         of ``rows`` with their ``boulders (n, k, 2)``; one cycle of each row's stream."""
         c = self.config
         keys, draw = self.keys[rows], self.cycles[rows]
+        u = uniform(keys, draw, SENSOR_CHANNELS)  # every channel the sensor reads, in one pass
         measured = np.array(position, dtype=np.float64)
         if c.pose_noise_m > 0.0:
-            measured = measured + disk_offsets(c.pose_noise_m, uniform(keys, draw, NOISE_RADIUS),
-                                               uniform(keys, draw, NOISE_ANGLE))
+            measured = measured + disk_offsets(c.pose_noise_m, u[NOISE_RADIUS], u[NOISE_ANGLE])
         if c.pose_bias_m > 0.0:
             measured = measured + c.pose_bias_m * outward_normal(position, boulders, self.guarded_radius_m,
                                                                  self.map_size_m, self.wall_margin_m)
         heading = np.array(yaw, dtype=np.float64)
         if c.heading_noise_deg > 0.0:
-            heading = wrap_angle(heading + symmetric(uniform(keys, draw, HEADING), c.heading_noise_rad))
+            heading = wrap_angle(heading + symmetric(u[HEADING], c.heading_noise_rad))
         dropped = np.zeros(len(draw), dtype=bool)
         if c.pose_dropout > 0.0:
-            dropped = (draw > 0) & (uniform(keys, draw, DROPOUT) < c.pose_dropout)
+            dropped = (draw > 0) & (u[DROPOUT] < c.pose_dropout)
             measured[dropped] = self.position[rows][dropped]
             heading[dropped] = self.yaw[rows][dropped]
         self.position[rows], self.yaw[rows], self.dropped[rows] = measured, heading, dropped

@@ -9,6 +9,7 @@
     w* = safety_filter(position, boulders, w_nom)          (or w_nom without a filter)
     (linear, angular) = controller(yaw, w*, certified speed along the heading)
     zero command inside the arrival square                 (the assignment's §6 step 5)
+    zero command on a stale pose                           (marsnav.loop.stale_pose)
 
 Without a controller (F0) the plant moves by ``w*`` itself. Build stacks with
 :func:`marsnav.compose.build_stack` so that every number comes from the system configuration.
@@ -24,6 +25,7 @@ from numpy.typing import NDArray
 from marsnav.controllers.heading import stop_in_target
 from marsnav.env import rules
 from marsnav.interfaces import Command, Controller, FloatArray, VelocityFilter
+from marsnav.loop.stale_pose import hold
 from marsnav.safety.pockets import PocketRule
 
 
@@ -41,6 +43,9 @@ class Decision:
     """``(n,)`` where the (measured) reference point is in the arrival square, so the
     stop-in-target rule zeroed the twist (:func:`marsnav.controllers.heading.stop_in_target`); None without a controller (F0's
     plant moves by ``w*``, and the episode's judge ends it)."""
+    held: NDArray[np.bool_] | None = None
+    """``(n,)`` where the pose was stale (:mod:`marsnav.loop.stale_pose`), so the rover is held:
+    the twist is zero (F0: ``w*`` is); None when the caller did not say (nothing held)."""
 
     @property
     def velocity(self) -> FloatArray:
@@ -78,9 +83,10 @@ class ControlStack:
     pocket_rule: PocketRule | None = None
 
     def decide(self, action: NDArray[np.floating], position: FloatArray, yaw: FloatArray,
-               boulders: FloatArray, target: FloatArray) -> Decision:
+               boulders: FloatArray, target: FloatArray, held: NDArray[np.bool_] | None = None) -> Decision:
         """Decide one cycle: ``action (n, 2)``, ``position (n, 2)``, ``yaw (n,)``,
-        ``boulders (n, k, 2)``, ``target (n, 2)``.
+        ``boulders (n, k, 2)``, ``target (n, 2)``; ``held (n,)`` marks stale poses
+        (:class:`marsnav.loop.stale_pose.StalePose`), whose rovers are held (no motion).
 
         Raises:
             ValueError: non-finite input (a NaN never reaches the wheels).
@@ -92,7 +98,7 @@ class ControlStack:
             asked = nominal if self.pocket_rule is None else self.pocket_rule.apply(position, boulders, nominal)
             velocity = np.asarray(self.safety_filter.filter(position, boulders, asked), dtype=np.float64)
         if self.controller is None:
-            return Decision(direction, nominal, Command(velocity, None, None))
+            return Decision(direction, nominal, hold(Command(velocity, None, None), held), held=held)
         certified = None
         if self.controller.certified:
             heading = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)
@@ -100,4 +106,4 @@ class ControlStack:
                          else self.safety_filter.certified_speed(position, boulders, heading))
         linear, angular = self.controller.command_batch(yaw, velocity, certified)
         linear, angular, arrived = stop_in_target(linear, angular, position, target, self.arrival_half_size_m)
-        return Decision(direction, nominal, Command(velocity, linear, angular), arrived)
+        return Decision(direction, nominal, hold(Command(velocity, linear, angular), held), arrived, held)

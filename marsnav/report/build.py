@@ -12,6 +12,7 @@ from typing import Any
 
 from marsnav.deploy.params import TOPICS
 from marsnav.system.config import SystemConfig
+from marsnav.verification.envelope import budget_text
 from marsnav.verification.report import markdown_table
 
 DEPLOY_FILES = ("trajectory.png", "orientation.png", "obstacle_distance.png", "rover.mp4",
@@ -147,7 +148,7 @@ def envelope_section(results: Path, doc_dir: Path) -> str:
             points, first = row["points"], row["first_breach"]
             clean = [p["value"] for p in points if first is None or p["value"] < first]
             at = next((p for p in points if p["value"] == first), None)
-            budget = "–" if row["budget_m"] is None else f"{row['budget_m']:g} m"
+            budget = "–" if row["budget"] is None else budget_text(data["disturbance"], row["budget"])
             there = ("–", "–") if at is None else (
                 f"{at['footprint_breaches']} ({at['footprint_breach_cp95_upper']:.2e})", f"{100 * at['success_rate']:.2f} %")
             magnitudes = " ".join(f"{p['value']:g}" for p in points)
@@ -277,7 +278,8 @@ def build_report(out: Path, models: Path, results: Path, deploy: Path | None,
         "Each row sweeps one setting of the configuration's `disturbance` section (`marsnav stress`; "
         "the decision sees the measured pose, the judge the true one) and says up to which magnitude "
         "no episode's footprint touched a boulder, and where the first breach came, beside the "
-        "error budget the filter's margin certifies (`filter.pose_error_m` for the pose errors).",
+        "error budget the filter's margin certifies (`filter.pose_error_m` for the pose errors; every "
+        "dropout rate, since the decision holds the rover on a dropped pose).",
         "",
         envelope_section(results, doc_dir),
         "",

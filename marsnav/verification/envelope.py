@@ -42,7 +42,10 @@ POSE_KEYS = ("pose_noise_m", "pose_bias_m")
 """The disturbances the configuration certifies a budget for: the measured position is at most
 ``pose_noise_m + pose_bias_m`` from the true one, and the deployment filter's margin covers a
 pose error up to ``filter.pose_error_m`` (:class:`marsnav.system.derived.DeploymentMargin`).
-No other disturbance has a budget in the configuration: the margin does not account for them."""
+No other disturbance but :data:`DROPOUT_KEY` has a budget: the margin does not account for them."""
+DROPOUT_KEY = "pose_dropout"
+"""Certified at every rate under a filter: the decision holds the rover on a dropped pose
+(:mod:`marsnav.loop.stale_pose`), so a dropout adds no pose error; it costs time, not safety."""
 
 
 def disturbance_keys() -> tuple[str, ...]:
@@ -77,11 +80,12 @@ def certified_budget(key: str, config: SystemConfig) -> float | None:
     pose error up to ``filter.pose_error_m`` (m), shared by noise and bias, so the swept key's
     share is that minus the other one's fixed value (negative: the fixed one alone exceeds it);
     the assignment filter guards the rule at the measured pose, with no margin (0 m); without a
-    filter nothing is certified (None)."""
-    if key not in POSE_KEYS:
+    filter nothing is certified (None). A pose dropout is certified at every rate (1) under a
+    filter (:data:`DROPOUT_KEY`)."""
+    if key not in (*POSE_KEYS, DROPOUT_KEY) or config.derived.guarded_radius_m is None:
         return None
-    if config.derived.guarded_radius_m is None:
-        return None
+    if key == DROPOUT_KEY:
+        return 1.0
     margin = config.derived.margin
     other = sum(getattr(config.disturbance, k) for k in POSE_KEYS if k != key)
     allowed = 0.0 if margin is None else margin.pose_error_m
@@ -89,12 +93,16 @@ def certified_budget(key: str, config: SystemConfig) -> float | None:
 
 
 def budget_note(key: str) -> str:
-    """What the envelope's ``budget_m`` means for ``key``, in words."""
+    """What the envelope's ``budget`` means for ``key``, in words."""
     if key in POSE_KEYS:
         others = [k for k in POSE_KEYS if k != key]
         return (f"{POSE_BUDGET} of the row's configuration (the pose error the deployment filter's "
                 f"margin covers), less the fixed {SECTION}.{others[0]}; 0 for the assignment filter "
                 "(no margin); null without a filter")
+    if key == DROPOUT_KEY:
+        return ("1 (every rate) under a filter: the decision holds the rover on a dropped pose (the "
+                "previous measurement again after a motion, marsnav.loop.stale_pose), so a dropout "
+                "adds no pose error, only time; null without a filter")
     return (f"null: the configuration certifies no budget for {SECTION}.{key} (the filter's margin "
             "does not account for it)")
 
@@ -154,8 +162,9 @@ class EnvelopeRow:
     policy: str
     fidelity: str
     filter: str
-    budget_m: float | None
-    """:func:`certified_budget` of the row's configuration (None: none for this key)."""
+    budget: float | None
+    """:func:`certified_budget` of the row's configuration, in the key's unit (None: none for
+    this key)."""
     points: tuple[EnvelopePoint, ...]
 
     @property
@@ -252,7 +261,7 @@ def build_envelope(key: str, points: Sequence[Point], summaries: Sequence[Mappin
         first = per_point[0][row.key]
         rows.append(EnvelopeRow(
             key=row.key, label=first.label, policy=first.policy, fidelity=first.fidelity,
-            filter=first.filter, budget_m=certified_budget(key, row_config(row, spec.config)),
+            filter=first.filter, budget=certified_budget(key, row_config(row, spec.config)),
             points=tuple(EnvelopePoint.of(p.value, summary[row.key]) for p, summary in zip(points, per_point))))
     return Envelope(disturbance=key, values=tuple(p.value for p in points),
                     campaigns=tuple(p.out_dir.name for p in points),
@@ -289,8 +298,11 @@ def _pct(value: float) -> str:
     return f"{100.0 * value:.2f}"
 
 
-def _budget_text(budget: float | None) -> str:
-    return "none" if budget is None else f"{budget:g}"
+def budget_text(key: str, budget: float | None) -> str:
+    """A row's certified ``budget`` for ``key`` in words: ``0.05 m``, ``every rate``, ``none``."""
+    if budget is None:
+        return "none"
+    return "every rate" if key == DROPOUT_KEY else f"{budget:g} m"
 
 
 def _within(value: float, budget: float | None) -> str:
@@ -317,12 +329,12 @@ def markdown_table(envelope: Envelope) -> str:
             lines.append(f"| {row.fidelity} {row.label} | {value_text(p.value)} | {p.episodes:,} | "
                          f"{p.footprint_breaches:,} | {p.footprint_breach_cp95_upper:.2e} | {p.collisions:,} | "
                          f"{p.collision_cp95_upper:.2e} | {_pct(p.success_rate)} ({_pct(low)}–{_pct(high)}) | "
-                         f"{time} | {_within(p.value, row.budget_m)} |")
+                         f"{time} | {_within(p.value, row.budget)} |")
     lines += ["", f"| row | certified budget ({envelope.budget_setting or 'none'}) | first breach |",
               "|---|---|---|"]
     for row in envelope.rows:
         breach = "none" if row.first_breach is None else value_text(row.first_breach)
-        lines.append(f"| {row.fidelity} {row.label} | {_budget_text(row.budget_m)} | {breach} |")
+        lines.append(f"| {row.fidelity} {row.label} | {budget_text(envelope.disturbance, row.budget)} | {breach} |")
     lines += ["", f"Certified budget: {envelope.budget_note}."]
     return "\n".join(lines)
 
@@ -382,10 +394,10 @@ def plot_envelope(envelope: Envelope, path: Path) -> None:
             at = next(p for p in row.points if p.value == row.first_breach)
             breach_ax.plot([at.value], [at.footprint_breaches / at.episodes], "*", color=colour, ms=15, mfc="none",
                            label=f"{name}: first breach at {value_text(at.value)}")
-        if row.budget_m is not None:
+        if row.budget is not None:
             for ax in axes.ravel():
-                ax.axvline(row.budget_m, color=colour, ls="--", lw=1,
-                           label=f"{name}: certified budget {row.budget_m:g}" if ax is breach_ax else None)
+                ax.axvline(row.budget, color=colour, ls="--", lw=1,
+                           label=f"{name}: certified budget {row.budget:g}" if ax is breach_ax else None)
     for ax, title in ((breach_ax, "P(footprint breach)"), (collision_ax, "P(assignment collision)")):
         ax.set_yscale("log")
         ax.set_title(f"{title}, CP 95% upper bound")

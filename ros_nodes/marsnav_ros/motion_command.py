@@ -18,6 +18,9 @@ It publishes a zero Twist — DiffDrive would otherwise hold the last command fo
   ``max_failed_cycles`` (3) failed cycles in a row the node ends with a fault naming the last
   failure (and so the policy): exit status 1, the zero Twist of ``finally``,
 * when the clock jumps backwards (a simulation reset): its state is cleared as well,
+* on a stale pose: the previous measurement again after the rover was told to move (a dropped
+  pose), a logged cycle whose command is zero (:mod:`marsnav.loop.stale_pose`, as every
+  fidelity's loop does),
 * on shutdown (SIGINT/SIGTERM) and after any exception (``finally``), before the context goes.
 
 On stale input (no fresh pose or obstacle data within ``stale_cycles`` periods, on the node's
@@ -132,6 +135,7 @@ class MotionCommandNode(Node):
 
     def reset_state(self) -> None:
         """Forget every input and cycle (start-up, and a clock that went backwards)."""
+        self.core.reset()
         self.pose: tuple[float, float, float] | None = None
         self.distance: float | None = None
         self.direction: tuple[float, float] | None = None
@@ -241,6 +245,9 @@ class MotionCommandNode(Node):
         if self.stale_reason is not None:
             self.get_logger().info(f"t={now:.1f} s: fresh input again: resuming")
             self.stale_reason = None
+        if command.held:
+            self.get_logger().warning(f"t={now:.1f} s: the pose is the previous one again after a motion (a "
+                                      "dropped measurement): holding the rover for this cycle")
         if command.arrived:
             self.get_logger().info(f"target reached at t={now:.1f} s: stopped", once=True)
 
