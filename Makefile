@@ -5,6 +5,11 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 DEBIAN_STAMP := $(VENV)/.debian
 
+# Python's bytecode cache on, whatever the environment says: with PYTHONDONTWRITEBYTECODE set,
+# every process of the suite (each pytest worker rewriting the test modules, each ROS node, each
+# `marsnav` subprocess) compiles marsnav from source again, about 5 s of CPU a worker and 0.1 s a
+# process. The caches are __pycache__/ directories, which git ignores.
+unexport PYTHONDONTWRITEBYTECODE
 export MPLBACKEND := Agg
 export MUJOCO_GL  := osmesa
 export PYOPENGL_PLATFORM := osmesa

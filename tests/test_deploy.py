@@ -56,10 +56,8 @@ def deployment_policy() -> str:
 
 
 @pytest.fixture(scope="module")
-def workspace(tmp_path_factory) -> Path:
-    ws = tmp_path_factory.mktemp("deploy_ws")
-    build_workspace(ws)
-    return ws
+def workspace(ros_workspace) -> Path:
+    return ros_workspace
 
 
 def test_workspace_is_reused_until_the_sources_change(workspace) -> None:

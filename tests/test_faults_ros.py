@@ -50,7 +50,6 @@ from marsnav.deploy.core import quaternion_from_yaw  # noqa: E402
 from marsnav.deploy.graph import (  # noqa: E402
     DomainHeld,
     NodeProcess,
-    build_workspace,
     domain_id_for,
     reserve_domain,
     ros_environment,
@@ -110,10 +109,8 @@ def deploy_flags(run: str, **paths: str) -> tuple[str, ...]:
 
 
 @pytest.fixture(scope="module")
-def workspace(tmp_path_factory) -> Path:
-    ws = tmp_path_factory.mktemp("faults_ws")
-    build_workspace(ws)
-    return ws
+def workspace(ros_workspace) -> Path:
+    return ros_workspace
 
 
 def a_domain() -> int:
@@ -249,7 +246,15 @@ def test_free_running_deploy_with_a_command_latency(workspace, tmp_path, backend
     rows = read_log(out / "rover_log.txt")
     acted = [r for r in rows if not r.stale]
     assert len(acted) == summary["cycles"] + 1 and summary["stale_rows"] == len(rows) - len(acted)
-    assert result["commands"][-1][1:] == [0.0, 0.0, 1.0]  # the arrival's stop reached the sim
+    # The controller's answer to the last pose reached the sim: a stop when that pose is in the
+    # arrival square (the target's shrunk by the pose-error budget), else the drive it logged. The
+    # judge ends the episode in the full target square, so a sample can land in the band between
+    # (free-running: where samples land depends on the load).
+    last, config = acted[-1], SystemConfig.from_dict(summary["config"])
+    offset = np.subtract([last.x_m, last.y_m], summary["scenario"]["target"])
+    in_arrival_square = bool(np.all(np.abs(offset) <= config.derived.arrival_half_size_m))
+    assert result["commands"][-1][1:] == pytest.approx([last.linear_m_s, last.angular_rad_s, 1.0], abs=1e-6)
+    assert not in_arrival_square or (last.linear_m_s, last.angular_rad_s) == (0.0, 0.0)
     assert summary["faults"] == [] and set(summary["node_exit_codes"].values()) == {0}
     assert no_survivors(tag) == []
 

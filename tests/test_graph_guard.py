@@ -275,13 +275,9 @@ def rclpy_or_skip():
 
 
 @pytest.fixture(scope="module")
-def workspace(tmp_path_factory) -> Path:
+def workspace(request) -> Path:
     rclpy_or_skip()
-    from marsnav.deploy.graph import build_workspace
-
-    ws = tmp_path_factory.mktemp("guard_ws")
-    build_workspace(ws)
-    return ws
+    return request.getfixturevalue("ros_workspace")
 
 
 def deploy_env(**extra: str) -> tuple[dict[str, str], str]:
@@ -548,14 +544,22 @@ def test_a_policy_returning_nan_every_cycle_ends_the_run_with_a_fault(workspace,
                              f"last: policy {policy} returned a non-finite action [nan, nan]"), err
     assert summary["node_exit_codes"]["motion_command"] == 1
     rows = read_log(out / "rover_log.txt")
-    # Every cycle a flagged row (free-running on a loaded machine: a pose answered late adds the
-    # flagged row of the instant it missed, never a gap).
     assert len(rows) >= 3 and all(r.stale for r in rows) and summary["log_rows"] == summary["stale_rows"] == len(rows)
     assert all((r.linear_m_s, r.angular_rad_s) == (0.0, 0.0) and math.isnan(r.policy_dx) for r in rows)
-    assert rows[0].time_s == 0.0 and np.allclose(np.diff([r.time_s for r in rows]), 1.0, atol=0.6)
     notes = [line for line in (out / "rover_log.txt").read_text().splitlines()
              if line.startswith("# t=") and "no decision" in line]
     assert len(notes) == 3 and all(f"policy {policy} returned a non-finite action [nan, nan]" in n for n in notes)
+    # Every cycle a flagged row at the time motion_command acted (its note's "# t=1.720 s: ..."),
+    # never a gap: free-running on a loaded machine a pose answered more than half a period late
+    # is still its cycle's row, at the late time, after the flagged row of the instant it missed,
+    # one period after the row before (marsnav.deploy.core.StaleRows): [0.0, 1.0, 1.72, 2.05].
+    period = SystemConfig().env.dt_s
+    times = [r.time_s for r in rows]
+    decided = [float(note.split()[1].removeprefix("t=")) for note in notes]
+    assert [round(t, 3) for t in times if round(t, 3) in decided] == decided, (times, decided)
+    assert times[0] == 0.0 and all(0.0 < t - before < 1.5 * period for before, t in zip(times, times[1:])), times
+    assert all(round(t, 3) in decided or t == pytest.approx(before + period, abs=1e-6)
+               for before, t in zip(times, times[1:])), (times, decided)
     assert summary["cycles"] <= len(rows) + SIM_DEFAULTS["max_missing_commands"] + 1
     assert summary["final_pose"][:2] == pytest.approx(summary["scenario"]["rover"], abs=1e-12)  # never moved
     if "trajectory" in summary["files"]:

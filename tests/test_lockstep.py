@@ -28,7 +28,6 @@ import pytest
 pytest.importorskip("rclpy")
 
 from marsnav.deploy.core import ObstacleDetector, checked_scenario  # noqa: E402
-from marsnav.deploy.graph import build_workspace  # noqa: E402
 from marsnav.deploy.orchestrator import DEFAULT_WORLD  # noqa: E402
 from marsnav.system import SystemConfig  # noqa: E402
 from marsnav.telemetry import read_log  # noqa: E402
@@ -40,10 +39,8 @@ BUSY_LOOPS = 2
 
 
 @pytest.fixture(scope="module")
-def workspace(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("ros_ws")
-    build_workspace(path)
-    return path
+def workspace(ros_workspace) -> Path:
+    return ros_workspace
 
 
 @contextmanager

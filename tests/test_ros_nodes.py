@@ -36,7 +36,6 @@ from marsnav.deploy.graph import (  # noqa: E402
     ROS_NODES_DIR,
     Graph,
     NodeProcess,
-    build_workspace,
     reserve_domain,
     ros_environment,
 )
@@ -76,8 +75,8 @@ def deployment_policy() -> str:
 
 
 @pytest.fixture(scope="session")
-def install(tmp_path_factory) -> Path:
-    return build_workspace(tmp_path_factory.mktemp("ros_ws"))
+def install(ros_workspace) -> Path:
+    return ros_workspace / "install"
 
 
 class Probe:

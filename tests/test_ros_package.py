@@ -32,7 +32,6 @@ import numpy as np
 import pytest
 import yaml
 
-from marsnav.deploy.graph import build_workspace
 from marsnav.deploy.params import (
     CONFIG_DEFAULTS,
     MOTION_COMMAND_DEFAULTS,
@@ -249,9 +248,9 @@ def test_parameters_yaml_gives_the_nodes_its_configuration(settings) -> None:
 # --- the install space ---------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def install(tmp_path_factory) -> Path:
+def install(request) -> Path:
     pytest.importorskip("colcon_core", reason="colcon builds the package (the ros extra)")
-    return build_workspace(tmp_path_factory.mktemp("pkg_ws"))
+    return request.getfixturevalue("ros_workspace") / "install"
 
 
 @pytest.fixture(scope="module")

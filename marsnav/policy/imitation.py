@@ -60,22 +60,25 @@ def fit_actor(policy, obs: NDArray[np.float32], targets: NDArray[np.float64], ep
     generator = torch.Generator().manual_seed(seed)
     params = [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters()]
     optimiser = torch.optim.Adam(params, lr=learning_rate)
-    x = torch.as_tensor(obs, dtype=torch.float32)
     y = torch.as_tensor(targets, dtype=torch.float32)
+    # The features once, not in every minibatch of every epoch (a few seconds of a training): the
+    # optimiser never changes them, and each row's features are the same, bit for bit, computed
+    # in a minibatch or in the whole.
+    with torch.no_grad():
+        features = policy.extract_features(torch.as_tensor(obs, dtype=torch.float32), policy.pi_features_extractor)
     loss_value = float("nan")
     for _ in range(epochs):
-        order = torch.randperm(len(x), generator=generator)
+        order = torch.randperm(len(features), generator=generator)
         total = 0.0
-        for lo in range(0, len(x), batch_size):
+        for lo in range(0, len(features), batch_size):
             index = order[lo: lo + batch_size]
-            features = policy.extract_features(x[index], policy.pi_features_extractor)
-            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(features[index]))
             loss = torch.mean((mean - y[index]) ** 2)
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
             total += float(loss.detach()) * len(index)
-        loss_value = total / len(x)
+        loss_value = total / len(features)
     return loss_value
 
 

@@ -255,8 +255,8 @@ class Simulation:
     def _check_warnings(self) -> None:
         """Raise the fault of a MuJoCo warning of the last steps (module docstring); the
         simulation then refuses to step again."""
-        counts = [w.number for w in self.data.warning]
-        if not any(counts):
+        counts = self.data.warning.number  # one array: iterating the structs costs 0.2 ms a step
+        if not counts.any():
             return
         kinds = [mujoco.mjtWarning(i) for i, n in enumerate(counts) if n]
         text = (getattr(_warnings, "last", "") or ", ".join(k.name for k in kinds)).rstrip(".")
