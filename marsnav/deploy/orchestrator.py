@@ -207,10 +207,13 @@ def _run_graph(out: Path, config: SystemConfig, *, world: Path | None, policy: s
                scenario_json: Path | None, video: bool | FilmSettings, workspace: str | os.PathLike[str] | None,
                domain_id: int | None, timeout_s: float, free_running: bool, real_time_factor: float,
                command_latency_ms: float, env: Mapping[str, str] | None,
-               after_episode: Callable[[dict[str, Any]], Any] | None, sim_overrides: dict[str, Any]) -> _Episode:
+               after_episode: Callable[[dict[str, Any]], Any] | None, sim_overrides: dict[str, Any],
+               after_start: Callable[[], None] | None = None) -> _Episode:
     """One run of the node processes (see :func:`run_episode`), whatever happens in it: a node
     that fails, a sim that stops, hangs or dies, the timeout, SIGINT/SIGTERM. Raises only for
-    what comes before an episode (inputs, the build, a node refusing to start)."""
+    what comes before an episode (inputs, the build, a node refusing to start). ``after_start``
+    runs once every child is spawned (the nodes and the renderer): a thread started there never
+    runs beside a fork, whose child would inherit its locks (logging's among them)."""
     out.mkdir(parents=True, exist_ok=True)
     scenario = _check_inputs(world, policy, scenario_json, config)
     _check_latency(command_latency_ms, config)
@@ -255,6 +258,8 @@ def _run_graph(out: Path, config: SystemConfig, *, world: Path | None, policy: s
                                                   wait_s=timeout_s + 60.0),
                                    env=ros_environment(lease.domain_id, environ), stdout=render_log,
                                    niceness=RENDER_NICENESS)
+            if after_start is not None:
+                after_start()
             try:
                 with INTERRUPTS.armed():
                     code = graph.wait_sim(timeout_s)
@@ -506,9 +511,11 @@ def run_deployment(world: str | os.PathLike[str] | None = None, policy: str | os
     guarded = config.derived.guarded_radius_m
     log_path = out / "rover_log.txt"
     drawing = plots_available()
-    if drawing:
-        # Matplotlib takes seconds to import: done while the nodes start and the episode runs.
-        threading.Thread(target=_import_pyplot, name="import-pyplot", daemon=True).start()
+
+    def import_pyplot() -> None:
+        # Matplotlib takes seconds to import: done while the episode runs.
+        if drawing:
+            threading.Thread(target=_import_pyplot, name="import-pyplot", daemon=True).start()
 
     def plots(scenario: Scenario) -> tuple[dict[str, Path], float]:
         started = time.monotonic()
@@ -521,7 +528,7 @@ def run_deployment(world: str | os.PathLike[str] | None = None, policy: str | os
                          free_running=free_running, real_time_factor=real_time_factor,
                          command_latency_ms=command_latency_ms, env=env,
                          after_episode=lambda result: plots(Scenario.from_dict(result["scenario"])),
-                         sim_overrides=dict(sim_overrides))
+                         sim_overrides=dict(sim_overrides), after_start=import_pyplot)
     if episode.result is None and not episode.started:
         if episode.render is not None:
             stop_child(episode.render)
