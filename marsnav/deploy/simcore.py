@@ -285,7 +285,6 @@ class SimCore:
                               else math.ceil(latency_s / self.tick_s - 1e-9))
         # The episode's actuation factors and pose sensor: those of F2 for this scenario.
         self._factors = actuation_factors(disturbance, batch)
-        self.speed_factor, self.turn_factor = float(self._factors[0][0]), float(self._factors[1][0])
         self.sensor = pose_sensor(1, config)
         if self.sensor is not None:
             self.sensor.reset(ONE, batch)
@@ -310,6 +309,16 @@ class SimCore:
         """Why :meth:`halt` stopped the rover for good (None: it did not)."""
         self.halted_at_s: float | None = None
         """When it did (sim s)."""
+
+    @property
+    def speed_factor(self) -> float:
+        """The episode's speed scale (``disturbance.speed_scale_error``; 1 without)."""
+        return float(self._factors[0][0])
+
+    @property
+    def turn_factor(self) -> float:
+        """The episode's turn-rate scale (``disturbance.turn_rate_scale_error``; 1 without)."""
+        return float(self._factors[1][0])
 
     # --- time and pose --------------------------------------------------------------------------
     @property

@@ -38,7 +38,7 @@ from marsnav.policy.loading import load_policy, require_trusted_policy
 from marsnav.policy.signing import add_trust_arguments, trusted_keys_of
 from marsnav.system.io import load_config
 from marsnav.verification.backends import MAX_WORKERS
-from marsnav.verification.films import FILM_ORDERS, MAX_FILMS, slowest_films, worst_films
+from marsnav.verification.films import FILM_ORDERS, MAX_FILMS, films_by, replay_refusal
 from marsnav.verification.report import markdown_table
 from marsnav.verification.spec import (
     BUILTIN_POLICIES,
@@ -187,11 +187,11 @@ def run_spec(spec: CampaignSpec, args: argparse.Namespace, out: Path) -> dict[st
 
 
 def check_film_options(args: argparse.Namespace, spec: CampaignSpec) -> None:
-    """:class:`UsageError` for films that cannot be made: ``--video-by time`` replays episodes one
-    by one, which the random policy's per-shard stream does not allow."""
-    if args.video_worst and args.video_by == "time" and any(row.policy.name == "random" for row in spec.rows):
-        raise UsageError("--video-by time replays episodes one by one, which the random policy's "
-                         "per-shard stream does not allow; leave random out or use --video-by clearance")
+    """:class:`UsageError` for films that cannot be made (before any work): ``--video-by time``
+    of episodes that cannot be replayed (:func:`marsnav.verification.films.replay_refusal`)."""
+    refusal = replay_refusal(spec) if args.video_worst and args.video_by == "time" else None
+    if refusal is not None:
+        raise UsageError(refusal)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -202,7 +202,6 @@ def run(args: argparse.Namespace) -> int:
     print(markdown_table(summary))
     print(f"\nwrote {args.out}/summary.json, table.md and plots in {summary['run']['wall_time_s']:.1f} s")
     if args.video_worst:
-        films = worst_films if args.video_by == "clearance" else slowest_films
-        for path in films(spec, args.out, args.video_worst):
+        for path in films_by(args.video_by, spec, args.out, args.video_worst):
             print(f"film {path}")
     return 0

@@ -228,11 +228,23 @@ def slowest_episodes(time_s: NDArray[np.float64], event: NDArray[np.int64], orac
     return [int(i) for i in order[:count] if np.isfinite(ratio[i])]
 
 
+def replay_refusal(spec: CampaignSpec) -> str | None:
+    """Why :func:`slowest_films` cannot replay ``spec``'s episodes (None: it can): the ``random``
+    policy's directions depend on its shard's stream, not on the scenario alone."""
+    if any(row.policy.name == "random" for row in spec.rows):
+        return ("--video-by time replays episodes one by one, which the random policy's per-shard stream "
+                "does not allow; leave random out or use --video-by clearance")
+    return None
+
+
 def slowest_films(spec: CampaignSpec, out_dir: Path, count: int, settings: FilmSettings = DEFAULT_FILM) -> list[Path]:
     """Films of the ``count`` slowest successful episodes (time over the oracle's; shared evenly
     between the rows, at least one each), replayed (module docstring), into
-    ``out_dir/films/slowest_<rank>_<row>_<episode>.mp4``. A row of the ``random`` policy, whose
-    directions depend on its shard's stream, cannot be replayed one scenario at a time: refused."""
+    ``out_dir/films/slowest_<rank>_<row>_<episode>.mp4``. ``ValueError`` when they cannot be
+    replayed (:func:`replay_refusal`)."""
+    refusal = replay_refusal(spec)
+    if refusal is not None:
+        raise ValueError(refusal)
     out_dir = Path(out_dir)
     shards = spec.shards()
     speed = spec.config.env.speed_m_s
@@ -241,9 +253,6 @@ def slowest_films(spec: CampaignSpec, out_dir: Path, count: int, settings: FilmS
     films = out_dir / FILMS_DIR
     written = []
     for row in spec.rows[:count]:
-        if row.policy.name == "random":
-            raise ValueError(f"row {row.key}: the random policy's episodes cannot be replayed one by one; "
-                             "use --video-by clearance")
         arrays = load_row(out_dir, shards.of_row(row), spec)
         config = row_config(row, spec.config)
         for rank, index in enumerate(slowest_episodes(arrays["time_s"], arrays["event"], oracle_time, per_row), 1):
@@ -262,3 +271,8 @@ def slowest_films(spec: CampaignSpec, out_dir: Path, count: int, settings: FilmS
                                    config.derived.guarded_radius_m, caption, settings)
             written.append(path)
     return written
+
+
+def films_by(order: str, spec: CampaignSpec, out_dir: Path, count: int) -> list[Path]:
+    """The films ``--video-worst count --video-by order`` asks for (:data:`FILM_ORDERS`)."""
+    return (worst_films if order == "clearance" else slowest_films)(spec, out_dir, count)

@@ -49,7 +49,7 @@ from marsnav.verification.envelope import (
     value_text,
     write_envelope,
 )
-from marsnav.verification.films import slowest_films, worst_films
+from marsnav.verification.films import films_by
 
 MAX_VALUES = 100
 """The most magnitudes one sweep takes (each is a whole campaign)."""
@@ -113,8 +113,7 @@ def run(args: argparse.Namespace) -> int:
     spec = verify_cli.build_spec(args)  # the campaign verify would run with --config
     values = checked_values(key, args.values, spec.config)
     points = plan_points(spec, key, values, args.out)
-    for point in points:
-        verify_cli.check_film_options(args, point.spec)
+    verify_cli.check_film_options(args, spec)  # every magnitude runs the same rows
     output_dir(args.out)  # a file or a read-only folder: refused before any work
     for point in points:  # a folder holding another campaign: refused before any work
         store.prepare(point.out_dir, point.spec, args.resume)
@@ -124,8 +123,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{SECTION}.{key} = {value_text(point.value)}: wrote {point.out_dir}/summary.json, table.md "
               f"in {summary['run']['wall_time_s']:.1f} s", flush=True)
         if args.video_worst:
-            films = worst_films if args.video_by == "clearance" else slowest_films
-            for path in films(point.spec, point.out_dir, args.video_worst):
+            for path in films_by(args.video_by, point.spec, point.out_dir, args.video_worst):
                 print(f"film {path}")
         return summary
 
