@@ -50,14 +50,26 @@ def test_speed_bound_of_one_row_satisfies_the_row():
 def test_executed_step_along_the_heading_keeps_the_discrete_cbf_condition():
     """``2Δt·pᵀ(s·ĥ) ≥ −γh`` ⇒ ``h(x + s·ĥ·Δt) ≥ (1 − γ)·h(x)`` for every unit heading, speed,
     offset ``p = x − c``, radius, rate and step: the one-step lemma holds for the executed
-    motion, not only for the commanded velocity."""
+    motion, not only for the commanded velocity.
+
+    Proved in two lemmas, each checked by z3: (1) the one-step lemma for every velocity ``w``,
+    ``2Δt·pᵀw ≥ −γh ⇒ h(x + wΔt) ≥ (1 − γ)·h(x)``; (2) its instance at ``w = s·ĥ``, true for
+    every value since (1) holds for every ``w``, with the theorem's hypotheses gives its claim.
+    Asked directly, z3 searches the heading circle ``ĥ`` for seconds; (1) does not mention it."""
     px, py, hx, hy, s, r, gamma, dt = z3.Reals("px py hx hy s r gamma dt")
     h = px * px + py * py - r * r
     h_next = (px + s * hx * dt) ** 2 + (py + s * hy * dt) ** 2 - r * r
     base = [dt > 0, gamma > 0, gamma <= 1, r >= 0, hx * hx + hy * hy == 1, s >= 0]
     row = 2 * dt * (px * s * hx + py * s * hy) >= -gamma * h
-    assert prove(base + [row], h_next >= (1 - gamma) * h, timeout_ms=120_000) == z3.unsat
-    assert prove(base, h_next >= (1 - gamma) * h, timeout_ms=120_000) == z3.sat  # without the row it fails
+    wx, wy = z3.Reals("wx wy")
+    one_step = z3.Implies(z3.And(dt > 0, gamma > 0, gamma <= 1, r >= 0,
+                                 2 * dt * (px * wx + py * wy) >= -gamma * h),
+                          (px + wx * dt) ** 2 + (py + wy * dt) ** 2 - r * r >= (1 - gamma) * h)
+    assert prove([], one_step) == z3.unsat  # (1): valid, so every instance of it holds
+    # (2): the instance's polynomials are the theorem's, so z3 closes it without a search.
+    executed = z3.substitute(one_step, (wx, s * hx), (wy, s * hy))
+    assert prove(base + [row, executed], h_next >= (1 - gamma) * h) == z3.unsat
+    assert prove(base, h_next >= (1 - gamma) * h) == z3.sat  # without the row it fails
     # Invariance follows linearly: h' ≥ (1 − γ)h and h ≥ 0 with γ ≤ 1 give h' ≥ 0.
     big_h, big_h_next = z3.Reals("H H_next")
     assert prove([gamma > 0, gamma <= 1, big_h >= 0, big_h_next >= (1 - gamma) * big_h],
@@ -67,13 +79,28 @@ def test_executed_step_along_the_heading_keeps_the_discrete_cbf_condition():
 def test_certified_margin_needs_no_heading_term():
     """The true start lies within ``δ`` of the measured one and the rover moves by exactly the
     certified displacement ``d``; if the measured end point is at least ``R_g = ρ + δ`` from the
-    centre, the true end point is at least ``ρ`` away (triangle inequality: ``‖e‖ ≤ δ``)."""
+    centre, the true end point is at least ``ρ`` away (triangle inequality: ``‖e‖ ≤ δ``).
+
+    Proved in two lemmas, each checked by z3: (1) the claim for every measured end point ``q``
+    (``‖q‖ ≥ ρ + δ`` and ``‖e‖ ≤ δ`` ⇒ ``‖q + e‖ ≥ ρ``); (2) its instance at ``q = m + d``, true
+    for every value since (1) holds for every ``q``, with the theorem's hypotheses gives its
+    claim. Asked directly, z3 searches ``m`` and ``d`` apart for seconds; only their sum matters."""
     mx, my, ex, ey, dx, dy, rho, delta = z3.Reals("mx my ex ey dx dy rho delta")
     measured_end_sq = (mx + dx) ** 2 + (my + dy) ** 2
     true_end_sq = (mx + ex + dx) ** 2 + (my + ey + dy) ** 2
     base = [rho >= 0, delta >= 0, ex * ex + ey * ey <= delta * delta,
             measured_end_sq >= (rho + delta) ** 2]
-    assert prove(base, true_end_sq >= rho * rho) == z3.unsat
+    qx, qy = z3.Reals("qx qy")
+    end_point = z3.Implies(z3.And(rho >= 0, delta >= 0, ex * ex + ey * ey <= delta * delta,
+                                  qx ** 2 + qy ** 2 >= (rho + delta) ** 2),
+                           (qx + ex) ** 2 + (qy + ey) ** 2 >= rho * rho)
+    assert prove([], end_point) == z3.unsat  # (1): valid, so every instance of it holds
+    # (2): the instance's polynomials are the theorem's, so z3 closes it without a search.
+    at_measured_end = z3.substitute(end_point, (qx, mx + dx), (qy, my + dy))
+    assert prove(base + [at_measured_end], true_end_sq >= rho * rho) == z3.unsat
+    # the δ is needed: guarding only ρ admits a contact as soon as there is any pose error
+    assert prove(base[:3] + [delta > 0, measured_end_sq >= rho * rho],
+                 true_end_sq >= rho * rho) == z3.sat
 
 
 def test_derived_margin_of_certified_execution_is_pose_error_and_sag():
