@@ -23,8 +23,11 @@ JAZZY_VENV  := .venv-jazzy
 JAZZY_BIN   := $(JAZZY_VENV)/bin
 JAZZY_STAMP := $(JAZZY_VENV)/.installed
 # The suite runs on every core (pytest-xdist); each ROS test holds a ROS domain of its own (a lease
-# in marsnav.deploy.graph), so tests on two workers never hear each other.
+# in marsnav.deploy.graph), so tests on two workers never hear each other. Work stealing: a worker
+# that runs out takes the rest of the other's queue, so neither sits idle while the other still
+# has a minute of tests (the ROS tests' times vary too much for an even split up front).
 PYTEST_WORKERS ?= 2
+PYTEST_PARALLEL = -n $(PYTEST_WORKERS) --dist worksteal
 # The ROS tests: every test module that carries the `ros` marker.
 ROS_TESTS = $(shell grep -l 'pytest.mark.ros' tests/test_*.py)
 
@@ -65,7 +68,7 @@ $(JAZZY_STAMP): pyproject.toml
 
 # The default suite (ROS 2 Kilted in .venv), then the ROS tests again against Jazzy.
 test: venv
-	$(BIN)/python -m pytest -n $(PYTEST_WORKERS)
+	$(BIN)/python -m pytest $(PYTEST_PARALLEL)
 	$(MAKE) --no-print-directory test-jazzy
 
 test-slow: venv
@@ -73,7 +76,7 @@ test-slow: venv
 
 # The ROS tests against Jazzy and the slim install; tests that need MuJoCo skip there, saying so.
 test-jazzy: $(JAZZY_STAMP)
-	$(JAZZY_BIN)/python -m pytest -n $(PYTEST_WORKERS) -m 'ros and not slow' $(ROS_TESTS)
+	$(JAZZY_BIN)/python -m pytest $(PYTEST_PARALLEL) -m 'ros and not slow' $(ROS_TESTS)
 
 demo: venv
 	$(BIN)/marsnav demo

@@ -67,7 +67,9 @@ def one_cycle(policy_path: Path, world_path: Path) -> dict[str, object]:
     """One control cycle of the deployed path from the spawn pose; its command."""
     import numpy as np
 
-    from marsnav.deploy.core import MotionCore, ObstacleDetector, load_deployed_policy
+    from marsnav.deploy.motion import MotionCore
+    from marsnav.deploy.obstacles import ObstacleDetector
+    from marsnav.deploy.policy import load_deployed_policy
     from marsnav.sdf import read_world
     from marsnav.sdf.check import check_world
     from marsnav.system.config import SystemConfig
@@ -101,7 +103,7 @@ def one_cycle(policy_path: Path, world_path: Path) -> dict[str, object]:
 def one_dart_second(world_path: Path) -> dict[str, float] | None:
     """One second at top speed on the sim node's DART backend; where the rover went (None: the
     DART library is not there)."""
-    from marsnav.deploy.core import checked_scenario
+    from marsnav.deploy.scenario import checked_scenario
     from marsnav.deploy.simcore import SimCore, make_backend
     from marsnav.sim.dart import DartUnavailable
     from marsnav.system.config import SystemConfig

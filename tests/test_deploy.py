@@ -11,7 +11,6 @@ import pytest
 pytest.importorskip("rclpy")
 
 from marsnav.cli import main  # noqa: E402
-from marsnav.deploy.core import load_deployed_policy  # noqa: E402
 from marsnav.deploy.graph import build_workspace  # noqa: E402
 from marsnav.deploy.orchestrator import (  # noqa: E402
     DEFAULT_POLICY,
@@ -21,6 +20,7 @@ from marsnav.deploy.orchestrator import (  # noqa: E402
     run_deployment,  # noqa: E402
 )
 from marsnav.deploy.parity import f3_vs_f2  # noqa: E402
+from marsnav.deploy.policy import load_deployed_policy  # noqa: E402
 from marsnav.system import SystemConfig  # noqa: E402
 from marsnav.telemetry import read_log  # noqa: E402
 

@@ -15,23 +15,14 @@ from support import DEFAULT, config
 
 from marsnav.compose import build_filter, rollout
 from marsnav.controllers import StraightLinePolicy
-from marsnav.deploy.core import (
-    MAX_FAILED_CYCLES,
-    ZERO_REPEAT_S,
-    CommandWatchdog,
-    DecisionFailed,
-    MotionCore,
-    ObstacleDetector,
-    StaleRows,
-    Watchdog,
-    load_deployed_policy,
-    quaternion_from_yaw,
-    yaw_from_quaternion,
-)
 from marsnav.deploy.graph import domain_id_for, domain_lock_dir, parse_holder, reserve_domain
+from marsnav.deploy.motion import DecisionFailed, MotionCore
+from marsnav.deploy.obstacles import ObstacleDetector
 from marsnav.deploy.params import (
+    BACKENDS,
     COMMAND_GRACE_S,
     CONFIG_DEFAULTS,
+    MAX_FAILED_CYCLES,
     MOTION_COMMAND_DEFAULTS,
     NODE_EXECUTABLES,
     SIM_DEFAULTS,
@@ -43,8 +34,9 @@ from marsnav.deploy.params import (
     validate_motion_command,
     validate_sim,
 )
+from marsnav.deploy.policy import load_deployed_policy
+from marsnav.deploy.quaternion import quaternion_from_yaw, yaw_from_quaternion
 from marsnav.deploy.simcore import (
-    BACKENDS,
     KINEMATIC_TICK_S,
     DiffDriveUnicyclePlant,
     Pacer,
@@ -53,6 +45,7 @@ from marsnav.deploy.simcore import (
     diff_drive_params,
     make_backend,
 )
+from marsnav.deploy.watchdogs import ZERO_REPEAT_S, CommandWatchdog, StaleRows, Watchdog
 from marsnav.env import Scenario, ScenarioBatch, nearest_obstacle, sample_scenario
 from marsnav.env.rules import Event
 from marsnav.interfaces import Command

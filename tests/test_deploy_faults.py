@@ -29,7 +29,7 @@ import pytest
 
 from marsnav.cli import main
 from marsnav.deploy import params as deploy_params
-from marsnav.deploy.graph import Graph, SimFault
+from marsnav.deploy.graph import Graph, SimFault, spawn
 from marsnav.deploy.orchestrator import ABORTED, DeploymentResult
 from marsnav.deploy.params import (
     EPISODE_STARTED,
@@ -238,6 +238,25 @@ def fake_install(tmp_path: Path, sim_script: str) -> Path:
     script.write_text(f"#!{sys.executable}\n{sim_script}")
     script.chmod(0o755)
     return install
+
+
+_IGNORES_SIGINT = ("import sys; mask = next(int(l.split()[1], 16) for l in open('/proc/self/status') "
+                   "if l.startswith('SigIgn:')); sys.exit(mask >> 1 & 1)")
+"""A child that exits 1 when it ignores SIGINT (bit 1 of ``SigIgn``: signal 2), 0 when not."""
+
+
+def test_a_child_acts_on_sigint_though_its_parent_ignores_it() -> None:
+    """The deployment stops its children with SIGINT; a parent that ignores SIGINT (a pytest-xdist
+    worker, a job a script starts with ``&``) would pass that on through exec, and a node, the
+    renderer, would sit out every stop until the SIGKILL."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        plain = subprocess.run([sys.executable, "-c", _IGNORES_SIGINT], timeout=30)
+        spawned = spawn([sys.executable, "-c", _IGNORES_SIGINT])
+        assert spawned.wait(timeout=30) == 0
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert plain.returncode == 1  # what an ordinary child of this parent inherits
 
 
 def test_a_sim_that_hangs_without_being_stopped_is_found_by_the_log_not_growing(tmp_path, monkeypatch) -> None:

@@ -46,7 +46,6 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from geometry_msgs.msg import Pose, Twist  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
-from marsnav.deploy.core import quaternion_from_yaw  # noqa: E402
 from marsnav.deploy.graph import (  # noqa: E402
     DomainHeld,
     NodeProcess,
@@ -63,6 +62,7 @@ from marsnav.deploy.orchestrator import (  # noqa: E402
 )
 from marsnav.deploy.params import COMMAND_DELIVERY_WALL_S, COMMAND_GRACE_S, graph_parameters  # noqa: E402
 from marsnav.deploy.parity import free_running_vs_lockstep  # noqa: E402
+from marsnav.deploy.quaternion import quaternion_from_yaw  # noqa: E402
 from marsnav.env.scenario import Scenario  # noqa: E402
 from marsnav.sdf import read_scenario  # noqa: E402
 from marsnav.sdf.world import write_world  # noqa: E402

@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from marsnav.deploy.core import DecisionFailed, MotionCore, load_deployed_policy
 from marsnav.deploy.graph import DomainHeld, parse_holder, reserve_domain
 from marsnav.deploy.graph_guard import (
     CMD_VEL_PUBLISHERS,
@@ -41,6 +40,7 @@ from marsnav.deploy.graph_guard import (
     qualified,
     resolve,
 )
+from marsnav.deploy.motion import DecisionFailed, MotionCore
 from marsnav.deploy.params import (
     COMMAND_WATCHDOG_DEFAULTS,
     CONFIG_DEFAULTS,
@@ -49,6 +49,7 @@ from marsnav.deploy.params import (
     validate_command_watchdog,
     validate_sim,
 )
+from marsnav.deploy.policy import load_deployed_policy
 from marsnav.policy.loading import SIGNATURE, seal
 from marsnav.system import SystemConfig
 
@@ -552,7 +553,7 @@ def test_a_policy_returning_nan_every_cycle_ends_the_run_with_a_fault(workspace,
     # Every cycle a flagged row at the time motion_command acted (its note's "# t=1.720 s: ..."),
     # never a gap: free-running on a loaded machine a pose answered more than half a period late
     # is still its cycle's row, at the late time, after the flagged row of the instant it missed,
-    # one period after the row before (marsnav.deploy.core.StaleRows): [0.0, 1.0, 1.72, 2.05].
+    # one period after the row before (marsnav.deploy.watchdogs.StaleRows): [0.0, 1.0, 1.72, 2.05].
     period = SystemConfig().env.dt_s
     times = [r.time_s for r in rows]
     decided = [float(note.split()[1].removeprefix("t=")) for note in notes]

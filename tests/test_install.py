@@ -71,7 +71,7 @@ def test_slim_install_holds_only_numpy_and_pyyaml_and_runs_the_node_path(tmp_pat
     report = json.loads(done.stdout.strip().splitlines()[-1])
     assert report["distributions"] == ["marsnav", "numpy", "pyyaml"]
     assert Path(report["marsnav"]).resolve().is_relative_to(venv.resolve())  # the install, not the tree
-    assert {"marsnav.deploy.core", "marsnav.deploy.params", "marsnav.telemetry.log"} <= set(report["node_imports"])
+    assert {"marsnav.deploy.motion", "marsnav.deploy.params", "marsnav.telemetry.log"} <= set(report["node_imports"])
     assert report["cycle"]["policy"] == "NumpyMLPPolicy"  # models/ppo_cbf.npz, not the fallback
     if dart_built:  # 1 s at 0.5 m/s from rest, ramped at 1 m/s²
         assert report["dart"]["moved_m"] == pytest.approx(0.375, abs=0.01)

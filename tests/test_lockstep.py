@@ -27,8 +27,9 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from marsnav.deploy.core import ObstacleDetector, checked_scenario  # noqa: E402
+from marsnav.deploy.obstacles import ObstacleDetector  # noqa: E402
 from marsnav.deploy.orchestrator import DEFAULT_WORLD  # noqa: E402
+from marsnav.deploy.scenario import checked_scenario  # noqa: E402
 from marsnav.system import SystemConfig  # noqa: E402
 from marsnav.telemetry import read_log  # noqa: E402
 

@@ -442,8 +442,8 @@ def test_the_ros_node_checks_its_trusted_keys_parameter(tmp_path: Path, capsys: 
     """``motion_command``'s start-up (without rclpy): the parameter ``trusted_keys`` and the
     environment variable are the keys (:func:`configured_keys`); the deployed loader's policy is
     checked against them."""
-    from marsnav.deploy.core import load_deployed_policy
     from marsnav.deploy.params import MOTION_COMMAND_DEFAULTS
+    from marsnav.deploy.policy import load_deployed_policy
     from marsnav.policy.loading import require_trusted_policy
     from marsnav.policy.signing import (
         TRUSTED_KEYS_ENV,

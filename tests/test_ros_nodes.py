@@ -26,12 +26,6 @@ from std_msgs.msg import Float32  # noqa: E402
 
 from marsnav.compose import rollout  # noqa: E402
 from marsnav.controllers import StraightLinePolicy  # noqa: E402
-from marsnav.deploy.core import (  # noqa: E402
-    MotionCore,
-    ObstacleDetector,
-    quaternion_from_yaw,
-    yaw_from_quaternion,
-)
 from marsnav.deploy.graph import (  # noqa: E402
     ROS_NODES_DIR,
     Graph,
@@ -39,6 +33,8 @@ from marsnav.deploy.graph import (  # noqa: E402
     reserve_domain,
     ros_environment,
 )
+from marsnav.deploy.motion import MotionCore  # noqa: E402
+from marsnav.deploy.obstacles import ObstacleDetector  # noqa: E402
 from marsnav.deploy.orchestrator import (  # noqa: E402
     DEFAULT_POLICY,
     DEFAULT_WORLD,
@@ -46,6 +42,7 @@ from marsnav.deploy.orchestrator import (  # noqa: E402
     run_episode,
 )
 from marsnav.deploy.params import COMMAND_GRACE_S, config_of, graph_parameters, ros_parameters_yaml  # noqa: E402
+from marsnav.deploy.quaternion import quaternion_from_yaw, yaw_from_quaternion  # noqa: E402
 from marsnav.deploy.simcore import SimCore, make_backend  # noqa: E402
 from marsnav.env import Scenario, ScenarioBatch, nearest_obstacle, sample_scenario  # noqa: E402
 from marsnav.env.rules import Event  # noqa: E402
@@ -357,9 +354,13 @@ def test_obstacle_data_stopped_means_stop_within_two_cycles(install, tmp_path) -
     rows = read_log(log)
     last = max(r.time_s for r in rows if not r.stale)  # the last cycle with obstacle data
     assert "stale input: no fresh obstacle distance, obstacle direction" in motion_output
-    # motion_command commands nothing; the command watchdog and the sim's rule stop the rover.
+    # motion_command commands nothing; the command watchdog and the sim's rule stop the rover. The
+    # sim's rule counts from the last command it received: the answer to the last cycle with data,
+    # which reaches a free-running sim (8x real time) later in sim time the busier the machine.
+    answered = max(r[0] for r in result["received"] if r[3] == "controller")
+    assert answered >= last
     stop = next(s for s in result["stops"] if s["time_s"] > last - 1)
-    assert stop["reason"] in ("stale_command", "watchdog") and stop["time_s"] <= last + 1.2 + 0.1
+    assert stop["reason"] in ("stale_command", "watchdog") and stop["time_s"] <= answered + 1.2 + 0.1
     after = [c for c in result["commands"] if c[0] >= last + 2]
     assert after and all(c[1:3] == [0.0, 0.0] for c in after)
     poses = [tuple(p[1:]) for p in result["trajectory"] if p[0] >= last + 2]

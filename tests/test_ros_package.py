@@ -290,7 +290,7 @@ def test_installed_tree_holds_the_nodes_launch_files_configs_worlds_and_policies
 
 
 def test_installed_policy_loads(share) -> None:
-    from marsnav.deploy.core import load_deployed_policy
+    from marsnav.deploy.policy import load_deployed_policy
 
     policy = load_deployed_policy(str(share / "models" / "ppo_cbf_f1.npz"))
     assert np.isfinite(policy.act(np.zeros((1, len(policy.observation_names))))).all()

@@ -15,7 +15,7 @@ from support import DEFAULT
 
 from marsnav.compose import rollout, tangent_policy
 from marsnav.controllers import StraightLinePolicy
-from marsnav.deploy.core import MotionCore
+from marsnav.deploy.motion import MotionCore
 from marsnav.env.scenario import ScenarioBatch, sample_scenarios
 from marsnav.interfaces import Command
 from marsnav.loop.closed_loop import Cycle

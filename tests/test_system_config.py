@@ -20,7 +20,7 @@ import pytest
 
 from marsnav.compose import build_controller, build_filter, rollout
 from marsnav.controllers import StraightLinePolicy
-from marsnav.deploy.core import MotionCore
+from marsnav.deploy.motion import MotionCore
 from marsnav.deploy.params import config_of, graph_parameters
 from marsnav.env import ConfigError, sample_scenarios
 from marsnav.sdf import parse_world, world_sdf

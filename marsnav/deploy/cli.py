@@ -26,9 +26,9 @@ from marsnav.deploy.orchestrator import (
     deployment_config,
     run_deployment,
 )
-from marsnav.deploy.params import max_command_latency_ms
+from marsnav.deploy.params import BACKENDS, max_command_latency_ms
 from marsnav.deploy.parity import FREE_RUNNING_FILE, PARITY_FILE, f3_vs_f2, free_running_vs_lockstep
-from marsnav.deploy.simcore import BACKENDS, friction_problem
+from marsnav.deploy.simcore import friction_problem
 from marsnav.policy.loading import require_trusted_file
 from marsnav.policy.signing import (
     add_trust_arguments,

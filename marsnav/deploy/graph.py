@@ -74,8 +74,11 @@ _prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong,
 def _die_with(parent_pid: int, niceness: int) -> None:
     """In the child between fork and exec: get PARENT_DEATH_SIGNAL when the parent dies (the
     setting survives exec), and exit now if it already died in between; lower its priority by
-    ``niceness``."""
+    ``niceness``. SIGINT back to its default: the deployment stops its children with SIGINT,
+    and an ignored SIGINT survives exec (a job started with ``&`` by a script, a pytest-xdist
+    worker, ignores it; a Python child then never installs its KeyboardInterrupt)."""
     _prctl(_PR_SET_PDEATHSIG, int(PARENT_DEATH_SIGNAL), 0, 0, 0)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     if os.getppid() != parent_pid:
         os._exit(1)
     if niceness:

@@ -39,7 +39,6 @@ from pathlib import Path
 from typing import Any
 
 from marsnav import resources
-from marsnav.deploy.core import STRAIGHT_LINE, load_deployed_policy, scenario_of
 from marsnav.deploy.graph import (
     DeployInterrupted,
     Graph,
@@ -52,8 +51,15 @@ from marsnav.deploy.graph import (
     spawn,
     stop_child,
 )
-from marsnav.deploy.params import SIM_DEFAULTS, graph_parameters, max_command_latency_ms
-from marsnav.deploy.simcore import both_latencies, friction_problem
+from marsnav.deploy.params import (
+    SIM_DEFAULTS,
+    both_latencies,
+    graph_parameters,
+    max_command_latency_ms,
+)
+from marsnav.deploy.policy import STRAIGHT_LINE, load_deployed_policy
+from marsnav.deploy.scenario import scenario_of
+from marsnav.deploy.simcore import friction_problem
 from marsnav.deploy.video import render_command
 from marsnav.env.scenario import Scenario
 from marsnav.sdf.schema import SdfError

@@ -23,11 +23,8 @@ from typing import Any
 import yaml
 
 from marsnav import rover_spec
-from marsnav.deploy.core import MAX_FAILED_CYCLES
 from marsnav.deploy.graph_guard import CMD_VEL_PUBLISHERS, STOP_PUBLISHERS, check_allowed
-from marsnav.deploy.simcore import BACKENDS, both_latencies
 from marsnav.env.scenario import Scenario
-from marsnav.sim.film import STATE_PERIOD_S
 from marsnav.system.config import SystemConfig
 from marsnav.system.sections import DisturbanceConfig
 
@@ -65,10 +62,22 @@ run parameter ``command_grace_s`` (``graph_parameters`` gives them the same valu
 COMMAND_DELIVERY_WALL_S = 0.2
 """How long (s, wall time) the command watchdog lets a stale verdict stand before it stops the
 rover: a bound on how much later than a clock message a command published before it can arrive,
-on a loaded machine (:class:`marsnav.deploy.core.CommandWatchdog`). The sim node's own rule (the
-held command counts as zero after ``env.dt_s + command_grace_s`` of sim time) needs no such
+on a loaded machine (:class:`marsnav.deploy.watchdogs.CommandWatchdog`). The sim node's own rule
+(the held command counts as zero after ``env.dt_s + command_grace_s`` of sim time) needs no such
 bound; in a Gazebo deployment, where the watchdog is the only stage, the rover is stopped within
 ``env.dt_s + command_grace_s`` of sim time plus this much wall time."""
+
+MAX_FAILED_CYCLES = 3
+"""Consecutive failed cycles (no decision: a policy that returns NaN/inf or raises, a failing
+filter, non-finite obstacle data) after which ``motion_command`` ends the run with a fault (its
+``max_failed_cycles`` parameter; :class:`marsnav.deploy.motion.MotionCore`'s default). Each failed
+cycle commands zero, so the rover stands while they are counted; one bad cycle is survived (an
+input glitch), a policy broken for good ends the run in seconds instead of standing until the
+episode's time limit."""
+
+BACKENDS = ("physics", "dart", "kinematic")
+"""The sim node's rovers (its ``backend`` parameter): MuJoCo physics (F2), DART physics (F2), F1
+kinematics (:func:`marsnav.deploy.simcore.make_backend`)."""
 
 # Run parameters. Types matter: ROS parameters are typed by their default.
 OBSTACLE_DETECTOR_DEFAULTS: dict[str, Any] = {
@@ -267,6 +276,12 @@ def sim_progress_bound_s(parameters: Mapping[str, Mapping[str, Any]]) -> float:
     return periods * wait_s + PROGRESS_GRACE_S
 
 
+def both_latencies(command_latency_ms: float, command_latency_s: float) -> str:
+    """Why a sim refuses ``command_latency_ms`` beside ``disturbance.command_latency_s``."""
+    return (f"command_latency_ms ({command_latency_ms:g} ms) and disturbance.command_latency_s "
+            f"({command_latency_s:g} s) are both set: they are the one command latency at the sim; set only one")
+
+
 def validate_motion_command(params: Mapping[str, Any]) -> None:
     """Raise ``ValueError`` with the reason for the first invalid parameter."""
     config_of(params)
@@ -333,12 +348,6 @@ def validate_sim(params: Mapping[str, Any]) -> None:
         if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "delay_cycles" else 1):
             raise ValueError(f"parameter {name} must be a non-negative integer (>= 1 except "
                              f"delay_cycles), got {value!r}")
-
-
-def video_state_period_s(params: Mapping[str, Any]) -> float:
-    """Sim seconds between the recorded states of the film: the film interpolates its frames
-    between them, whatever its speed and frame rate (:data:`marsnav.sim.film.STATE_PERIOD_S`)."""
-    return STATE_PERIOD_S
 
 
 def graph_parameters(world_file: str, policy: str, log_path: str, config: SystemConfig, *,

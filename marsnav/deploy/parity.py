@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 
 from marsnav.compose.fidelities import rollout
-from marsnav.deploy.core import load_deployed_policy
 from marsnav.deploy.graph import DeployInterrupted, build_workspace
 from marsnav.deploy.orchestrator import DEFAULT_POLICY, INTERRUPTS, _display, run_episode
-from marsnav.deploy.simcore import both_latencies
+from marsnav.deploy.params import both_latencies
+from marsnav.deploy.policy import load_deployed_policy
 from marsnav.env.rules import Event
 from marsnav.env.scenario import sample_scenarios
 from marsnav.sdf.world import write_world

@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -52,6 +52,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from marsnav.compose.fidelities import episode_limit
+from marsnav.deploy.params import BACKENDS, both_latencies
 from marsnav.env.rules import Event
 from marsnav.env.scenario import Scenario, ScenarioBatch
 from marsnav.interfaces import Command, FloatArray, Plant, Rows
@@ -69,14 +70,13 @@ from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits
 from marsnav.sdf.reader import read_world
 from marsnav.sdf.world import wheel_friction_mismatch
 from marsnav.sim.diff_drive import DiffDrive
+from marsnav.sim.film import STATE_PERIOD_S
 from marsnav.sim.film import state_period_s as whole_period
 from marsnav.sim.plant import PhysicsPlant, engine_loader
 from marsnav.sim.timestep import whole_steps
 from marsnav.system.config import SystemConfig
 from marsnav.system.derived import DiffDriveLimits
 
-BACKENDS = ("physics", "dart", "kinematic")
-"""The sim node's rovers: MuJoCo physics (F2), DART physics (F2), F1 kinematics."""
 ONE = np.array([0])
 KINEMATIC_TICK_S = 0.01
 """The kinematic backend's step (s). F1 has no physics step; 10 ms gives a /clock of 100 Hz sim
@@ -195,6 +195,12 @@ class DiffDriveUnicyclePlant:
 
     def close(self) -> None:
         pass
+
+
+def video_state_period_s(params: Mapping[str, Any]) -> float:
+    """Sim seconds between the recorded states of the film: the film interpolates its frames
+    between them, whatever its speed and frame rate (:data:`marsnav.sim.film.STATE_PERIOD_S`)."""
+    return STATE_PERIOD_S
 
 
 def make_backend(backend: str, world_file: str | None, state_period_s: float | None = None, *,
@@ -493,12 +499,6 @@ class SimCore:
 
     def close(self) -> None:
         self.plant.close()
-
-
-def both_latencies(command_latency_ms: float, command_latency_s: float) -> str:
-    """Why a sim refuses ``command_latency_ms`` beside ``disturbance.command_latency_s``."""
-    return (f"command_latency_ms ({command_latency_ms:g} ms) and disturbance.command_latency_s "
-            f"({command_latency_s:g} s) are both set: they are the one command latency at the sim; set only one")
 
 
 def friction_problem(backend: str, world_file: str | None, config: SystemConfig) -> str | None:

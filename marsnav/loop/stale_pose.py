@@ -18,7 +18,7 @@ the first new measurement decides again.
 
 The rule reads only what a controller has: the poses it received and the commands it sent. The
 closed loop of every fidelity (:func:`marsnav.loop.closed_loop.run_closed_loop`) and the ROS
-``motion_command`` node (:class:`marsnav.deploy.core.MotionCore`) apply it, so F3 holds on the
+``motion_command`` node (:class:`marsnav.deploy.motion.MotionCore`) apply it, so F3 holds on the
 same cycles as F2. Shapes: ``n`` rover slots of ``rows``.
 """
 

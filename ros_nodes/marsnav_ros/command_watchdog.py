@@ -23,7 +23,7 @@ namespace) and exits with status 1. (In a Gazebo setup the bridge only subscribe
 
 Every 10 ms of wall time (a plain loop: the node has no callbacks, so no executor) it reads
 ``/clock`` (:class:`marsnav_ros.common.PolledClock`), then takes the commands that arrived, then
-decides (:class:`marsnav.deploy.core.CommandWatchdog`): in that order, so that a command the
+decides (:class:`marsnav.deploy.watchdogs.CommandWatchdog`): in that order, so that a command the
 middleware delivered before the clock it judges by is never judged stale, whether the watchdog
 was scheduled late or the clock moved on between the two (under lockstep the clock jumps a period
 at a time, as soon as the sim has the command: read after taking, the clock could be a period
@@ -43,7 +43,6 @@ from geometry_msgs.msg import Twist
 from rclpy.duration import Duration
 from rclpy.node import Node
 
-from marsnav.deploy.core import CommandWatchdog
 from marsnav.deploy.graph_guard import ForeignPublisher
 from marsnav.deploy.params import (
     COMMAND_DELIVERY_WALL_S,
@@ -53,6 +52,7 @@ from marsnav.deploy.params import (
     config_of,
     validate_command_watchdog,
 )
+from marsnav.deploy.watchdogs import CommandWatchdog
 from marsnav_ros.common import (
     POLL_PERIOD_S,
     PolledClock,

@@ -1,7 +1,7 @@
 """motion_command: pose + closest-obstacle data in; safe velocity commands out (assignment §6).
 
 Each cycle, once it holds a pose and the obstacle data published for that pose, the closed loop's
-per-cycle decision (:class:`marsnav.deploy.core.MotionCore`: policy from an exported ``.npz``,
+per-cycle decision (:class:`marsnav.deploy.motion.MotionCore`: policy from an exported ``.npz``,
 no torch -> CBF safety filter -> heading controller, all from the system configuration in its
 parameters) -> ``/rover_blue_cmd_vel`` (geometry_msgs/Twist), and one line of the TXT log
 (flushed). It acts once per pose, whatever the rate of ``/clock`` (read on demand, see
@@ -26,7 +26,7 @@ It publishes a zero Twist — DiffDrive would otherwise hold the last command fo
 On stale input (no fresh pose or obstacle data within ``stale_cycles`` periods, on the node's
 clock) it says so once and commands nothing: the ``command_watchdog`` node, and the sim's own
 stale-command rule, stop the rover within one period plus their grace. Every missed cycle is a
-row of the log flagged ``stale`` (:class:`marsnav.deploy.core.StaleRows`), never a gap.
+row of the log flagged ``stale`` (:class:`marsnav.deploy.watchdogs.StaleRows`), never a gap.
 
 Test-only: the environment variable ``MARSNAV_FAULT_AFTER_CYCLES=N`` raises an exception inside
 the cycle after ``N`` cycles (the fault path: zero Twist in ``finally``, exit status 1).
@@ -44,21 +44,17 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float32
 
-from marsnav.deploy.core import (
-    CycleResult,
-    MotionCore,
-    StaleRows,
-    Watchdog,
-    checked_scenario,
-    load_deployed_policy,
-    yaw_from_quaternion,
-)
+from marsnav.deploy.motion import CycleResult, MotionCore
 from marsnav.deploy.params import (
     MOTION_COMMAND_DEFAULTS,
     TOPICS,
     config_of,
     validate_motion_command,
 )
+from marsnav.deploy.policy import load_deployed_policy
+from marsnav.deploy.quaternion import yaw_from_quaternion
+from marsnav.deploy.scenario import checked_scenario
+from marsnav.deploy.watchdogs import StaleRows, Watchdog
 from marsnav.policy.loading import require_trusted_policy
 from marsnav.policy.signing import configured_keys, split_key_list
 from marsnav.system.safety_settings import parameter_config, unfiltered_warning

@@ -21,13 +21,15 @@ from geometry_msgs.msg import Pose
 from rclpy.node import Node
 from std_msgs.msg import Float32
 
-from marsnav.deploy.core import ObstacleDetector, checked_scenario, quaternion_from_yaw
+from marsnav.deploy.obstacles import ObstacleDetector
 from marsnav.deploy.params import (
     OBSTACLE_DETECTOR_DEFAULTS,
     TOPICS,
     config_of,
     validate_obstacle_detector,
 )
+from marsnav.deploy.quaternion import quaternion_from_yaw
+from marsnav.deploy.scenario import checked_scenario
 from marsnav_ros.common import declare_parameters, detach_clock, run, steady_clock
 
 HELD_ANSWERS = 10

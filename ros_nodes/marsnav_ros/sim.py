@@ -64,7 +64,6 @@ from geometry_msgs.msg import Pose, Twist
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from marsnav.deploy.core import quaternion_from_yaw, scenario_of
 from marsnav.deploy.graph_guard import ForeignPublisher
 from marsnav.deploy.params import (
     CONFIG_DEFAULTS,
@@ -74,8 +73,9 @@ from marsnav.deploy.params import (
     command_timeout_s,
     config_of,
     validate_sim,
-    video_state_period_s,
 )
+from marsnav.deploy.quaternion import quaternion_from_yaw
+from marsnav.deploy.scenario import scenario_of
 from marsnav.deploy.simcore import (
     Pacer,
     PoseFaults,
@@ -83,6 +83,7 @@ from marsnav.deploy.simcore import (
     contact_dict,
     friction_problem,
     make_backend,
+    video_state_period_s,
 )
 from marsnav.env.rules import Event
 from marsnav_ros.common import (
