@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -70,7 +70,6 @@ from marsnav.sdf.plugins import DiffDriveParams, SpeedLimits
 from marsnav.sdf.reader import read_world
 from marsnav.sdf.world import wheel_friction_mismatch
 from marsnav.sim.diff_drive import DiffDrive
-from marsnav.sim.film import STATE_PERIOD_S
 from marsnav.sim.film import state_period_s as whole_period
 from marsnav.sim.plant import PhysicsPlant, engine_loader
 from marsnav.sim.timestep import whole_steps
@@ -195,12 +194,6 @@ class DiffDriveUnicyclePlant:
 
     def close(self) -> None:
         pass
-
-
-def video_state_period_s(params: Mapping[str, Any]) -> float:
-    """Sim seconds between the recorded states of the film: the film interpolates its frames
-    between them, whatever its speed and frame rate (:data:`marsnav.sim.film.STATE_PERIOD_S`)."""
-    return STATE_PERIOD_S
 
 
 def make_backend(backend: str, world_file: str | None, state_period_s: float | None = None, *,

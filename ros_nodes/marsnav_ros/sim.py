@@ -83,9 +83,9 @@ from marsnav.deploy.simcore import (
     contact_dict,
     friction_problem,
     make_backend,
-    video_state_period_s,
 )
 from marsnav.env.rules import Event
+from marsnav.sim.film import STATE_PERIOD_S
 from marsnav_ros.common import (
     StopRequest,
     command_guard,
@@ -135,8 +135,9 @@ class SimNode(Node):
             raise ValueError(friction)
         self.period_s = config.env.dt_s
         self.timeout_s = command_timeout_s(p)
+        # A film interpolates its frames between recorded states, whatever its speed and rate.
         recording = bool(p["video_path"] or p["states_path"])
-        plant = make_backend(p["backend"], p["world_file"], video_state_period_s(p) if recording else None,
+        plant = make_backend(p["backend"], p["world_file"], STATE_PERIOD_S if recording else None,
                              limits=config.derived.diff_drive)
         self.core = SimCore(plant, self.scenario, config, p["initial_yaw_rad"], command_timeout_s=self.timeout_s,
                             latency_s=p["command_latency_ms"] / 1000.0)
