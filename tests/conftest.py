@@ -1,5 +1,6 @@
 """Test configuration: a deterministic hypothesis profile for noisy CI machines, one colcon
-workspace for the ROS tests, and quick Fast DDS discovery for the graphs they start."""
+workspace for the ROS tests, quick Fast DDS discovery for the graphs they start and one BLAS
+thread in every process they start."""
 
 import importlib.metadata
 import os
@@ -7,6 +8,11 @@ from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("MUJOCO_GL", "osmesa")
+# The xdist workers already keep every core busy: each process the tests start (nodes, deploys,
+# trainings, the CLI) loads OpenBLAS with one thread instead of one per core, 0.1 s less CPU at
+# each start. The numbers stay the same (OpenBLAS shares a matrix product out by rows and columns,
+# not along its sums), and the retraining tests check the shipped weights bit for bit under it.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def _fast_dds_profile_variable() -> str:

@@ -446,12 +446,14 @@ def test_a_foreign_command_publisher_stops_the_rover_and_is_named(workspace, tmp
     assert "Traceback" not in (out / "ros_logs" / "command_watchdog.log").read_text()
     assert named in result["error"]
     # Halted (every command refused from then on) within 1.2 s of the publisher's creation, the
-    # command at the wheels zero by then: the halt's own stop, or the watchdog's zero just before
-    # (it finds the publisher too) when the rover was already stopped.
+    # command at the wheels zero by then: the halt's own stop, or, when the rover was already
+    # stopped, a zero just before it: the watchdog's (it finds the publisher too) or the sim's own
+    # stale-command stop (free running at 5x, a controller 0.24 s late on a loaded machine).
     assert started is not None and result["halted"]["reason"] == "foreign_publisher"
     assert 0.0 <= result["halted"]["time_s"] - started <= 1.2, (result["halted"], started)
     stops = [s for s in result["stops"] if started <= s["time_s"] <= result["halted"]["time_s"]]
-    assert stops and all(s["reason"] in ("foreign_publisher", "watchdog") for s in stops), result["stops"]
+    assert stops and all(s["reason"] in ("foreign_publisher", "watchdog", "stale_command") for s in stops), \
+        result["stops"]
     # The stop in force at the halt brings the rover to rest (a watchdog zero a cycle before the
     # halt is superseded by the halt's own stop, which is then the one that comes to rest).
     stop = stops[-1]

@@ -289,6 +289,20 @@ def test_installed_tree_holds_the_nodes_launch_files_configs_worlds_and_policies
             assert (share / "models" / path.name).read_bytes() == path.read_bytes()
 
 
+def test_an_installed_node_loads_numpy_with_one_openblas_thread_unless_the_user_set_one(install) -> None:
+    """``marsnav_ros`` sets ``OPENBLAS_NUM_THREADS`` before a node module loads numpy (OpenBLAS
+    reads it once, at load); a value in the environment is kept."""
+    site = next((install / "marsnav_ros" / "lib").glob("python*/site-packages"))
+    probe = ("import os, sys, marsnav_ros.obstacle_detector; "
+             "assert 'numpy' in sys.modules; print(os.environ['OPENBLAS_NUM_THREADS'])")
+    base = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    base["PYTHONPATH"] = os.pathsep.join([str(site), *filter(None, [base.get("PYTHONPATH")])])
+    for user, expected in ((None, "1"), ("3", "3")):
+        env = base if user is None else {**base, "OPENBLAS_NUM_THREADS": user}
+        done = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0 and done.stdout.split() == [expected], (user, done.stdout, done.stderr[-2000:])
+
+
 def test_installed_policy_loads(share) -> None:
     from marsnav.deploy.policy import load_deployed_policy
 
