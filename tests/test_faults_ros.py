@@ -241,11 +241,14 @@ def test_free_running_deploy_with_a_command_latency(workspace, tmp_path, backend
     result = read_json(out / "sim_result.json")
     # Unthrottled: one /clock per physics step of the episode.
     assert summary["clock_messages"] >= summary["sim_time_s"] / result["physics_step_s"]
-    # motion_command acted once per pose: a row for each (the start, every cycle). A pose answered
-    # more than half a period late (a loaded machine at 10x real time) leaves a flagged row too.
+    # motion_command acted at most once per pose (the start, every cycle), and every pose it did not
+    # act on is a flagged row, never a gap: on a loaded machine at 10x real time (a period is 0.1 s
+    # of wall time) a pose can be answered more than half a period late (a flagged row, then the
+    # answer) or be replaced by the next one before its obstacle data came (a flagged row only).
     rows = read_log(out / "rover_log.txt")
     acted = [r for r in rows if not r.stale]
-    assert len(acted) == summary["cycles"] + 1 and summary["stale_rows"] == len(rows) - len(acted)
+    assert summary["stale_rows"] == len(rows) - len(acted)
+    assert len(acted) <= summary["cycles"] + 1 <= len(acted) + summary["stale_rows"], (len(acted), summary)
     # The controller's answer to the last pose reached the sim: a stop when that pose is in the
     # arrival square (the target's shrunk by the pose-error budget), else the drive it logged. The
     # judge ends the episode in the full target square, so a sample can land in the band between
