@@ -98,6 +98,8 @@ DEPLOY_RUNS: dict[str, tuple[str, ...]] = {
     "timeout": ("--free-running", "--rtf", "1", "--timeout", "25", "--backend", "kinematic", "--no-video"),
     "refused": ("--world", "BAD_WORLD", "--backend", "kinematic", "--no-video"),
     "video": (),
+    "parity_killed": ("--parity", "2", "--free-running", "--rtf", "10", "--command-latency-ms", "0", "--backend",
+                      "kinematic"),
 }
 """The ``marsnav deploy`` flags of every run here (:func:`start_deploy` adds ``--out``,
 ``--workspace`` and ``--policy``); docs/ROS.md lists them (tests/test_ros_package.py checks)."""
@@ -612,6 +614,30 @@ def test_a_sigkill_of_any_node_keeps_the_summary_and_plots_and_leaves_no_shared_
         assert summary["contacts"] == [] and summary["min_clearance_m"] >= CLEARANCE_M
     assert len(files.seen) >= 8, files.seen  # every node's participants were seen
     assert files.left(summary["ros_domain_id"]) == []
+    assert no_survivors(tag) == []
+
+
+@pytest.mark.slow
+def test_a_sim_killed_in_a_parity_run_keeps_the_scenarios_done(workspace, tmp_path) -> None:
+    """``marsnav deploy --parity 2 --free-running``: the sim of the second scenario's free-running
+    episode is killed mid-episode. The comparison of the first scenario is written with the
+    second named in ``failed``; deploy says so on one line (exit 1); no process is left."""
+    out = tmp_path / "run"
+    env, tag = tagged_env()
+    process = start_deploy(out, workspace, env, *deploy_flags("parity_killed"))
+    episode = out / "episodes" / "001_free"
+    wait_driving(episode, process, rows=3)
+    pid = node_pid("sim", episode)
+    assert pid is not None
+    os.kill(pid, signal.SIGKILL)
+    code, err = finished(process, out)
+    assert code == 1 and len(err) == 1, err
+    assert err[0].startswith("marsnav deploy: fault: scenario 1: sim was killed by SIGKILL without a result"), err
+    assert err[0].endswith(f"the scenarios done before it (1 of 2) are compared in {out}"), err
+    summary = read_json(out / "parity_free_running.json")
+    assert (summary["episodes"], summary["requested"], summary["interrupted"]) == (1, 2, None)
+    assert summary["failed"].startswith("scenario 1: sim was killed by SIGKILL"), summary["failed"]
+    assert [r["scenario"] for r in summary["rows"]] == [0] and summary["same_events"], summary["rows"]
     assert no_survivors(tag) == []
 
 

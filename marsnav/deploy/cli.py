@@ -207,7 +207,7 @@ def _parity(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a System
         latency = args.command_latency_ms if args.command_latency_ms is not None else DEFAULT_PARITY_LATENCY_MS
         summary = free_running_vs_lockstep(args.out, config, n=args.parity, seed=args.seed, policy=args.policy,
                                            workspace=args.workspace, real_time_factor=args.rtf,
-                                           max_latency_ms=latency)
+                                           max_latency_ms=latency, backend=args.backend)
         good = summary["same_events"] and summary["free_running_contacts"] == 0
     else:
         summary = f3_vs_f2(args.out, config, n=args.parity, seed=args.seed, policy=args.policy,
@@ -218,5 +218,8 @@ def _parity(args: argparse.Namespace, config) -> int:  # noqa: ANN001 - a System
         return fail(f"{summary['interrupted'].lower()}: interrupted after {len(summary['rows'])} of "
                     f"{args.parity} scenarios; the partial comparison is in {args.out}",
                     interrupted_exit(summary["interrupted"]))
+    if summary["failed"]:
+        return fail(f"fault: {summary['failed']}; the scenarios done before it ({len(summary['rows'])} of "
+                    f"{args.parity}) are compared in {args.out}")
     return 0 if good else fail(f"parity failed: event mismatches in scenarios {summary['event_mismatches']}, "
                                f"see {args.out}")

@@ -10,7 +10,9 @@
   cycles the latency costs is reported.
 
 Each scenario's SDF world is written to a file and read back by the nodes, as a user's would.
-An interrupted comparison keeps the scenarios done (``interrupted`` names the signal).
+An interrupted comparison keeps the scenarios done (``interrupted`` names the signal), and so
+does one cut short by an episode without the sim's result (``failed`` names the scenario and the
+fault: a sim that was killed or failed).
 """
 
 from __future__ import annotations
@@ -44,17 +46,21 @@ def _scenario_worlds(out: Path, config: SystemConfig, n: int, seed: int) -> tupl
     return scenarios, worlds
 
 
-def _each(n: int, run_one: Callable[[int], dict[str, Any]]) -> tuple[list[dict[str, Any]], str | None]:
-    """Rows of the scenarios run until all are done or an interrupt (its signal's name)."""
+def _each(n: int, run_one: Callable[[int], dict[str, Any]]) -> tuple[list[dict[str, Any]], str | None, str | None]:
+    """Rows of the scenarios run until all are done, an interrupt (its signal's name, second) or
+    an episode without the sim's result (``scenario I: the fault``, third: a sim that was killed
+    or failed); the scenarios done before either are kept."""
     rows = []
     for i in range(n):
         try:
             rows.append(run_one(i))
         except DeployInterrupted:
-            return rows, INTERRUPTS.name
+            return rows, INTERRUPTS.name, None
+        except RuntimeError as error:  # run_episode: the sim ended without a result
+            return rows, None, f"scenario {i}: {error}"
         if INTERRUPTS.signum is not None:
-            return rows, INTERRUPTS.name
-    return rows, None
+            return rows, INTERRUPTS.name, None
+    return rows, None, None
 
 
 def _episode_row(f3: dict[str, Any], prefix: str) -> dict[str, Any]:
@@ -116,11 +122,12 @@ def f3_vs_f2(out_dir: str | os.PathLike[str], config: SystemConfig, n: int = 20,
                 "f2_final_position_m": f2.extra["final_position_m"][i].tolist(), **_episode_row(f3, "f3"),
                 "f3_processes_wall_time_s": f3["processes_wall_time_s"]}  # with start-up and discovery
 
-    rows, interrupted = _each(n, one)
+    rows, interrupted, failed = _each(n, one)
     summary = {
         "episodes": len(rows), "requested": n, "seed": seed, "policy": _policy_name(policy),
         "backend": backend, "f2_fidelity": F2_OF_BACKEND[backend],
-        "config": config.to_dict(), "interrupted": interrupted, **_events_compared(rows, "f2", "f3"),
+        "config": config.to_dict(), "interrupted": interrupted, "failed": failed,
+        **_events_compared(rows, "f2", "f3"),
         "f3_events": _counts(r["f3_event"] for r in rows),
         "f2_events": _counts(r["f2_event"] for r in rows),
         "f3_contacts": sum(r["f3_contacts"] for r in rows),
@@ -170,11 +177,11 @@ def free_running_vs_lockstep(out_dir: str | os.PathLike[str], config: SystemConf
                 "free_stops": [s for s in free["stops"] if s["reason"] != "controller"],
                 "free_node_cpu_s": free["node_cpu_s"], "free_sim_cpu_s": free["cpu_s"]}
 
-    rows, interrupted = _each(n, one)
+    rows, interrupted, failed = _each(n, one)
     differences = [r["cycle_difference"] for r in rows]
     summary = {
         "episodes": len(rows), "requested": n, "seed": seed, "policy": _policy_name(policy), "backend": backend,
-        "config": config.to_dict(), "interrupted": interrupted, "real_time_factor": real_time_factor,
+        "config": config.to_dict(), "interrupted": interrupted, "failed": failed, "real_time_factor": real_time_factor,
         "command_latency_ms": {"min": min(latency), "max": max(latency)},
         **_events_compared(rows, "free", "lockstep"),
         "free_running_events": _counts(r["free_event"] for r in rows),
