@@ -204,9 +204,11 @@ def finished(process: subprocess.Popen, out: Path, timeout_s: float = 300.0) -> 
     return code, [line for line in lines if line != note]
 
 
-def wait_driving(out: Path, process: subprocess.Popen, rows: int = 12, timeout_s: float = 180.0) -> None:
-    """Until the log holds ``rows`` cycles and the rover is driving (linear > 0)."""
-    log = out / "rover_log.txt"
+def wait_driving(out: Path, process: subprocess.Popen, rows: int = 12, timeout_s: float = 180.0,
+                 log: Path | None = None) -> None:
+    """Until the log (``log``, default the deployment's ``out/rover_log.txt``) holds ``rows`` cycles
+    and the rover is driving (linear > 0)."""
+    log = log if log is not None else out / "rover_log.txt"
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         assert process.poll() is None, (out.parent / f"{out.name}.stderr").read_text()
@@ -626,7 +628,7 @@ def test_a_sim_killed_in_a_parity_run_keeps_the_scenarios_done(workspace, tmp_pa
     env, tag = tagged_env()
     process = start_deploy(out, workspace, env, *deploy_flags("parity_killed"))
     episode = out / "episodes" / "001_free"
-    wait_driving(episode, process, rows=3)
+    wait_driving(out, process, rows=3, log=episode / "rover_log.txt")
     pid = node_pid("sim", episode)
     assert pid is not None
     os.kill(pid, signal.SIGKILL)
